@@ -1,0 +1,1 @@
+"""File formats: readers turn files into validated streams, writers turn solutions into files."""

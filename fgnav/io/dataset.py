@@ -1,0 +1,281 @@
+"""Dataset folders (``dataset.yaml`` + one CSV per stream) to and from :class:`~fgnav.recording.Recording`.
+
+Readers validate and convert to SI units and fgnav's frames; they know nothing of factors.
+"""
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..config import DatasetConfig, Origin, dump_dataset_config, load_dataset_config
+from ..earth import LocalFrame
+from ..errors import DataError
+from ..recording import GnssStream, ImuStream, Recording, Truth
+from . import atomic
+from .tables import TableSpec, check_rate, read_table
+
+log = logging.getLogger("fgnav")
+
+IMU_RATE_COLUMNS = ("t_s", "wx_radps", "wy_radps", "wz_radps", "ax_mps2", "ay_mps2", "az_mps2")
+IMU_INCREMENT_COLUMNS = ("t_s", "dthx_rad", "dthy_rad", "dthz_rad", "dvx_mps", "dvy_mps", "dvz_mps")
+GNSS_COLUMNS = ("t_s", "lat_deg", "lon_deg", "h_m", "sigma_e_m", "sigma_n_m", "sigma_u_m")
+GNSS_SPEC = TableSpec(
+    required=GNSS_COLUMNS,
+    optional_groups=(("ve_mps", "vn_mps", "sigma_v_mps"),),
+    optional=("vu_mps", "sigma_vu_mps", "quality", "nsat"),
+    integer_columns=("quality", "nsat"),
+)
+TRUTH_SPEC = TableSpec(
+    required=("t_s", "lat_deg", "lon_deg", "h_m"),
+    optional_groups=(("ve_mps", "vn_mps", "vu_mps"), ("roll_deg", "pitch_deg", "heading_deg")),
+)
+
+#: full scale of the fastest common MEMS gyros (2000 deg/s) [rad/s]
+_GYRO_MAX_RADPS = 35.0
+_G0 = 9.80665
+
+
+def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
+    """Read ``imu.csv`` (rates or increments, per ``cfg.format``), rotate into the body frame.
+
+    Checks units: a gyro above 2000 deg/s means degrees were given for radians; a median specific
+    force near 1 means g were given for m/s^2.
+    """
+    path = Path(path)
+    cols = IMU_RATE_COLUMNS if cfg.format == "rate" else IMU_INCREMENT_COLUMNS
+    other = IMU_INCREMENT_COLUMNS if cfg.format == "rate" else IMU_RATE_COLUMNS
+    try:
+        tab = read_table(path, TableSpec(required=cols), "imu")
+    except DataError as err:
+        if "missing required column" in err.message and all(c in _header(path) for c in other[1:]):
+            raise DataError(
+                path,
+                f"the file holds {'increments' if cfg.format == 'rate' else 'rates'} but dataset.yaml says "
+                f"imu.format: {cfg.format}; set imu.format: {'increment' if cfg.format == 'rate' else 'rate'}",
+                line=1,
+            ) from None
+        raise
+    if len(tab["t_s"]) < 2:
+        raise DataError(path, "need at least two IMU samples")
+    notes = check_rate(path, tab["t_s"], cfg.rate_hz, "imu")
+    t = tab["t_s"]
+    dt = np.empty_like(t)
+    dt[1:] = np.diff(t)
+    dt[0] = 1.0 / cfg.rate_hz
+    a = np.column_stack([tab[c] for c in cols[1:4]])
+    b = np.column_stack([tab[c] for c in cols[4:7]])
+    if cfg.format == "increment":
+        gyro, accel = a / dt[:, None], b / dt[:, None]
+        fmag = np.median(np.linalg.norm(b, axis=1))
+        if fmag > 3.0 * _G0 / cfg.rate_hz and fmag > 0.5:
+            raise DataError(
+                path,
+                f"velocity increments have median magnitude {fmag:.3g} m/s, about g: these look like rates "
+                "(m/s^2), not increments; set imu.format: rate and use the *_radps/*_mps2 columns",
+                field="dvx_mps",
+            )
+    else:
+        gyro, accel = a, b
+    wmax = np.abs(gyro).max(axis=0)
+    for i, ax in enumerate("xyz"):
+        if wmax[i] > _GYRO_MAX_RADPS:
+            k = int(np.argmax(np.abs(gyro[:, i])))
+            raise DataError(
+                path,
+                f"angular rate {gyro[k, i]:.4g} rad/s exceeds any gyro's range (2000 deg/s); "
+                "the data look like deg/s - convert to rad/s",
+                line=k + 2, field=cols[1 + i],
+            )
+    fmed = float(np.median(np.linalg.norm(accel, axis=1)))
+    if 0.3 < fmed < 3.0:
+        raise DataError(
+            path,
+            f"median specific force is {fmed:.3g}, about 1: the accelerometer looks like it is in g; "
+            f"multiply by {_G0} to get m/s^2",
+            field=cols[4],
+        )
+    if not 5.0 < fmed < 15.0:
+        msg = f"{path}: median specific force {fmed:.3g} m/s^2 is far from g (9.8): check accelerometer units"
+        log.warning(msg)
+        notes.append(msg)
+    R = cfg.R_bs
+    return ImuStream(t, dt, gyro @ R.T, accel @ R.T), notes
+
+
+def _header(path) -> list[str]:
+    try:
+        with open(path) as f:
+            return [c.strip() for c in f.readline().strip().split(",")]
+    except OSError:
+        return []
+
+
+def read_gnss(path, cfg=None) -> tuple[GnssStream, list[str]]:
+    """Read ``gnss.csv`` and check ranges (latitude, longitude, height, positive sigmas)."""
+    path = Path(path)
+    tab = read_table(path, GNSS_SPEC, "gnss")
+    notes: list[str] = []
+    _check_range(path, tab, "lat_deg", -90, 90)
+    _check_range(path, tab, "lon_deg", -180, 180)
+    _check_range(path, tab, "h_m", -1000, 100000)
+    for c in ("sigma_e_m", "sigma_n_m", "sigma_u_m", "sigma_v_mps", "sigma_vu_mps"):
+        if c in tab:
+            bad = np.flatnonzero(tab[c] <= 0)
+            if len(bad):
+                i = int(bad[0])
+                raise DataError(path, f"sigma must be positive, got {tab[c][i]} (a zero sigma claims a perfect fix)", line=i + 2, field=c)
+    if cfg is not None and cfg.rate_hz is not None:
+        notes += check_rate(path, tab["t_s"], cfg.rate_hz, "gnss", tolerance=0.25)
+    sig = np.column_stack([tab["sigma_e_m"], tab["sigma_n_m"], tab["sigma_u_m"]])
+    vel = sv = None
+    if "ve_mps" in tab:
+        n = len(tab["t_s"])
+        vu = tab.get("vu_mps", np.full(n, np.nan))
+        vel = np.column_stack([tab["ve_mps"], tab["vn_mps"], vu])
+        svu = tab.get("sigma_vu_mps", tab["sigma_v_mps"] if "vu_mps" in tab else np.full(n, np.nan))
+        sv = np.column_stack([tab["sigma_v_mps"], tab["sigma_v_mps"], svu])
+    elif "vu_mps" in tab or "sigma_vu_mps" in tab:
+        raise DataError(path, "vertical velocity given without ve_mps, vn_mps, sigma_v_mps", line=1)
+    return GnssStream(
+        tab["t_s"], tab["lat_deg"], tab["lon_deg"], tab["h_m"], sig, vel, sv, tab.get("quality"), tab.get("nsat")
+    ), notes
+
+
+def read_truth(path) -> Truth:
+    """Read ``truth.csv``; velocity and attitude column groups are optional."""
+    path = Path(path)
+    tab = read_table(path, TRUTH_SPEC, "truth")
+    _check_range(path, tab, "lat_deg", -90, 90)
+    _check_range(path, tab, "lon_deg", -180, 180)
+    vel = np.column_stack([tab["ve_mps"], tab["vn_mps"], tab["vu_mps"]]) if "ve_mps" in tab else None
+    rph = np.column_stack([tab["roll_deg"], tab["pitch_deg"], tab["heading_deg"]]) if "roll_deg" in tab else None
+    return Truth(tab["t_s"], tab["lat_deg"], tab["lon_deg"], tab["h_m"], vel, rph)
+
+
+def _check_range(path, tab, col, lo, hi):
+    a = tab[col]
+    bad = np.flatnonzero((a < lo) | (a > hi))
+    if len(bad):
+        i = int(bad[0])
+        raise DataError(path, f"value {a[i]} outside [{lo}, {hi}]", line=i + 2, field=col)
+
+
+def read_dataset(folder, with_truth: bool = True) -> Recording:
+    """Read a dataset folder into a :class:`Recording`.
+
+    Parameters
+    ----------
+    folder : path-like
+        Folder holding ``dataset.yaml`` and the CSV files it names.
+    with_truth : bool
+        Also read the truth file when the dataset has one.
+    """
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise DataError(folder, "dataset folder not found")
+    cfg = load_dataset_config(folder / "dataset.yaml")
+    imu, notes = read_imu(folder / cfg.imu.file, cfg.imu)
+    gnss = None
+    if cfg.gnss is not None:
+        gnss, n2 = read_gnss(folder / cfg.gnss.file, cfg.gnss)
+        notes += n2
+        inside = (gnss.t_s >= imu.t_s[0]) & (gnss.t_s <= imu.t_s[-1])
+        if not inside.any():
+            raise DataError(
+                folder / cfg.gnss.file,
+                f"no GNSS epoch lies within the IMU time span [{imu.t_s[0]:.3f}, {imu.t_s[-1]:.3f}] s: "
+                "the two files do not share a time base",
+                field="t_s",
+            )
+        if not inside.all():
+            msg = f"{folder / cfg.gnss.file}: {int((~inside).sum())} GNSS epoch(s) outside the IMU time span are ignored"
+            log.warning(msg)
+            notes.append(msg)
+            gnss = gnss.select(inside)
+    truth = read_truth(folder / cfg.truth.file) if (with_truth and cfg.truth is not None) else None
+    if cfg.origin is not None:
+        o = cfg.origin
+        frame = LocalFrame(o.lat_deg, o.lon_deg, o.h_m)
+    elif gnss is not None:
+        frame = LocalFrame(float(gnss.lat_deg[0]), float(gnss.lon_deg[0]), float(gnss.h_m[0]))
+    elif truth is not None:
+        frame = LocalFrame(float(truth.lat_deg[0]), float(truth.lon_deg[0]), float(truth.h_m[0]))
+    else:
+        raise DataError(folder / "dataset.yaml", "no GNSS and no origin: add origin: {lat_deg, lon_deg, h_m}", field="origin")
+    return Recording(cfg, frame, imu, gnss, truth, source=str(folder), notes=tuple(notes))
+
+
+# --- writing ---------------------------------------------------------------------------------------
+
+def imu_frame(t_s, gyro_radps, accel_mps2) -> pd.DataFrame:
+    """Table of IMU rates in the column layout of ``imu.csv`` (rate format)."""
+    data = {"t_s": t_s}
+    for i, c in enumerate(IMU_RATE_COLUMNS[1:4]):
+        data[c] = gyro_radps[:, i]
+    for i, c in enumerate(IMU_RATE_COLUMNS[4:7]):
+        data[c] = accel_mps2[:, i]
+    return pd.DataFrame(data)
+
+
+def gnss_frame(g: GnssStream) -> pd.DataFrame:
+    """Table of a GNSS stream in the column layout of ``gnss.csv``."""
+    data = {
+        "t_s": g.t_s, "lat_deg": g.lat_deg, "lon_deg": g.lon_deg, "h_m": g.h_m,
+        "sigma_e_m": g.sigma_enu_m[:, 0], "sigma_n_m": g.sigma_enu_m[:, 1], "sigma_u_m": g.sigma_enu_m[:, 2],
+    }
+    if g.vel_enu_mps is not None:
+        data.update(ve_mps=g.vel_enu_mps[:, 0], vn_mps=g.vel_enu_mps[:, 1], sigma_v_mps=g.sigma_vel_enu_mps[:, 0])
+        if np.isfinite(g.vel_enu_mps[:, 2]).all():
+            data["vu_mps"] = g.vel_enu_mps[:, 2]
+            if not np.allclose(g.sigma_vel_enu_mps[:, 2], g.sigma_vel_enu_mps[:, 0]):
+                data["sigma_vu_mps"] = g.sigma_vel_enu_mps[:, 2]
+    if g.quality is not None:
+        data["quality"] = g.quality
+    if g.nsat is not None:
+        data["nsat"] = g.nsat
+    return pd.DataFrame(data)
+
+
+def truth_frame(tr: Truth) -> pd.DataFrame:
+    """Table of a reference trajectory in the column layout of ``truth.csv``."""
+    data = {"t_s": tr.t_s, "lat_deg": tr.lat_deg, "lon_deg": tr.lon_deg, "h_m": tr.h_m}
+    if tr.vel_enu_mps is not None:
+        data.update(ve_mps=tr.vel_enu_mps[:, 0], vn_mps=tr.vel_enu_mps[:, 1], vu_mps=tr.vel_enu_mps[:, 2])
+    if tr.rph_deg is not None:
+        data.update(roll_deg=tr.rph_deg[:, 0], pitch_deg=tr.rph_deg[:, 1], heading_deg=tr.rph_deg[:, 2])
+    return pd.DataFrame(data)
+
+
+def write_dataset(
+    folder,
+    cfg: DatasetConfig,
+    imu_table: pd.DataFrame,
+    gnss: GnssStream | None = None,
+    truth: Truth | None = None,
+    extra_tables: dict[str, pd.DataFrame] | None = None,
+    readme: str | None = None,
+) -> Path:
+    """Write a dataset folder; every file is written atomically.
+
+    ``imu_table`` is given in the sensor's own axes and units as the CSV must hold them (see
+    :func:`imu_frame`); ``extra_tables`` maps further file names to tables (e.g. true biases).
+    """
+    folder = Path(folder)
+    folder.mkdir(parents=True, exist_ok=True)
+    atomic.write_csv(folder / cfg.imu.file, imu_table, float_format="%.10g")
+    if gnss is not None:
+        atomic.write_csv(folder / cfg.gnss.file, gnss_frame(gnss))
+    if truth is not None:
+        atomic.write_csv(folder / cfg.truth.file, truth_frame(truth))
+    for name, table in (extra_tables or {}).items():
+        atomic.write_csv(folder / name, table)
+    if readme:
+        atomic.write_text(folder / "README.md", readme)
+    atomic.write_text(folder / "dataset.yaml", dump_dataset_config(cfg))
+    return folder
+
+
+__all__ = ["read_dataset", "write_dataset", "read_imu", "read_gnss", "read_truth", "imu_frame", "Origin"]
