@@ -265,7 +265,7 @@ def write_dataset(
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    atomic.write_csv(folder / cfg.imu.file, imu_table, float_format="%.10g")
+    atomic.write_csv(folder / cfg.imu.file, imu_table, float_format="%.12g")
     if gnss is not None:
         atomic.write_csv(folder / cfg.gnss.file, gnss_frame(gnss))
     if truth is not None:

@@ -100,16 +100,15 @@ def read_table(path, spec: TableSpec, stream: str) -> dict[str, np.ndarray]:
     if dup:
         raise DataError(path, f"duplicated column(s) {dup} in the header", line=1)
     missing = [c for c in spec.required if c not in cols]
-    if missing:
-        raise DataError(path, f"missing required column(s) {missing}; expected {list(spec.required)}", line=1)
     unknown = [c for c in cols if c not in spec.known]
-    if unknown:
-        hints = "".join(_hint_for(c) for c in unknown)
-        raise DataError(
-            path,
-            f"unknown column(s) {unknown}{hints}; allowed columns are {sorted(spec.known)}",
-            line=1,
-        )
+    if missing or unknown:
+        parts = []
+        if missing:
+            parts.append(f"missing required column(s) {missing}; expected {list(spec.required)}")
+        if unknown:
+            hints = "".join(_hint_for(c) for c in unknown)
+            parts.append(f"unknown column(s) {unknown}{hints}; allowed columns are {sorted(spec.known)}")
+        raise DataError(path, "; ".join(parts), line=1)
     for group in spec.optional_groups:
         present = [c for c in group if c in cols]
         if present and len(present) < len(group) and group[0] in present:
@@ -123,7 +122,7 @@ def read_table(path, spec: TableSpec, stream: str) -> dict[str, np.ndarray]:
     out: dict[str, np.ndarray] = {}
     for c in cols:
         s = df[c]
-        if s.dtype == object or not np.issubdtype(s.dtype, np.number):
+        if not pd.api.types.is_numeric_dtype(s.dtype):
             num = pd.to_numeric(s, errors="coerce")
             bad = np.flatnonzero(num.isna().to_numpy() & s.notna().to_numpy())
             if len(bad):

@@ -1,0 +1,212 @@
+"""Accuracy and consistency of a solution against a reference trajectory.
+
+Errors are estimate minus reference: position in local ENU at the reference [m], velocity in ENU
+[m/s], attitude as wrapped roll/pitch/heading differences [deg].  Consistency is the normalised
+estimation error squared (NEES) of each state group with the solution's own covariance; its time
+average divided by the degrees of freedom (``anees_*``) is about 1 for a consistent estimator.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+from scipy import stats
+
+from .earth import R_en, geodetic_to_ecef
+from .recording import Truth
+from .solution import COV_GROUPS, covariance_from_table
+from .transform import R_nb_to_euler, euler_to_R_nb, exp_so3, log_so3, wrap_deg
+
+
+def interpolate_truth(truth: Truth, t_s: np.ndarray, max_gap_s: float = 1.0):
+    """Reference at times ``t_s``: linear in position/velocity, geodesic (slerp) in attitude.
+
+    Returns ``(mask, lat, lon, h, v_enu or None, R_nb or None)``; ``mask`` marks times bracketed by
+    reference samples no more than ``max_gap_s`` apart (no interpolation across reference gaps).
+    """
+    tr = truth.t_s
+    j = np.searchsorted(tr, t_s, side="left")
+    exact = (j < len(tr)) & (tr[np.minimum(j, len(tr) - 1)] == t_s)
+    j = np.clip(j, 1, len(tr) - 1)
+    a, b = j - 1, j
+    b = np.where(exact, np.minimum(np.searchsorted(tr, t_s, side="left"), len(tr) - 1), b)
+    a = np.where(exact, b, a)
+    span = tr[b] - tr[a]
+    mask = (t_s >= tr[0]) & (t_s <= tr[-1]) & ((span <= max_gap_s) | exact)
+    w = np.where(span > 0, (t_s - tr[a]) / np.where(span > 0, span, 1.0), 0.0)
+
+    def lin(x):
+        return x[a] + (x[b] - x[a]) * (w if x.ndim == 1 else w[:, None])
+
+    lon_b = truth.lon_deg[a] + wrap_deg(truth.lon_deg[b] - truth.lon_deg[a])
+    lon = wrap_deg(truth.lon_deg[a] + (lon_b - truth.lon_deg[a]) * w)
+    lat, h = lin(truth.lat_deg), lin(truth.h_m)
+    vel = lin(truth.vel_enu_mps) if truth.vel_enu_mps is not None else None
+    R = None
+    if truth.rph_deg is not None:
+        Ra = euler_to_R_nb(*truth.rph_deg[a].T)
+        Rb = euler_to_R_nb(*truth.rph_deg[b].T)
+        d = log_so3(np.swapaxes(Ra, -1, -2) @ Rb)
+        R = Ra @ exp_so3(d * w[:, None])
+    return mask, lat, lon, h, vel, R
+
+
+def _nees(err: np.ndarray, P: np.ndarray) -> np.ndarray:
+    out = np.full(len(err), np.nan)
+    ok = np.isfinite(P).all(axis=(1, 2)) & np.isfinite(err).all(axis=1)
+    if ok.any():
+        sol = np.linalg.solve(P[ok], err[ok][:, :, None])[:, :, 0]
+        out[ok] = np.einsum("ki,ki->k", err[ok], sol)
+    return out
+
+
+def error_table(traj: pd.DataFrame, truth: Truth, max_gap_s: float = 1.0) -> pd.DataFrame:
+    """Per-keyframe errors (estimate - reference) and NEES per state group.
+
+    Parameters
+    ----------
+    traj : DataFrame
+        The content of ``trajectory.csv``.
+    truth : Truth
+        Reference trajectory.
+    """
+    t = traj["t_s"].to_numpy(float)
+    mask, lat, lon, h, vel, R_ref = interpolate_truth(truth, t, max_gap_s)
+    t, traj = t[mask], traj[mask].reset_index(drop=True)
+    lat, lon, h = lat[mask], lon[mask], h[mask]
+    est_e = geodetic_to_ecef(traj["lat_deg"].to_numpy(), traj["lon_deg"].to_numpy(), traj["h_m"].to_numpy())
+    ref_e = geodetic_to_ecef(lat, lon, h)
+    d_enu = np.einsum("kji,kj->ki", R_en(lat, lon), est_e - ref_e)
+    out = {"t_s": t, "err_e_m": d_enu[:, 0], "err_n_m": d_enu[:, 1], "err_u_m": d_enu[:, 2]}
+    groups = {"position": d_enu}
+    if vel is not None:
+        dv = traj[["ve_mps", "vn_mps", "vu_mps"]].to_numpy() - vel[mask]
+        out.update(err_ve_mps=dv[:, 0], err_vn_mps=dv[:, 1], err_vu_mps=dv[:, 2])
+        groups["velocity"] = dv
+    if R_ref is not None:
+        ref = np.stack(R_nb_to_euler(R_ref[mask]), axis=1)
+        da = wrap_deg(traj[["roll_deg", "pitch_deg", "heading_deg"]].to_numpy() - ref)
+        out.update(err_roll_deg=da[:, 0], err_pitch_deg=da[:, 1], err_heading_deg=da[:, 2])
+        groups["attitude"] = da
+    for g, err in groups.items():
+        if all(c in traj for c in COV_GROUPS[g][1]):
+            out[f"nees_{g}"] = _nees(err, covariance_from_table(traj, g))
+    return pd.DataFrame(out)
+
+
+def gnss_outages(t_gnss: np.ndarray, min_gap_s: float | None = None) -> list[tuple[float, float]]:
+    """Intervals between consecutive GNSS epochs longer than ``min_gap_s`` (default: 3 median intervals, at least 2 s)."""
+    if len(t_gnss) < 2:
+        return []
+    d = np.diff(t_gnss)
+    thr = min_gap_s if min_gap_s is not None else max(3.0 * float(np.median(d)), 2.0)
+    return [(float(t_gnss[i]), float(t_gnss[i + 1])) for i in np.flatnonzero(d > thr)]
+
+
+def _rms(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.sqrt(np.mean(x**2))) if len(x) else None
+
+
+def _max(x):
+    x = np.asarray(x, float)
+    x = x[np.isfinite(x)]
+    return float(np.max(np.abs(x))) if len(x) else None
+
+
+def metrics(errors: pd.DataFrame, outages: list[tuple[float, float]] | None = None) -> dict:
+    """Summary statistics of an :func:`error_table`.
+
+    Keys: ``horiz_rms_m``, ``vert_rms_m``, ``vel_rms_mps`` (3-D), ``roll_rms_deg``, ``pitch_rms_deg``,
+    ``heading_rms_deg``, the matching ``*_max_*``, ``anees_position`` / ``_velocity`` / ``_attitude``
+    (mean NEES per degree of freedom), ``within_3sigma`` fractions, and ``outages`` (maximum drift of
+    each GNSS outage) with ``outage_horiz_drift_rms_m``.
+    """
+    e = errors
+    horiz = np.hypot(e["err_e_m"], e["err_n_m"])
+    m = {"n_epochs": int(len(e)), "horiz_rms_m": _rms(horiz), "vert_rms_m": _rms(e["err_u_m"]),
+         "horiz_max_m": _max(horiz), "vert_max_m": _max(e["err_u_m"])}
+    if "err_ve_mps" in e:
+        v3 = np.sqrt(e["err_ve_mps"] ** 2 + e["err_vn_mps"] ** 2 + e["err_vu_mps"] ** 2)
+        m.update(vel_rms_mps=_rms(v3), vel_max_mps=_max(v3))
+    else:
+        m.update(vel_rms_mps=None, vel_max_mps=None)
+    for a in ("roll", "pitch", "heading"):
+        c = f"err_{a}_deg"
+        m[f"{a}_rms_deg"] = _rms(e[c]) if c in e else None
+        m[f"{a}_max_deg"] = _max(e[c]) if c in e else None
+    for g in ("position", "velocity", "attitude"):
+        c = f"nees_{g}"
+        if c in e and np.isfinite(e[c]).any():
+            x = e[c][np.isfinite(e[c])]
+            m[f"anees_{g}"] = float(x.mean() / 3.0)
+            m[f"nees_{g}_p95_bound_frac"] = float(np.mean(x <= stats.chi2.ppf(0.95, 3)))
+        else:
+            m[f"anees_{g}"] = None
+    drift = _outage_drift(e, outages or [])
+    m["outages"] = drift
+    m["outage_horiz_drift_rms_m"] = _rms([r["max_horiz_m"] for r in drift]) if drift else None
+    m["outage_vert_drift_rms_m"] = _rms([r["max_vert_m"] for r in drift]) if drift else None
+    return m
+
+
+def within_3sigma(errors: pd.DataFrame, traj: pd.DataFrame) -> dict:
+    """Fraction of epochs where each error component lies within its own 3-sigma."""
+    tr = traj.set_index("t_s").loc[errors["t_s"]].reset_index()
+    pairs = {"e": ("err_e_m", "sigma_e_m"), "n": ("err_n_m", "sigma_n_m"), "u": ("err_u_m", "sigma_u_m"),
+             "ve": ("err_ve_mps", "sigma_ve_mps"), "vn": ("err_vn_mps", "sigma_vn_mps"), "vu": ("err_vu_mps", "sigma_vu_mps"),
+             "roll": ("err_roll_deg", "sigma_roll_deg"), "pitch": ("err_pitch_deg", "sigma_pitch_deg"),
+             "heading": ("err_heading_deg", "sigma_heading_deg")}
+    out = {}
+    for k, (ec, sc) in pairs.items():
+        if ec in errors and sc in tr:
+            out[k] = float(np.mean(np.abs(errors[ec].to_numpy()) <= 3 * tr[sc].to_numpy()))
+    return out
+
+
+def _outage_drift(e: pd.DataFrame, outages) -> list[dict]:
+    rows = []
+    t = e["t_s"].to_numpy()
+    horiz = np.hypot(e["err_e_m"], e["err_n_m"]).to_numpy()
+    vert = np.abs(e["err_u_m"].to_numpy())
+    for a, b in outages:
+        m = (t > a) & (t < b)
+        if not m.any():
+            continue
+        rows.append({"start_s": a, "end_s": b, "duration_s": b - a, "max_horiz_m": float(horiz[m].max()),
+                     "max_vert_m": float(vert[m].max())})
+    return rows
+
+
+def evaluate(traj: pd.DataFrame, truth: Truth, outages=None, max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
+    """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``."""
+    errors = error_table(traj, truth, max_gap_s)
+    if len(errors) == 0:
+        raise ValueError("the trajectory and the reference do not overlap in time")
+    m = metrics(errors, outages)
+    m["within_3sigma"] = within_3sigma(errors, traj)
+    return m, errors
+
+
+def format_metrics(m: dict) -> str:
+    """Human-readable table of :func:`metrics`."""
+    def f(x, unit, fmt="{:.3f}"):
+        return "-" if x is None else fmt.format(x) + f" {unit}"
+    lines = [
+        f"{'':18s}{'RMS':>14s}{'max':>14s}",
+        f"{'horizontal':18s}{f(m['horiz_rms_m'], 'm'):>14s}{f(m['horiz_max_m'], 'm'):>14s}",
+        f"{'vertical':18s}{f(m['vert_rms_m'], 'm'):>14s}{f(m['vert_max_m'], 'm'):>14s}",
+        f"{'velocity (3-D)':18s}{f(m['vel_rms_mps'], 'm/s'):>14s}{f(m['vel_max_mps'], 'm/s'):>14s}",
+    ]
+    for a in ("roll", "pitch", "heading"):
+        lines.append(f"{a:18s}{f(m[a + '_rms_deg'], 'deg', '{:.4f}'):>14s}{f(m[a + '_max_deg'], 'deg', '{:.4f}'):>14s}")
+    an = ", ".join(f"{g} {m['anees_' + g]:.2f}" for g in ("position", "velocity", "attitude") if m.get("anees_" + g) is not None)
+    lines.append(f"ANEES per degree of freedom (about 1 when consistent): {an or '-'}")
+    w3 = m.get("within_3sigma") or {}
+    if w3:
+        lines.append("within own 3-sigma: " + ", ".join(f"{k} {100 * v:.1f}%" for k, v in w3.items()))
+    if m.get("outages"):
+        lines.append(f"GNSS outages: {len(m['outages'])}, RMS of maximum horizontal drift {m['outage_horiz_drift_rms_m']:.3f} m")
+        for o in m["outages"]:
+            lines.append(f"  {o['start_s']:10.1f} s  {o['duration_s']:6.1f} s  max horizontal {o['max_horiz_m']:.3f} m, vertical {o['max_vert_m']:.3f} m")
+    return "\n".join(lines)

@@ -1,0 +1,63 @@
+"""Writers of a run's output folder; every file is written atomically.
+
+``trajectory.csv``   navigation solution at keyframes with 1-sigma and correlations (see docs)
+``imu_bias.csv``     IMU bias nodes with 1-sigma
+``gnss_residuals.csv`` normalised GNSS residuals and robust weights per epoch
+``trajectory.tum``   TUM file (t x y z qx qy qz qw) in the working frame, for evo
+``summary.json``     settings, alignment, iterations, timings, factor counts, diagnostics
+"""
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from evo.core.trajectory import PoseTrajectory3D
+from evo.tools import file_interface
+from scipy.spatial.transform import Rotation
+
+from ..solution import Solution
+from . import atomic
+
+
+def _json_default(o):
+    if isinstance(o, (np.floating, np.integer)):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    raise TypeError(f"not JSON serialisable: {type(o).__name__}")
+
+
+def write_json(path, data: dict) -> None:
+    """Write ``data`` as indented JSON, atomically."""
+    atomic.write_text(path, json.dumps(data, indent=2, default=_json_default) + "\n")
+
+
+def write_tum(path, sol: Solution) -> None:
+    """TUM trajectory of the IMU in the working frame (ENU at the origin), via evo's writer."""
+    q_xyzw = Rotation.from_matrix(sol.R_wb).as_quat()
+    traj = PoseTrajectory3D(positions_xyz=sol.p_w, orientations_quat_wxyz=q_xyzw[:, [3, 0, 1, 2]], timestamps=sol.t_s)
+    with atomic.atomic_path(path) as tmp:
+        file_interface.write_tum_trajectory_file(str(tmp), traj)
+
+
+def write_solution(sol: Solution, out_dir, summary: dict) -> Path:
+    """Write every output file of a run into ``out_dir``."""
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    atomic.write_csv(out / "trajectory.csv", sol.navigation_table(), float_format="%.10g")
+    atomic.write_csv(out / "imu_bias.csv", sol.bias_table(), float_format="%.8g")
+    if sol.gnss_residuals is not None:
+        atomic.write_csv(out / "gnss_residuals.csv", sol.gnss_residuals, float_format="%.6g")
+    if sol.gnss_bias_n is not None:
+        data = {"t_s": sol.gnss_bias_t_s}
+        sig = np.sqrt(np.einsum("kii->ki", sol.P_gnss_bias)) if sol.P_gnss_bias is not None else np.full_like(sol.gnss_bias_n, np.nan)
+        for i, c in enumerate("enu"):
+            data[f"bias_{c}_m"] = sol.gnss_bias_n[:, i]
+        for i, c in enumerate("enu"):
+            data[f"sigma_bias_{c}_m"] = sig[:, i]
+        atomic.write_csv(out / "gnss_bias.csv", pd.DataFrame(data), float_format="%.6g")
+    write_tum(out / "trajectory.tum", sol)
+    write_json(out / "summary.json", summary)
+    return out

@@ -1,0 +1,74 @@
+"""The Python API behind ``fgnav run``: recording in, solution (and output folder) out."""
+from __future__ import annotations
+
+import logging
+import time
+import psutil
+
+from . import __version__
+from .evaluate import gnss_outages
+from .graph.problem import Problem
+from .io.dataset import read_dataset
+from .io.outputs import write_solution
+from .options import RunOptions
+from .recording import Recording
+from .solution import Solution
+from .solvers.batch import smooth
+
+log = logging.getLogger("fgnav")
+
+
+def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool | None = None) -> tuple[Solution, dict]:
+    """Smooth a dataset (folder path or :class:`Recording`); write the outputs when ``out_dir`` is given.
+
+    Returns ``(solution, summary)``; ``summary`` is what ``summary.json`` holds.
+    """
+    options = options or RunOptions()
+    progress = options.progress if progress is None else progress
+    t_start = time.perf_counter()
+    rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
+    t_read = time.perf_counter()
+    problem = Problem(rec, options)
+    t_build = time.perf_counter()
+    sol = smooth(problem, progress=progress)
+    t_done = time.perf_counter()
+    duration = rec.t_end_s - rec.t_start_s
+    processing = t_done - t_read
+    sol.stats["timings_s"].update(read_s=t_read - t_start, build_s=t_build - t_read, total_s=t_done - t_start)
+    summary = {
+        "fgnav_version": __version__,
+        "dataset": {"name": rec.config.name, "source": rec.source, "t_start_s": rec.t_start_s,
+                    "t_end_s": rec.t_end_s, "duration_s": duration, "imu_samples": len(rec.imu),
+                    "gnss_epochs_total": 0 if rec.gnss is None else len(rec.gnss),
+                    "gnss_epochs_used": len(problem.gd.t_s)},
+        "origin": {"lat_deg": rec.frame.lat0_deg, "lon_deg": rec.frame.lon0_deg, "h_m": rec.frame.h0_m},
+        "mode": options.mode,
+        "options": options.model_dump(mode="json"),
+        "alignment": sol.alignment,
+        "solver": {k: v for k, v in sol.stats.items() if k != "timings_s" and k != "factors"},
+        "factors": sol.stats["factors"],
+        "timings_s": sol.stats["timings_s"],
+        "real_time_factor": duration / processing if processing > 0 else None,
+        "peak_memory_mb": psutil.Process().memory_info().rss / 2**20,
+        "gnss_withheld": [list(o) for o in options.gnss.outages],
+        "gnss_outages": [list(o) for o in gnss_outages(problem.gd.t_s)],
+        "diagnostics": sol.diagnostics,
+        "notes": list(rec.notes),
+    }
+    if out_dir is not None:
+        write_solution(sol, out_dir, summary)
+    return sol, summary
+
+
+def periodic_outages(t0: float, t1: float, every_s: float, duration_s: float, first_s: float | None = None) -> list[tuple[float, float]]:
+    """``(start, duration)`` outages of ``duration_s`` every ``every_s`` seconds within ``[t0, t1]``.
+
+    The first starts at ``first_s`` (default: ``t0 + every_s``) so the solution is converged first.
+    """
+    start = t0 + every_s if first_s is None else first_s
+    out = []
+    while start + duration_s <= t1:
+        out.append((start, duration_s))
+        start += every_s
+    return out
+

@@ -1,0 +1,192 @@
+"""Offline mode: batch Levenberg-Marquardt over the whole recording, then marginal covariances.
+
+The loop around LM ("outer iterations") rebuilds the linearised GNSS factors at the new estimate,
+refreshes their robust weights and the gravity of every IMU interval, until none of these moves;
+the solution is then a stationary point of the exact non-linear cost.
+"""
+from __future__ import annotations
+
+import logging
+import re
+import time
+
+import gtsam
+import numpy as np
+import pandas as pd
+from gtsam.symbol_shorthand import B, G, M, V, X
+from tqdm.auto import tqdm
+
+from ..errors import UnderconstrainedError
+from ..graph.initial import WindowedInitializer
+from ..graph.problem import Problem
+from ..solution import Solution
+
+log = logging.getLogger("fgnav")
+
+_SYMBOL_RE = re.compile(r"Symbol:\s*([A-Za-z])(\d+)")
+_KEY_RE = re.compile(r"variable\s+(\d+)")
+
+
+def diagnose_indeterminant(problem: Problem, exc: Exception) -> UnderconstrainedError:
+    """Turn GTSAM's IndeterminantLinearSystemException into a message naming variable, time and sensors."""
+    msg = str(exc)
+    key = None
+    m = _SYMBOL_RE.search(msg)
+    if m:
+        key = gtsam.symbol(m.group(1).lower(), int(m.group(2)))
+    else:
+        m = _KEY_RE.search(msg)
+        if m:
+            key = int(m.group(1))
+    if key is None:
+        return UnderconstrainedError(f"the graph is under-constrained ({msg.strip()})")
+    kind, idx, t = problem.key_info(key)
+    near = np.abs(problem.gd.t_s - t)
+    n_gnss = int((near <= 10.0).sum())
+    reasons = []
+    if kind in ("pose", "velocity", "GNSS bias") and n_gnss == 0:
+        gap = float(near.min()) if len(near) else float("inf")
+        reasons.append(f"no GNSS epoch within 10 s (nearest {gap:.1f} s away)")
+    if kind == "IMU bias":
+        reasons.append("an IMU bias node constrained only by its process model; check the IMU noise settings")
+    if not reasons:
+        reasons.append("its information is numerically zero or negative (check sigmas and units)")
+    sym = f"{chr(gtsam.Symbol(key).chr())}{idx}"
+    return UnderconstrainedError(
+        f"the graph does not determine the {kind} {sym} at t = {t:.3f} s: " + "; ".join(reasons),
+        variable=sym, t_s=t,
+    )
+
+
+def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None = None, progress=False):
+    """Run LM to convergence; return ``(values, iterations, final_error)``.
+
+    GTSAM's exceptions about singular systems are turned into :class:`UnderconstrainedError`.
+    """
+    params = gtsam.LevenbergMarquardtParams()
+    params.setMaxIterations(opts.max_iterations)
+    params.setRelativeErrorTol(opts.relative_error_tol)
+    params.setAbsoluteErrorTol(1e-9)
+    try:
+        opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
+        bar = tqdm(total=opts.max_iterations, desc=desc, leave=False, disable=not progress or desc is None, unit="it")
+        prev = opt.error()
+        for _ in range(opts.max_iterations):
+            opt.iterate()
+            bar.update(1)
+            err = opt.error()
+            if gtsam.checkConvergence(opts.relative_error_tol, 1e-9, 0.0, prev, err):
+                break
+            prev = err
+        bar.close()
+        return opt.values(), opt.iterations(), opt.error()
+    except RuntimeError as exc:
+        if "ndeterminant" in str(exc):
+            raise diagnose_indeterminant(problem, exc) from None
+        raise
+
+
+def _lever_predictions(problem: Problem, values) -> np.ndarray:
+    """Rotated lever arms at GNSS epochs in sigmas of the position (what relinearisation changes)."""
+    R = np.array([values.atPose3(X(int(i))).rotation().matrix() for i in problem.gd.kf])
+    return (R @ problem.lever_b) / problem.gd.sigma_p.min(axis=1)[:, None]
+
+
+def smooth(problem: Problem, progress: bool = False) -> Solution:
+    """Full-trajectory smoothing of ``problem`` with marginal covariances of every state."""
+    opts = problem.opt.solver
+    timings = {}
+    t0 = time.perf_counter()
+
+    bar = tqdm(total=problem.K, desc="initialising", unit="kf", disable=not progress, leave=False)
+
+    def window_progress(n, total):
+        bar.update(n - bar.n)
+
+    init = WindowedInitializer(problem, progress=window_progress)
+    values = init.run(lambda g, v: levenberg_marquardt(problem, g, v, opts)[0])
+    bar.close()
+    timings["initialisation_s"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    iterations, outer = 0, 0
+    lin = _lever_predictions(problem, values)
+    for outer in range(1, opts.max_outer_iterations + 1):
+        graph = problem.graph(values)
+        values, its, err = levenberg_marquardt(problem, graph, values, opts, desc=f"smoothing (pass {outer})", progress=progress)
+        iterations += its
+        d_grav = problem.refresh_gravity(values)
+        d_w = problem.update_robust_weights(values)
+        new = _lever_predictions(problem, values)
+        d_lin = float(np.max(np.linalg.norm(new - lin, axis=1))) if len(new) else 0.0
+        lin = new
+        log.debug("outer %d: LM %d it, error %.6g, d_lever %.2e sigma, d_weight %.2e, d_gravity %.2e", outer, its, err, d_lin, d_w, d_grav)
+        if d_lin < opts.outer_tol_sigma and d_w < 1e-3 and d_grav < 1e-6:
+            break
+    graph = problem.graph(values)
+    final_error = graph.error(values)
+    timings["optimisation_s"] = time.perf_counter() - t1
+
+    t2 = time.perf_counter()
+    sol = extract_solution(problem, graph, values, marginals=opts.marginals, progress=progress)
+    timings["marginals_s"] = time.perf_counter() - t2
+    sol.alignment = init.alignment.as_dict() if init.alignment else {}
+    sol.stats.update(
+        lm_iterations=iterations, outer_iterations=outer, final_error=float(final_error),
+        keyframes=problem.K, bias_nodes=problem.J, factors=problem.factor_counts(),
+        timings_s=timings, variables=int(values.size()),
+    )
+    return sol
+
+
+def extract_solution(problem: Problem, graph, values, marginals: bool = True, progress: bool = False) -> Solution:
+    """Read estimates (and marginal covariances) out of GTSAM values into a :class:`Solution`."""
+    K, J = problem.K, problem.J
+    poses = [values.atPose3(X(i)) for i in range(K)]
+    R_wb = np.array([p.rotation().matrix() for p in poses])
+    p_w = np.array([p.translation() for p in poses])
+    v_w = np.array([values.atVector(V(i)) for i in range(K)])
+    bias = np.array([values.atConstantBias(B(j)).vector() for j in range(J)])
+    P_pose = P_vel = P_bias = P_g = None
+    g_n = None
+    if problem.gnss_bias is not None:
+        g_n = np.array([values.atVector(G(m)) for m in range(len(problem.gd.t_s))])
+    if marginals:
+        try:
+            mg = gtsam.Marginals(graph, values)
+            it = tqdm(range(K), desc="covariances", unit="kf", disable=not progress, leave=False)
+            P_pose = np.empty((K, 6, 6))
+            P_vel = np.empty((K, 3, 3))
+            for i in it:
+                P_pose[i] = mg.marginalCovariance(X(i))
+                P_vel[i] = mg.marginalCovariance(V(i))
+            P_bias = np.array([mg.marginalCovariance(B(j)) for j in range(J)])
+            if g_n is not None:
+                P_g = np.array([mg.marginalCovariance(G(m)) for m in range(len(g_n))])
+        except RuntimeError as exc:
+            if "ndeterminant" in str(exc):
+                raise diagnose_indeterminant(problem, exc) from None
+            raise
+    sol = Solution(
+        problem.frame, problem.t_kf.copy(), R_wb, p_w, v_w, P_pose, P_vel,
+        problem.t_node.copy(), bias, P_bias,
+        gnss_bias_t_s=problem.gd.t_s.copy() if g_n is not None else None, gnss_bias_n=g_n, P_gnss_bias=P_g,
+    )
+    sol.gnss_residuals = gnss_residual_table(problem, values)
+    return sol
+
+
+def gnss_residual_table(problem: Problem, values) -> pd.DataFrame:
+    """Normalised GNSS residuals (predicted minus measured, in sigmas, ENU) and robust weights per epoch."""
+    epochs = np.arange(len(problem.gd.t_s))
+    r = problem.gnss_residuals(values, epochs)
+    data = {"t_s": problem.gd.t_s}
+    for i, c in enumerate("enu"):
+        data[f"pos_{c}_sigma"] = r["rp"][:, i]
+    data["pos_weight"] = problem.weights_p
+    if problem.use_velocity:
+        rv = np.where(r["rows_v"], r["rv"], np.nan)
+        for i, c in enumerate("enu"):
+            data[f"vel_{c}_sigma"] = rv[:, i]
+        data["vel_weight"] = problem.weights_v
+    return pd.DataFrame(data)

@@ -1,0 +1,145 @@
+"""Jacobians of fgnav's measurement models and linear factors against numerical derivatives."""
+import gtsam
+import numpy as np
+import pytest
+from gtsam.symbol_shorthand import B, G, M, V, X
+
+from fgnav.config import GnssBias
+from fgnav.graph.problem import Problem
+from fgnav.io.dataset import read_dataset
+from fgnav.options import RunOptions
+from fgnav.sensors.gnss import GnssPositionModel, GnssVelocityModel
+from fgnav.transform import euler_to_R_nb, exp_so3
+
+from helpers import straight_drive
+
+rng = np.random.default_rng(7)
+
+
+def _rand_rot(n):
+    return euler_to_R_nb(rng.uniform(-20, 20, n), rng.uniform(-20, 20, n), rng.uniform(0, 360, n))
+
+
+def _numjac(f, x0, eps=1e-6):
+    y0 = f(x0)
+    J = np.zeros(y0.shape + (len(x0),))
+    for i in range(len(x0)):
+        d = np.zeros(len(x0))
+        d[i] = eps
+        J[..., i] = (f(x0 + d) - f(x0 - d)) / (2 * eps)
+    return J
+
+
+def test_gnss_position_jacobians():
+    n = 5
+    model = GnssPositionModel(np.array([0.5, -0.3, 1.2]))
+    R, C = _rand_rot(n), _rand_rot(n)
+    p, z, b = rng.normal(0, 100, (n, 3)), rng.normal(0, 100, (n, 3)), rng.normal(0, 1, (n, 3))
+    Jr, Jp, Jb = model.jacobians(R, C)
+
+    def f(x):
+        return model.residual(R @ exp_so3(x[:3]), p + np.einsum("nij,j->ni", R, x[3:6]), z, C, b + x[6:9])
+
+    J = _numjac(f, np.zeros(9))
+    assert np.allclose(J[..., 0:3], Jr, atol=1e-7)
+    assert np.allclose(J[..., 3:6], Jp, atol=1e-7)
+    assert np.allclose(J[..., 6:9], Jb, atol=1e-7)
+
+
+def test_gnss_velocity_jacobians():
+    n = 5
+    model = GnssVelocityModel(np.array([0.5, -0.3, 1.2]))
+    R, C = _rand_rot(n), _rand_rot(n)
+    v, z, w = rng.normal(0, 10, (n, 3)), rng.normal(0, 10, (n, 3)), rng.normal(0, 0.5, (n, 3))
+    w_ie = np.array([0.0, 4e-5, 6e-5])
+    Jr, Jv = model.jacobians(R, C, w, w_ie)
+
+    def f(x):
+        return model.residual(R @ exp_so3(x[:3]), v + x[3:6], z, C, w, w_ie)
+
+    J = _numjac(f, np.zeros(6))
+    assert np.allclose(J[..., 0:3], Jr, atol=1e-7)
+    assert np.allclose(J[..., 3:6], Jv, atol=1e-7)
+    # the lever-arm term is what makes the attitude observable through velocity in turns
+    assert np.abs(Jr).max() > 0.1
+
+
+@pytest.fixture(scope="module")
+def problem(tmp_path_factory):
+    ds = straight_drive(tmp_path_factory.mktemp("f") / "ds", duration_s=12.0)
+    rec = read_dataset(ds)
+    bias = GnssBias(sigma_e_m=1.0, sigma_n_m=1.0, sigma_u_m=2.0, corr_time_s=300.0)
+    cfg = rec.config.model_copy(update={"gnss": rec.config.gnss.model_copy(update={"position_bias": bias})})
+    rec = type(rec)(cfg, rec.frame, rec.imu, rec.gnss, None)
+    return Problem(rec, RunOptions())
+
+
+def _values(problem):
+    v = gtsam.Values()
+    for i in range(problem.K):
+        R = euler_to_R_nb(*rng.uniform(-5, 5, 2), rng.uniform(0, 360))
+        v.insert(X(i), gtsam.Pose3(gtsam.Rot3(R), rng.normal(0, 50, 3)))
+        v.insert(V(i), rng.normal(0, 5, 3))
+    for j in range(problem.J):
+        v.insert(B(j), gtsam.imuBias.ConstantBias(rng.normal(0, 0.01, 3), rng.normal(0, 1e-3, 3)))
+    v.insert(M(0), gtsam.imuBias.ConstantBias(rng.normal(0, 0.01, 3), rng.normal(0, 1e-3, 3)))
+    for m in range(len(problem.gd.t_s)):
+        v.insert(G(m), rng.normal(0, 1, 3))
+    return v
+
+
+def test_linearised_gnss_factors_match_numerical_derivatives(problem):
+    """The JacobianFactor of each GNSS factor equals the numerical derivative of the exact residual."""
+    values = _values(problem)
+    facs = problem.gnss_factors(values, 0, problem.K - 1)
+    assert len(facs) == 2 * len(problem.gd.t_s)
+    m = 3
+    pos_f, vel_f = facs[2 * m], facs[2 * m + 1]
+    kx, kg, kv = X(int(problem.gd.kf[m])), G(m), V(int(problem.gd.kf[m]))
+
+    def resid(delta, which):
+        vv = gtsam.Values(values)
+        pose = values.atPose3(kx).retract(delta[:6])
+        vv.update(kx, pose)
+        if which == "pos":
+            vv.update(kg, values.atVector(kg) + delta[6:9])
+            return problem.gnss_residuals(vv, np.array([m]))["rp"][0]
+        vv.update(kv, values.atVector(kv) + delta[6:9])
+        return problem.gnss_residuals(vv, np.array([m]))["rv"][0]
+
+    for f, which, k2 in ((pos_f, "pos", kg), (vel_f, "vel", kv)):
+        jf = f.linearize(values)
+        A, b = jf.jacobian()
+        Jnum = _numjac(lambda d: resid(d, which), np.zeros(9))
+        keys = list(jf.keys())
+        cols = {kx: slice(0, 6), k2: slice(6, 9)}
+        order = np.concatenate([np.arange(9)[cols[k]] for k in keys])
+        assert np.allclose(A, Jnum[:, order], atol=1e-6), which
+        assert np.allclose(-b, resid(np.zeros(9), which), atol=1e-9)
+        # at its linearisation point the factor's error is half the squared whitened residual
+        assert np.isclose(f.error(values), 0.5 * np.sum(resid(np.zeros(9), which) ** 2))
+
+
+def test_bias_process_factor_is_the_gauss_markov_model(problem):
+    values = _values(problem)
+    bp = problem.bias_proc
+    # the factor between nodes 0 and 1 (index 2 in the list: two priors come first)
+    kf, f = problem._bias_factors[2]
+    dt = problem.t_node[1] - problem.t_node[0]
+    phi, sw = bp.transition(dt)
+    b0, b1, m = (values.atConstantBias(k).vector() for k in (B(0), B(1), M(0)))
+    r = (b1 - phi * b0 - (1 - phi) * m) / sw
+    assert np.isclose(f.error(values), 0.5 * r @ r, rtol=1e-9)
+    assert np.isclose(phi[3], np.exp(-dt / 600.0))
+
+
+def test_imu_factor_gravity_refresh_changes_prediction(problem):
+    """Gravity of an interval is shared with its factor: refreshing it changes the factor's error."""
+    values = _values(problem)
+    e0 = problem._imu_factors[0].error(values)
+    old = problem.params[0].n_gravity.copy()
+    problem.params[0].n_gravity = old + np.array([0.0, 0.0, 0.01])
+    try:
+        assert problem._imu_factors[0].error(values) != e0
+    finally:
+        problem.params[0].n_gravity = old
