@@ -89,21 +89,25 @@ def gnss_course_deg(gnss_t, z_w, vel_n) -> np.ndarray:
 def static_start(imu, noise, gnss_t, gnss_speed, window_s: float = 0.5) -> float | None:
     """End time of the stationary period at the start of the recording, or None.
 
-    A window is stationary when the gyro and accelerometer scatter stay within three times the
-    white-noise level plus a vibration floor (0.01 rad/s, 0.15 m/s^2), and no GNSS epoch in it
-    moves faster than 0.3 m/s.
+    A window is stationary when its *mean* gyro rate and specific force stay within a few
+    noise-sigmas of the first window's (engine vibration averages out; a moving vehicle's mean
+    rates and specific force change), and no GNSS epoch inside it moves faster than 0.3 m/s.
     """
     rate = 1.0 / float(np.median(imu.dt_s))
-    sg = noise.gyro_white_radps_sqrt_hz * np.sqrt(rate)
-    sa = noise.accel_white_mps2_sqrt_hz * np.sqrt(rate)
-    thr_g, thr_a = 3 * sg + 0.01, 3 * sa + 0.15
     n = max(int(round(window_s * rate)), 5)
+    sg = noise.gyro_white_radps_sqrt_hz * np.sqrt(rate / n)
+    sa = noise.accel_white_mps2_sqrt_hz * np.sqrt(rate / n)
+    thr_g, thr_a = 5 * sg + np.radians(0.2), 5 * sa + 0.05
     t0 = imu.t_s[0]
+    nw = (len(imu.t_s) - 1) // n
+    if nw < 2:
+        return None
+    g = imu.gyro_radps[: nw * n].reshape(nw, n, 3).mean(axis=1)
+    a = imu.accel_mps2[: nw * n].reshape(nw, n, 3).mean(axis=1)
     end = None
-    for start in range(0, len(imu.t_s) - n, n):
-        sl = slice(start, start + n)
-        ok = np.all(imu.gyro_radps[sl].std(axis=0) < thr_g) and np.all(imu.accel_mps2[sl].std(axis=0) < thr_a)
-        ta, tb = imu.t_s[start], imu.t_s[start + n - 1]
+    for w in range(nw):
+        ok = np.all(np.abs(g[w] - g[0]) < thr_g) and np.all(np.abs(a[w] - a[0]) < thr_a)
+        ta, tb = imu.t_s[w * n], imu.t_s[w * n + n - 1]
         m = (gnss_t >= ta) & (gnss_t <= tb)
         if m.any() and gnss_speed[m].max() > 0.3:
             ok = False

@@ -174,8 +174,12 @@ def cmd_convert(args) -> int:
 
     fn = {"rtklib-drive": converters.convert_rtklib_drive, "comma2k19": converters.convert_comma2k19}[args.format]
     report = fn(args.source, args.out)
-    print(f"converted {args.source} into {args.out}")
-    print(report)
+    print(f"converted {args.source} into {args.out}: " + ", ".join(f"{k} {v}" for k, v in report.counts.items()))
+    for name, value in report.time_offsets_s.items():
+        print(f"  time offset, {name}: {value:.4f} s")
+    for w in report.warnings:
+        print(f"  warning: {w}")
+    print(f"  findings and assumptions: {Path(args.out) / 'README.md'}")
     return 0
 
 

@@ -118,8 +118,11 @@ class WindowedInitializer:
 
         i0, done = 0, 0
         t = p.t_kf
+        # windows grow from 5 s to window_s: a large unknown gyro bias (phone IMUs: degrees per
+        # second) is estimated in a short window before it can spoil a long dead-reckoned guess
+        length = min(5.0, self.window_s)
         while True:
-            i1 = int(np.searchsorted(t, t[i0] + self.window_s, side="right")) - 1
+            i1 = int(np.searchsorted(t, t[i0] + length, side="right")) - 1
             i1 = min(max(i1, i0 + 1), p.K - 1)
             if i1 - i0 < 3 and i1 < p.K - 1:
                 i1 = min(i0 + 3, p.K - 1)
@@ -144,8 +147,10 @@ class WindowedInitializer:
                 self.progress(i1 + 1, p.K)
             if i1 >= p.K - 1:
                 break
-            nxt = int(np.searchsorted(t, t[i1] - self.overlap_s, side="left"))
+            overlap = min(self.overlap_s, 0.5 * length)
+            nxt = int(np.searchsorted(t, t[i1] - overlap, side="left"))
             i0 = max(nxt, i0 + 1)
+            length = min(2.0 * length, self.window_s)
         return values
 
     def _window_priors(self, values, i0: int, epochs) -> list:

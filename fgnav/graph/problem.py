@@ -114,10 +114,9 @@ class Problem:
         self.gd = self._prepare_gnss(gnss)
         self.use_velocity = options.gnss.use_velocity and self.gd.vel_n is not None
 
-        # IMU: gravity at interval midpoints from GNSS-interpolated positions; refreshed by solvers
-        mid = 0.5 * (self.t_kf[:-1] + self.t_kf[1:])
-        p_mid = np.column_stack([np.interp(mid, self.gd.t_s, self.gd.z_w[:, c]) for c in range(3)])
-        self.g_mid = self.frame.gravity_w(p_mid)
+        # IMU: gravity from GNSS-interpolated positions; refreshed by the solvers as the estimate moves
+        p_kf = np.column_stack([np.interp(self.t_kf, self.gd.t_s, self.gd.z_w[:, c]) for c in range(3)])
+        self.g_mid = self.imu_model.gtsam_gravity(p_kf[:-1], 0.5 * (p_kf[:-1] + p_kf[1:]))
         zero = gtsam.imuBias.ConstantBias()
         self.pims, self.params = self.imu_model.preintegrate(imu, self.t_kf, self.g_mid, [zero] * (self.K - 1))
         self._imu_factors = [
@@ -311,7 +310,7 @@ class Problem:
         Returns the largest change [m/s^2].
         """
         p = np.array([values.atPose3(X(i)).translation() for i in range(self.K)])
-        g = self.frame.gravity_w(0.5 * (p[:-1] + p[1:]))
+        g = self.imu_model.gtsam_gravity(p[:-1], 0.5 * (p[:-1] + p[1:]))
         d = np.linalg.norm(g - self.g_mid, axis=1)
         for i in np.flatnonzero(d > tol_mps2):
             self.params[i].n_gravity = g[i]

@@ -4,11 +4,17 @@ The preintegration is GTSAM's (Forster et al.); what is fgnav's own is how it is
 
 - each keyframe interval gets its own ``PreintegrationParams`` whose gravity is the WGS84 normal
   gravity at the interval's position, rotated into the working frame, and whose Coriolis rate is the
-  Earth rate in the working frame (the centrifugal term is inside normal gravity, so GTSAM's
-  second-order Coriolis option stays off).  This is the exact mechanisation in an Earth-fixed frame;
-  the gravity of a params object can be refreshed in place when the position estimate moves.
+  Earth rate in the working frame.  Normal gravity already holds the centrifugal acceleration about
+  the Earth's axis, but GTSAM 4.3's ``predict`` always adds ``-Omega x (Omega x p)`` about the
+  *working frame's* origin (there is no switch in Python); the gravity handed to GTSAM therefore
+  carries ``+Omega x (Omega x p_i)`` to cancel it (:meth:`ImuModel.gtsam_gravity`).  This is the exact
+  mechanisation in an Earth-fixed frame; the gravity of a params object can be refreshed in place
+  when the position estimate moves.
 - an IMU sample is the mean over ``(t[k-1], t[k]]``; intervals between keyframes are cut exactly at
   the keyframe times, so a sample straddling a keyframe is split in two (no rounding of epochs).
+- GTSAM integrates a sample's specific force with the attitude at the start of the sample, which
+  drops ``(omega x f) dt^2 / 2`` per sample (2 mm/s per second in a sharp turn at 200 Hz, measured by
+  the simulator's tests); fgnav adds that term to the specific force it feeds (``f + (omega x f) dt/2``).
 """
 from __future__ import annotations
 
@@ -93,6 +99,15 @@ class ImuModel:
         p.setOmegaCoriolis(self._omega_ie_w)
         return p
 
+    def gtsam_gravity(self, p_start_w: np.ndarray, p_mid_w: np.ndarray) -> np.ndarray:
+        """Gravity to give GTSAM for intervals starting at ``p_start_w`` and centred on ``p_mid_w``, ``(N, 3)``.
+
+        Normal gravity at the midpoint plus ``Omega x (Omega x p_start)``, which cancels the
+        centrifugal term GTSAM's ``predict`` adds about the working-frame origin.
+        """
+        w = self._omega_ie_w
+        return self.frame.gravity_w(p_mid_w) + np.cross(w, np.cross(w, p_start_w))
+
     def preintegrate(
         self, imu: ImuStream, t_kf: np.ndarray, g_w: np.ndarray, bias_hat: list[gtsam.imuBias.ConstantBias]
     ) -> tuple[list[gtsam.PreintegratedImuMeasurements], list[gtsam.PreintegrationParams]]:
@@ -117,7 +132,9 @@ class ImuModel:
         """
         t_end = imu.t_s
         t_beg = imu.t_s - imu.dt_s
-        gyro, acc = imu.gyro_radps, imu.accel_mps2
+        gyro = imu.gyro_radps
+        half_wxf = 0.5 * np.cross(imu.gyro_radps, imu.accel_mps2)  # rotation within a sample, per second
+        acc = imu.accel_mps2 + half_wxf * imu.dt_s[:, None]
         pims, params = [], []
         k = int(np.searchsorted(t_end, t_kf[0], side="right"))  # first sample ending after t_kf[0]
         n = len(t_end)
@@ -128,10 +145,14 @@ class ImuModel:
             integrate = pim.integrateMeasurement
             # hot path: one GTSAM call per sample; the Python overhead is ~0.3 us of ~1.5 us total
             while k < n:
-                lo = t_beg[k] if t_beg[k] > ta else ta
-                hi = t_end[k] if t_end[k] < tb else tb
-                if hi > lo:
-                    integrate(acc[k], gyro[k], hi - lo)
+                if t_beg[k] >= ta and t_end[k] <= tb:  # whole sample inside the interval
+                    integrate(acc[k], gyro[k], imu.dt_s[k])
+                else:  # a sample split at a keyframe: the part inside, with its own rotation term
+                    lo = t_beg[k] if t_beg[k] > ta else ta
+                    hi = t_end[k] if t_end[k] < tb else tb
+                    if hi > lo:
+                        d = hi - lo
+                        integrate(imu.accel_mps2[k] + half_wxf[k] * d, gyro[k], d)
                 if t_end[k] > tb:
                     break  # this sample continues into the next interval
                 k += 1

@@ -20,6 +20,7 @@ from ..errors import UnderconstrainedError
 from ..graph.initial import WindowedInitializer
 from ..graph.problem import Problem
 from ..solution import Solution
+from .marginals import QrMarginals
 
 log = logging.getLogger("fgnav")
 
@@ -81,7 +82,7 @@ def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None 
         bar.close()
         return opt.values(), opt.iterations(), opt.error()
     except RuntimeError as exc:
-        if "ndeterminant" in str(exc):
+        if "ndetermina" in str(exc):
             raise diagnose_indeterminant(problem, exc) from None
         raise
 
@@ -153,18 +154,18 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
         g_n = np.array([values.atVector(G(m)) for m in range(len(problem.gd.t_s))])
     if marginals:
         try:
-            mg = gtsam.Marginals(graph, values)
+            mg = QrMarginals(graph, values)
             it = tqdm(range(K), desc="covariances", unit="kf", disable=not progress, leave=False)
             P_pose = np.empty((K, 6, 6))
             P_vel = np.empty((K, 3, 3))
             for i in it:
-                P_pose[i] = mg.marginalCovariance(X(i))
-                P_vel[i] = mg.marginalCovariance(V(i))
-            P_bias = np.array([mg.marginalCovariance(B(j)) for j in range(J)])
+                P_pose[i] = mg.covariance(X(i))
+                P_vel[i] = mg.covariance(V(i))
+            P_bias = np.array([mg.covariance(B(j)) for j in range(J)])
             if g_n is not None:
-                P_g = np.array([mg.marginalCovariance(G(m)) for m in range(len(g_n))])
-        except RuntimeError as exc:
-            if "ndeterminant" in str(exc):
+                P_g = np.array([mg.covariance(G(m)) for m in range(len(g_n))])
+        except (RuntimeError, np.linalg.LinAlgError) as exc:
+            if "ndetermina" in str(exc):
                 raise diagnose_indeterminant(problem, exc) from None
             raise
     sol = Solution(

@@ -1,0 +1,175 @@
+"""Run a scenario: truth, ideal IMU, sensor errors, GNSS; write the dataset folder."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ..config import DatasetConfig, GnssConfig, ImuConfig, Origin, TruthConfig
+from ..errors import ConfigError
+from ..io.dataset import imu_frame, write_dataset
+from ..recording import GnssStream, Truth
+from .gnss import nominal_epochs, simulate_gnss
+from .imu import ideal_imu
+from .imu_errors import ImuErrors, measure, realise_errors
+from .readme import render_readme
+from .scenarios import PRESETS, Route, Scenario
+from .trajectory import Trajectory
+
+#: extra files written next to the dataset
+IMU_BIAS_FILE = "truth_imu_bias.csv"
+GNSS_ERRORS_FILE = "truth_gnss_errors.csv"
+
+
+@dataclass
+class Simulation:
+    """Everything one run produced, in memory (SI units; body frame FLU unless stated).
+
+    Attributes
+    ----------
+    scenario : Scenario
+    route : Route
+    trajectory : Trajectory
+    seed : int
+    imu_t_s : (K,) sample times [s]
+    gyro_ideal_b, accel_ideal_b : (K, 3)
+        Error-free mean rates [rad/s] and specific forces [m/s^2], body frame.
+    gyro_s, accel_s : (K, 3)
+        Sensor output as written to ``imu.csv`` (sensor axes).
+    imu_errors : ImuErrors or None
+    gnss : GnssStream
+    gnss_errors : pandas.DataFrame
+        Content of ``truth_gnss_errors.csv``.
+    truth : Truth
+    imu_bias : pandas.DataFrame
+        Content of ``truth_imu_bias.csv`` (1 Hz, body frame).
+    """
+
+    scenario: Scenario
+    route: Route
+    trajectory: Trajectory
+    seed: int
+    imu_t_s: np.ndarray
+    gyro_ideal_b: np.ndarray
+    accel_ideal_b: np.ndarray
+    gyro_s: np.ndarray
+    accel_s: np.ndarray
+    imu_errors: ImuErrors | None
+    gnss: GnssStream
+    gnss_errors: pd.DataFrame
+    truth: Truth
+    imu_bias: pd.DataFrame
+
+
+def resolve(preset, duration_s=None, imu_rate_hz=None, **overrides) -> Scenario:
+    """The scenario for a preset name (or a :class:`Scenario`) with overrides applied."""
+    if isinstance(preset, Scenario):
+        scenario = preset
+    else:
+        try:
+            scenario = PRESETS[preset]
+        except KeyError:
+            raise ConfigError(f"unknown preset {preset!r}; available: {', '.join(sorted(PRESETS))}") from None
+    if duration_s is not None:
+        overrides["duration_s"] = float(duration_s)
+    if imu_rate_hz is not None:
+        overrides["imu_rate_hz"] = float(imu_rate_hz)
+    return scenario.with_overrides(**overrides) if overrides else scenario
+
+
+def sample_times(rate_hz: float, duration_s: float) -> np.ndarray:
+    """``k / rate_hz`` for ``k = 0 ... round(duration_s * rate_hz)`` [s]."""
+    return np.arange(int(round(duration_s * rate_hz)) + 1) / rate_hz
+
+
+def run(scenario: Scenario, seed: int = 0) -> Simulation:
+    """Simulate a scenario in memory (see :func:`simulate` to write it)."""
+    route = scenario.route()
+    D = float(scenario.duration_s)
+    imu = scenario.imu
+    traj = Trajectory(route.profile, scenario.origin_lat_deg, scenario.origin_lon_deg, scenario.origin_h_m,
+                      scenario.vehicle, t_end_s=D, margin_s=max(1.0, 2.0 / imu.rate_hz))
+    t = sample_times(imu.rate_hz, D)
+    gyro_b, accel_b = ideal_imu(traj, t, 1.0 / imu.rate_hz)
+    errors = realise_errors(imu, t, seed) if imu.errors else None
+    gyro_s, accel_s = measure(imu, gyro_b, accel_b, errors)
+
+    events = route.events if scenario.gnss_events is None else tuple(scenario.gnss_events)
+    gnss, gnss_err = simulate_gnss(scenario.gnss, traj, D, events, seed)
+
+    t_truth = np.union1d(sample_times(scenario.truth_rate_hz, D), nominal_epochs(scenario.gnss.rate_hz, D))
+    truth = traj.truth(t_truth)
+
+    idx = np.unique(np.clip(np.round(np.arange(int(np.floor(D + 1e-9)) + 1) * imu.rate_hz).astype(np.int64), 0, len(t) - 1))
+    R_bs = imu.R_bs
+    if errors is None:
+        bg = ba = np.zeros((len(idx), 3))
+    else:
+        bg, ba = errors.gyro_bias_s[idx] @ R_bs.T, errors.accel_bias_s[idx] @ R_bs.T
+    imu_bias = pd.DataFrame({
+        "t_s": t[idx],
+        "bgx_radps": bg[:, 0], "bgy_radps": bg[:, 1], "bgz_radps": bg[:, 2],
+        "bax_mps2": ba[:, 0], "bay_mps2": ba[:, 1], "baz_mps2": ba[:, 2],
+    })
+    return Simulation(scenario, route, traj, int(seed), t, gyro_b, accel_b, gyro_s, accel_s, errors,
+                      gnss, gnss_err, truth, imu_bias)
+
+
+def dataset_config(sim: Simulation) -> DatasetConfig:
+    """``dataset.yaml`` of a run."""
+    sc = sim.scenario
+    return DatasetConfig(
+        name=sc.name,
+        description=sc.description,
+        origin=Origin(lat_deg=sc.origin_lat_deg, lon_deg=sc.origin_lon_deg, h_m=sc.origin_h_m),
+        imu=ImuConfig(file="imu.csv", format="rate", rate_hz=sc.imu.rate_hz, axes=sc.imu.yaml_axes, noise=sc.imu.noise),
+        gnss=GnssConfig(file="gnss.csv", lever_arm_b_m=tuple(float(x) for x in sc.gnss.lever_arm_b_m),
+                        rate_hz=sc.gnss.rate_hz, position_bias=sc.gnss.position_bias),
+        truth=TruthConfig(file="truth.csv", description="exact simulated trajectory of the IMU (body origin)"),
+    )
+
+
+def write(sim: Simulation, out_dir) -> Path:
+    """Write the dataset folder of a run (see ``README.md`` inside it)."""
+    return write_dataset(
+        out_dir,
+        dataset_config(sim),
+        imu_frame(sim.imu_t_s, sim.gyro_s, sim.accel_s),
+        gnss=sim.gnss,
+        truth=sim.truth,
+        extra_tables={IMU_BIAS_FILE: sim.imu_bias, GNSS_ERRORS_FILE: sim.gnss_errors},
+        readme=render_readme(sim),
+    )
+
+
+def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = None,
+             imu_rate_hz: float | None = None, **overrides) -> Path:
+    """Simulate a preset and write a complete dataset folder.
+
+    Parameters
+    ----------
+    preset : str or Scenario
+        Name in :data:`fgnav.sim.PRESETS` (e.g. ``"car-s1"``) or a scenario object.
+    out_dir : path-like
+        Dataset folder to write (created; existing files of the same names are replaced).
+    seed : int
+        Seed of every random error (same seed => byte-identical files).
+    duration_s : float, optional
+        Length of the run [s] (scales the scenario; default: the preset's).
+    imu_rate_hz : float, optional
+        IMU sampling rate (default: the preset's).
+    **overrides
+        Preset fields, e.g. ``gnss_rate_hz=5``, ``imu_axes="FRD"``, ``imu_errors=False``,
+        ``gnss_events=()``, ``lever_arm_b_m=(0, 0, 1)``, ``gnss={"sigma_horizontal_m": 1.0}``.
+
+    Returns
+    -------
+    pathlib.Path
+        The dataset folder, readable by :func:`fgnav.io.dataset.read_dataset`; besides
+        ``dataset.yaml``, ``imu.csv``, ``gnss.csv``, ``truth.csv`` and ``README.md`` it holds
+        ``truth_imu_bias.csv`` and ``truth_gnss_errors.csv``.
+    """
+    scenario = resolve(preset, duration_s=duration_s, imu_rate_hz=imu_rate_hz, **overrides)
+    return write(run(scenario, seed), out_dir)
