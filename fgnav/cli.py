@@ -28,8 +28,18 @@ examples:
 """
 
 
+class _StderrHandler(logging.Handler):
+    """Writes to whatever ``sys.stderr`` is at the time (so redirected or captured streams work)."""
+
+    def emit(self, record):
+        try:
+            sys.stderr.write(self.format(record) + "\n")
+        except Exception:  # pragma: no cover - logging must never raise
+            self.handleError(record)
+
+
 def _setup_logging(verbose: bool) -> None:
-    h = logging.StreamHandler(sys.stderr)
+    h = _StderrHandler()
     h.setFormatter(logging.Formatter("fgnav: %(levelname)s: %(message)s"))
     log.handlers[:] = [h]
     log.setLevel(logging.DEBUG if verbose else logging.WARNING)
@@ -131,7 +141,7 @@ def cmd_evaluate(args) -> int:
         raise FgnavError(f"{args.truth}: {exc}") from None
     m["truth"] = str(args.truth)
     write_json(out / "metrics.json", m)
-    write_csv(out / "errors.csv", errors, float_format="%.6g")
+    write_csv(out / "errors.csv", errors, float_format="%.10g")
     if not args.no_plots:
         plot_errors(errors, traj, outages, out / "errors.png")
     print(format_metrics(m))

@@ -62,6 +62,9 @@ def _nees(err: np.ndarray, P: np.ndarray) -> np.ndarray:
 def error_table(traj: pd.DataFrame, truth: Truth, max_gap_s: float = 1.0) -> pd.DataFrame:
     """Per-keyframe errors (estimate - reference) and NEES per state group.
 
+    Column ``row`` is the row of ``traj`` each error belongs to (epochs without a reference are
+    left out).
+
     Parameters
     ----------
     traj : DataFrame
@@ -71,12 +74,13 @@ def error_table(traj: pd.DataFrame, truth: Truth, max_gap_s: float = 1.0) -> pd.
     """
     t = traj["t_s"].to_numpy(float)
     mask, lat, lon, h, vel, R_ref = interpolate_truth(truth, t, max_gap_s)
+    rows = np.flatnonzero(mask)
     t, traj = t[mask], traj[mask].reset_index(drop=True)
     lat, lon, h = lat[mask], lon[mask], h[mask]
     est_e = geodetic_to_ecef(traj["lat_deg"].to_numpy(), traj["lon_deg"].to_numpy(), traj["h_m"].to_numpy())
     ref_e = geodetic_to_ecef(lat, lon, h)
     d_enu = np.einsum("kji,kj->ki", R_en(lat, lon), est_e - ref_e)
-    out = {"t_s": t, "err_e_m": d_enu[:, 0], "err_n_m": d_enu[:, 1], "err_u_m": d_enu[:, 2]}
+    out = {"t_s": t, "row": rows, "err_e_m": d_enu[:, 0], "err_n_m": d_enu[:, 1], "err_u_m": d_enu[:, 2]}
     groups = {"position": d_enu}
     if vel is not None:
         dv = traj[["ve_mps", "vn_mps", "vu_mps"]].to_numpy() - vel[mask]
@@ -152,7 +156,7 @@ def metrics(errors: pd.DataFrame, outages: list[tuple[float, float]] | None = No
 
 def within_3sigma(errors: pd.DataFrame, traj: pd.DataFrame) -> dict:
     """Fraction of epochs where each error component lies within its own 3-sigma."""
-    tr = traj.set_index("t_s").loc[errors["t_s"]].reset_index()
+    tr = traj.iloc[errors["row"].to_numpy()].reset_index(drop=True)
     pairs = {"e": ("err_e_m", "sigma_e_m"), "n": ("err_n_m", "sigma_n_m"), "u": ("err_u_m", "sigma_u_m"),
              "ve": ("err_ve_mps", "sigma_ve_mps"), "vn": ("err_vn_mps", "sigma_vn_mps"), "vu": ("err_vu_mps", "sigma_vu_mps"),
              "roll": ("err_roll_deg", "sigma_roll_deg"), "pitch": ("err_pitch_deg", "sigma_pitch_deg"),
@@ -210,3 +214,41 @@ def format_metrics(m: dict) -> str:
         for o in m["outages"]:
             lines.append(f"  {o['start_s']:10.1f} s  {o['duration_s']:6.1f} s  max horizontal {o['max_horiz_m']:.3f} m, vertical {o['max_vert_m']:.3f} m")
     return "\n".join(lines)
+
+
+def anees_consistency(nees_runs: np.ndarray, dof: int, alpha: float = 0.05) -> dict:
+    """Monte Carlo consistency test of NEES values from ``M`` independent runs at ``K`` common epochs.
+
+    Parameters
+    ----------
+    nees_runs : (M, K) float
+        NEES of one state group, one row per run (same epochs in every run).
+    dof : int
+        Degrees of freedom of the group (3 for position, velocity or attitude).
+    alpha : float
+        Two-sided significance (0.05 for 95 % bounds).
+
+    Returns
+    -------
+    dict with
+        ``anees`` -- mean NEES over runs and epochs, per degree of freedom (1 when consistent);
+        ``bounds`` -- ``chi2.ppf([alpha/2, 1-alpha/2], M*dof) / (M*dof)``;
+        ``inside`` -- whether ``anees`` lies within them;
+        ``epoch_fraction_inside`` -- fraction of epochs whose run-averaged NEES per dof lies within them
+        (the classic per-epoch test, about ``1 - alpha`` for a consistent estimator).
+
+    Notes
+    -----
+    At one epoch, ``sum_i NEES_i`` of M independent runs is chi-square with ``M*dof`` degrees of
+    freedom, hence the bounds.  The time average of a run has a variance no larger than one epoch's
+    (errors of a smoother are positively correlated in time), so applying the same bounds to the
+    run-and-time average is conservative: an estimator outside them is inconsistent.
+    """
+    x = np.asarray(nees_runs, dtype=float)
+    m = x.shape[0]
+    lo, hi = stats.chi2.ppf([alpha / 2, 1 - alpha / 2], m * dof) / (m * dof)
+    per_epoch = np.nanmean(x, axis=0) / dof
+    anees = float(np.nanmean(x) / dof)
+    return {"runs": int(m), "epochs": int(x.shape[1]), "anees": anees, "bounds": [float(lo), float(hi)],
+            "inside": bool(lo <= anees <= hi),
+            "epoch_fraction_inside": float(np.mean((per_epoch >= lo) & (per_epoch <= hi)))}

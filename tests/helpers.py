@@ -52,3 +52,30 @@ def straight_drive(folder, duration_s=60.0, rate_hz=100.0, seed=0, v_w=(10.0, 5.
                gnss=dict(file="gnss.csv", lever_arm_b_m=[0.5, 0.0, 1.2]))
     (folder / "dataset.yaml").write_text(yaml.safe_dump(cfg, sort_keys=False))
     return folder
+
+
+def shared_data() -> Path:
+    """The workplace's real recordings: ``../shared/data`` beside the repository, or $FGNAV_SHARED_DATA."""
+    import os
+
+    env = os.environ.get("FGNAV_SHARED_DATA")
+    return Path(env) if env else (Path(__file__).resolve().parents[1] / ".." / "shared" / "data").resolve()
+
+
+SHARED = shared_data()
+RTK_DIR = SHARED / "rtklibexplorer-drive-0708"
+COMMA_DIR = SHARED / "comma2k19-segment"
+
+
+def _needs(path: Path, what: str):
+    import pytest
+
+    return pytest.mark.skipif(
+        not path.exists(),
+        reason=f"real recording {what} not found at {path}: these tests read ../shared/data, which a user's clone "
+               "does not have (set FGNAV_SHARED_DATA to its location)",
+    )
+
+
+needs_rtk = _needs(RTK_DIR / "gnss_1934_sf.pos", "rtklibexplorer-drive-0708")
+needs_comma = _needs(COMMA_DIR / "global_pose", "comma2k19-segment")

@@ -1,7 +1,6 @@
 """Real-data converters: parsers and estimators on synthetic data, both converters on the shared recordings."""
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
@@ -22,21 +21,9 @@ from fgnav.io.converters.timing import GPS_EPOCH, centered_mean, fit_regular_gri
 from fgnav.io.dataset import read_dataset
 from fgnav.transform import axes_to_R_bs, wrap_deg
 
+from helpers import COMMA_DIR, RTK_DIR, needs_comma, needs_rtk
+
 G0 = 9.80665
-
-
-def _shared_data() -> Path:
-    env = os.environ.get("FGNAV_SHARED_DATA")
-    return Path(env) if env else (Path(__file__).resolve().parents[1] / ".." / "shared" / "data").resolve()
-
-
-SHARED = _shared_data()
-RTK_DIR = SHARED / "rtklibexplorer-drive-0708"
-COMMA_DIR = SHARED / "comma2k19-segment"
-needs_rtk = pytest.mark.skipif(not (RTK_DIR / "gnss_1934_sf.pos").is_file(),
-                               reason=f"shared recording not found: {RTK_DIR} (set FGNAV_SHARED_DATA)")
-needs_comma = pytest.mark.skipif(not (COMMA_DIR / "global_pose").is_dir(),
-                                 reason=f"shared recording not found: {COMMA_DIR} (set FGNAV_SHARED_DATA)")
 
 POS_HEADER = (
     "% program   : RTKPOST ver.demo5\n"
@@ -163,7 +150,7 @@ def test_estimate_time_offset_recovers_known_offset():
 
 def test_centered_mean_matches_central_difference_of_the_integral():
     t = np.arange(0.0, 20.0, 0.01)
-    w = np.cos(t)  # rate; sample k is the mean over (t[k-1], t[k]]
+    # the rate is cos(t); sample k is its mean over (t[k-1], t[k]]
     w_mean = (np.sin(t) - np.sin(t - 0.01)) / 0.01
     m = centered_mean(t, w_mean, 0.25)
     ref = (np.sin(t + 0.25) - np.sin(t - 0.25)) / 0.5

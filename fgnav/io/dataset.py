@@ -80,7 +80,7 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     else:
         gyro, accel = a, b
     wmax = np.abs(gyro).max(axis=0)
-    for i, ax in enumerate("xyz"):
+    for i in range(3):
         if wmax[i] > _GYRO_MAX_RADPS:
             k = int(np.argmax(np.abs(gyro[:, i])))
             raise DataError(

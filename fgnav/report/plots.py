@@ -5,7 +5,6 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
 
 from ..io.atomic import atomic_path  # noqa: E402
 
@@ -60,7 +59,7 @@ def plot_solution(sol, summary, path) -> None:
 
 def plot_errors(errors, traj, outages, path) -> None:
     """Error of every component against the reference with the solution's own +-3-sigma envelope."""
-    tr = traj.set_index("t_s").loc[errors["t_s"]].reset_index()
+    tr = traj.iloc[errors["row"].to_numpy()].reset_index(drop=True)
     t = errors["t_s"].to_numpy()
     rows = [
         ("position [m]", [("err_e_m", "sigma_e_m", "east"), ("err_n_m", "sigma_n_m", "north"), ("err_u_m", "sigma_u_m", "up")]),

@@ -95,7 +95,7 @@ class ImuSpec:
         if not self.rate_hz > 0:
             raise ValueError(f"imu rate_hz must be positive, got {self.rate_hz}")
         axes_to_R_bs(self.axes if isinstance(self.axes, str) else np.asarray(self.axes, float))
-        self.noise  # validates the bias-model combination
+        _ = self.noise  # validates the bias-model combination
 
     @property
     def R_bs(self) -> np.ndarray:

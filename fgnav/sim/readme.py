@@ -5,15 +5,8 @@ from dataclasses import fields, is_dataclass
 
 import numpy as np
 
+from ..report.text import fmt_value as _fmt
 from .imu_errors import white_sigma_per_sample
-
-
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (tuple, list)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
 
 
 def _param_rows(obj, prefix="") -> list[str]:
@@ -94,7 +87,7 @@ def render_readme(sim) -> str:
       "10 significant digits.")
     a("- `gnss.csv`: antenna phase centre position, ENU velocity, reported 1-sigma, `quality` (1 normal, 2 degraded), `nsat`.")
     a("- `truth.csv`: exact position of the IMU (body origin), ENU velocity, roll/pitch/heading (fgnav conventions).")
-    a(f"- `truth_imu_bias.csv`: total true IMU bias (turn-on + drift) in the body frame (FLU) at 1 Hz "
+    a("- `truth_imu_bias.csv`: total true IMU bias (turn-on + drift) in the body frame (FLU) at 1 Hz "
       "(`bgx_radps, bgy_radps, bgz_radps, bax_mps2, bay_mps2, baz_mps2`), at the IMU samples of whole seconds.")
     a("- `truth_gnss_errors.csv`: per delivered epoch, the slow bias `bias_e/n/u_m`, `outlier` (0/1) and the "
       "total position error `err_e/n/u_m` = measured - true antenna position in local ENU (bias + white noise + "

@@ -13,7 +13,7 @@ import time
 import gtsam
 import numpy as np
 import pandas as pd
-from gtsam.symbol_shorthand import B, G, M, V, X
+from gtsam.symbol_shorthand import B, G, V, X
 from tqdm.auto import tqdm
 
 from ..errors import UnderconstrainedError

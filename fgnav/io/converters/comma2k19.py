@@ -27,13 +27,12 @@ from ...earth import LocalFrame, R_en, ecef_to_geodetic, normal_gravity
 from ...errors import DataError
 from ...recording import GnssStream, Truth
 from ...transform import R_nb_to_euler, axes_to_R_bs, wrap_deg
-from .. import atomic
-from ..dataset import imu_frame, read_dataset, write_dataset
+from ..dataset import imu_frame
 from .kinematics import (
     allan_deviation, along_track_specific_force_mps2, course_deg, identify_axes, mount_angles_deg,
     rotation_angle_deg, wahba,
 )
-from .report import ConversionReport
+from .report import ConversionReport, write_converted
 from .timing import (
     centered_mean, estimate_time_offset, gps_leap_seconds, linear_fit, sampling_stats, utc_ms_to_gpst_week_tow,
 )
@@ -666,12 +665,7 @@ def convert_comma2k19(
         "INS/GNSS/vision optimiser** -- a high-quality reference, not independent truth; the camera-to-IMU offset is "
         "unknown and small."
     )
-    write_dataset(out, cfg, imu_frame(t_imu, g_s, a_s), gnss, truth)
-    rec = read_dataset(out)
-    rep.warnings += list(rec.notes)
-    rep.figures["read_dataset mean body specific force [m/s^2]"] = rec.imu.accel_mps2.mean(axis=0).round(4).tolist()
-    atomic.write_text(out / "README.md", rep.to_markdown(title=f"{name} (fgnav dataset)", intro=intro))
-    return rep
+    return write_converted(out, cfg, imu_frame(t_imu, g_s, a_s), gnss, truth, rep, intro)
 
 
 def _reference_rates(t, R_nf, v_enu, lat, h):

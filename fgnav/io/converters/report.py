@@ -2,7 +2,10 @@
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
+
+from ...report.text import fmt_value as _fmt
 
 
 @dataclass
@@ -81,9 +84,19 @@ class ConversionReport:
         return "\n".join(out)
 
 
-def _fmt(v) -> str:
-    if isinstance(v, float):
-        return f"{v:.6g}"
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
+def write_converted(out, cfg, imu_table, gnss, truth, rep: ConversionReport, intro: str) -> ConversionReport:
+    """Write a converted dataset, read it back through fgnav's validating reader, add its README.
+
+    Reading back proves the dataset is accepted as written; the reader's warnings and the body-frame
+    mean specific force go into the report (a quick check of the axes).
+    """
+    from .. import atomic
+    from ..dataset import read_dataset, write_dataset
+
+    out = Path(out)
+    write_dataset(out, cfg, imu_table, gnss, truth)
+    rec = read_dataset(out)
+    rep.warnings += list(rec.notes)
+    rep.figures["read_dataset mean body specific force [m/s^2]"] = rec.imu.accel_mps2.mean(axis=0).round(4).tolist()
+    atomic.write_text(out / "README.md", rep.to_markdown(title=f"{cfg.name} (fgnav dataset)", intro=intro))
+    return rep

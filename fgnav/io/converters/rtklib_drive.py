@@ -18,13 +18,12 @@ from ...earth import LocalFrame, normal_gravity
 from ...errors import DataError
 from ...recording import GnssStream, Truth
 from ...transform import axes_to_R_bs
-from .. import atomic
-from ..dataset import imu_frame, read_dataset, write_dataset
+from ..dataset import imu_frame
 from .kinematics import (
     R_nb_from_velocity, allan_deviation, along_track_specific_force_mps2, body_specific_force_from_track,
     course_rate_up_radps, identify_axes, longest_true_run, mount_angles_deg, rotation_angle_deg, wahba,
 )
-from .report import ConversionReport
+from .report import ConversionReport, write_converted
 from .rtklib import floor_sigmas, read_rtklib_pos, read_rtklibexplorer_imu
 from .timing import centered_mean, estimate_time_offset, fit_regular_grid, linear_fit, sampling_stats
 
@@ -540,12 +539,7 @@ def convert_rtklib_drive(
         "(Q=1 epochs, position, no attitude) -- a reference for the estimator's smoothing and "
         "dead-reckoning through simulated outages, not independent truth."
     )
-    write_dataset(out, cfg, imu_frame(t_s, gyro, accel), gnss, truth)
-    rec = read_dataset(out)
-    rep.warnings += list(rec.notes)
-    rep.figures["read_dataset mean body specific force [m/s^2]"] = rec.imu.accel_mps2.mean(axis=0).round(4).tolist()
-    atomic.write_text(out / "README.md", rep.to_markdown(title=f"{name} (fgnav dataset)", intro=intro))
-    return rep
+    return write_converted(out, cfg, imu_frame(t_s, gyro, accel), gnss, truth, rep, intro)
 
 
 def _velocity_vs_position_differences(t, lat, lon, h, vel) -> tuple[float, float]:
