@@ -129,7 +129,7 @@ def align(problem, chain_attitude) -> Alignment:
         Propagates an attitude through the keyframes with the preintegrated gyro (Earth rate
         included), used to carry the GNSS course back to the start.
     """
-    imu, gd, frame = problem.imu, problem.gd, problem.frame
+    imu, gd, frame = problem.imu, problem.gnss.gd, problem.frame
     noise = problem.rec.config.imu.noise
     opt = problem.opt.init
     speed = gnss_horizontal_speed(gd.t_s, gd.z_w, gd.vel_n)

@@ -40,7 +40,7 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         "dataset": {"name": rec.config.name, "source": rec.source, "t_start_s": rec.t_start_s,
                     "t_end_s": rec.t_end_s, "duration_s": duration, "imu_samples": len(rec.imu),
                     "gnss_epochs_total": 0 if rec.gnss is None else len(rec.gnss),
-                    "gnss_epochs_used": len(problem.gd.t_s)},
+                    "gnss_epochs_used": len(problem.gnss.gd.t_s)},
         "origin": {"lat_deg": rec.frame.lat0_deg, "lon_deg": rec.frame.lon0_deg, "h_m": rec.frame.h0_m},
         "mode": options.mode,
         "options": options.model_dump(mode="json"),
@@ -51,7 +51,7 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         "real_time_factor": duration / processing if processing > 0 else None,
         "peak_memory_mb": psutil.Process().memory_info().rss / 2**20,
         "gnss_withheld": [list(o) for o in options.gnss.outages],
-        "gnss_outages": [list(o) for o in gnss_outages(problem.gd.t_s)],
+        "gnss_outages": [list(o) for o in gnss_outages(problem.gnss.gd.t_s)],
         "diagnostics": sol.diagnostics,
         "notes": list(rec.notes),
     }

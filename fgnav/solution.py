@@ -85,10 +85,8 @@ class Solution:
     t_bias: np.ndarray
     bias: np.ndarray
     P_bias: np.ndarray | None
-    gnss_bias_t_s: np.ndarray | None = None
-    gnss_bias_n: np.ndarray | None = None
-    P_gnss_bias: np.ndarray | None = None
-    gnss_residuals: pd.DataFrame | None = None
+    #: further output tables by file stem, from the sensor blocks (``gnss_residuals``, ``gnss_bias``, ...)
+    tables: dict[str, pd.DataFrame] = field(default_factory=dict)
     method: str = "batch"
     alignment: dict = field(default_factory=dict)
     stats: dict = field(default_factory=dict)

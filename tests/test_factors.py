@@ -83,7 +83,7 @@ def _values(problem):
     for j in range(problem.J):
         v.insert(B(j), gtsam.imuBias.ConstantBias(rng.normal(0, 0.01, 3), rng.normal(0, 1e-3, 3)))
     v.insert(M(0), gtsam.imuBias.ConstantBias(rng.normal(0, 0.01, 3), rng.normal(0, 1e-3, 3)))
-    for m in range(len(problem.gd.t_s)):
+    for m in range(len(problem.gnss.gd.t_s)):
         v.insert(G(m), rng.normal(0, 1, 3))
     return v
 
@@ -91,11 +91,12 @@ def _values(problem):
 def test_linearised_gnss_factors_match_numerical_derivatives(problem):
     """The JacobianFactor of each GNSS factor equals the numerical derivative of the exact residual."""
     values = _values(problem)
-    facs = problem.gnss_factors(values, 0, problem.K - 1)
-    assert len(facs) == 2 * len(problem.gd.t_s)
+    gnss = problem.gnss
+    facs = gnss.linearized_factors(values, 0, problem.K - 1)
+    assert len(facs) == 2 * len(gnss.gd.t_s)
     m = 3
     pos_f, vel_f = facs[2 * m], facs[2 * m + 1]
-    kx, kg, kv = X(int(problem.gd.kf[m])), G(m), V(int(problem.gd.kf[m]))
+    kx, kg, kv = X(int(gnss.gd.kf[m])), G(m), V(int(gnss.gd.kf[m]))
 
     def resid(delta, which):
         vv = gtsam.Values(values)
@@ -103,9 +104,9 @@ def test_linearised_gnss_factors_match_numerical_derivatives(problem):
         vv.update(kx, pose)
         if which == "pos":
             vv.update(kg, values.atVector(kg) + delta[6:9])
-            return problem.gnss_residuals(vv, np.array([m]))["rp"][0]
+            return gnss.residuals(vv, np.array([m]))["rp"][0]
         vv.update(kv, values.atVector(kv) + delta[6:9])
-        return problem.gnss_residuals(vv, np.array([m]))["rv"][0]
+        return gnss.residuals(vv, np.array([m]))["rv"][0]
 
     for f, which, k2 in ((pos_f, "pos", kg), (vel_f, "vel", kv)):
         jf = f.linearize(values)

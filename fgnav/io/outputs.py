@@ -2,7 +2,7 @@
 
 ``trajectory.csv``   navigation solution at keyframes with 1-sigma and correlations (see docs)
 ``imu_bias.csv``     IMU bias nodes with 1-sigma
-``gnss_residuals.csv`` normalised GNSS residuals and robust weights per epoch
+``<sensor tables>.csv`` e.g. ``gnss_residuals.csv`` (normalised residuals and robust weights per epoch)
 ``trajectory.tum``   TUM file (t x y z qx qy qz qw) in the working frame, for evo
 ``summary.json``     settings, alignment, iterations, timings, factor counts, diagnostics
 """
@@ -12,7 +12,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from evo.core.trajectory import PoseTrajectory3D
 from evo.tools import file_interface
 from scipy.spatial.transform import Rotation
@@ -48,16 +47,8 @@ def write_solution(sol: Solution, out_dir, summary: dict) -> Path:
     out.mkdir(parents=True, exist_ok=True)
     atomic.write_csv(out / "trajectory.csv", sol.navigation_table(), float_format="%.10g")
     atomic.write_csv(out / "imu_bias.csv", sol.bias_table(), float_format="%.8g")
-    if sol.gnss_residuals is not None:
-        atomic.write_csv(out / "gnss_residuals.csv", sol.gnss_residuals, float_format="%.6g")
-    if sol.gnss_bias_n is not None:
-        data = {"t_s": sol.gnss_bias_t_s}
-        sig = np.sqrt(np.einsum("kii->ki", sol.P_gnss_bias)) if sol.P_gnss_bias is not None else np.full_like(sol.gnss_bias_n, np.nan)
-        for i, c in enumerate("enu"):
-            data[f"bias_{c}_m"] = sol.gnss_bias_n[:, i]
-        for i, c in enumerate("enu"):
-            data[f"sigma_bias_{c}_m"] = sig[:, i]
-        atomic.write_csv(out / "gnss_bias.csv", pd.DataFrame(data), float_format="%.6g")
+    for stem, table in sol.tables.items():
+        atomic.write_csv(out / f"{stem}.csv", table, float_format="%.10g")
     write_tum(out / "trajectory.tum", sol)
     write_json(out / "summary.json", summary)
     return out

@@ -12,8 +12,7 @@ import time
 
 import gtsam
 import numpy as np
-import pandas as pd
-from gtsam.symbol_shorthand import B, G, V, X
+from gtsam.symbol_shorthand import B, V, X
 from tqdm.auto import tqdm
 
 from ..errors import UnderconstrainedError
@@ -42,7 +41,7 @@ def diagnose_indeterminant(problem: Problem, exc: Exception) -> Underconstrained
     if key is None:
         return UnderconstrainedError(f"the graph is under-constrained ({msg.strip()})")
     kind, idx, t = problem.key_info(key)
-    near = np.abs(problem.gd.t_s - t)
+    near = np.abs(problem.gnss.gd.t_s - t)
     n_gnss = int((near <= 10.0).sum())
     reasons = []
     if kind in ("pose", "velocity", "GNSS bias") and n_gnss == 0:
@@ -87,10 +86,11 @@ def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None 
         raise
 
 
-def _lever_predictions(problem: Problem, values) -> np.ndarray:
-    """Rotated lever arms at GNSS epochs in sigmas of the position (what relinearisation changes)."""
-    R = np.array([values.atPose3(X(int(i))).rotation().matrix() for i in problem.gd.kf])
-    return (R @ problem.lever_b) / problem.gd.sigma_p.min(axis=1)[:, None]
+def _linearization_change(old: list, new: list) -> float:
+    """Largest move of any block's linearisation point, in measurement sigmas."""
+    d = [float(np.max(np.linalg.norm(b - a, axis=-1))) for a, b in zip(old, new, strict=True)
+         if a is not None and len(a)]
+    return max(d, default=0.0)
 
 
 def smooth(problem: Problem, progress: bool = False) -> Solution:
@@ -111,17 +111,17 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
 
     t1 = time.perf_counter()
     iterations, outer = 0, 0
-    lin = _lever_predictions(problem, values)
+    lin = problem.linearization_point(values)
     for outer in range(1, opts.max_outer_iterations + 1):
         graph = problem.graph(values)
         values, its, err = levenberg_marquardt(problem, graph, values, opts, desc=f"smoothing (pass {outer})", progress=progress)
         iterations += its
         d_grav = problem.refresh_gravity(values)
-        d_w = problem.update_robust_weights(values)
-        new = _lever_predictions(problem, values)
-        d_lin = float(np.max(np.linalg.norm(new - lin, axis=1))) if len(new) else 0.0
+        d_w = problem.update_weights(values)
+        new = problem.linearization_point(values)
+        d_lin = _linearization_change(lin, new)
         lin = new
-        log.debug("outer %d: LM %d it, error %.6g, d_lever %.2e sigma, d_weight %.2e, d_gravity %.2e", outer, its, err, d_lin, d_w, d_grav)
+        log.debug("outer %d: LM %d it, error %.6g, d_lin %.2e sigma, d_weight %.2e, d_gravity %.2e", outer, its, err, d_lin, d_w, d_grav)
         if d_lin < opts.outer_tol_sigma and d_w < 1e-3 and d_grav < 1e-6:
             break
     graph = problem.graph(values)
@@ -148,10 +148,8 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
     p_w = np.array([p.translation() for p in poses])
     v_w = np.array([values.atVector(V(i)) for i in range(K)])
     bias = np.array([values.atConstantBias(B(j)).vector() for j in range(J)])
-    P_pose = P_vel = P_bias = P_g = None
-    g_n = None
-    if problem.gnss_bias is not None:
-        g_n = np.array([values.atVector(G(m)) for m in range(len(problem.gd.t_s))])
+    P_pose = P_vel = P_bias = None
+    mg = None
     if marginals:
         try:
             mg = QrMarginals(graph, values)
@@ -162,32 +160,17 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
                 P_pose[i] = mg.covariance(X(i))
                 P_vel[i] = mg.covariance(V(i))
             P_bias = np.array([mg.covariance(B(j)) for j in range(J)])
-            if g_n is not None:
-                P_g = np.array([mg.covariance(G(m)) for m in range(len(g_n))])
+            tables = {}
+            for b in problem.blocks:
+                tables.update(b.tables(values, mg))
         except (RuntimeError, np.linalg.LinAlgError) as exc:
             if "ndetermina" in str(exc):
                 raise diagnose_indeterminant(problem, exc) from None
             raise
-    sol = Solution(
-        problem.frame, problem.t_kf.copy(), R_wb, p_w, v_w, P_pose, P_vel,
-        problem.t_node.copy(), bias, P_bias,
-        gnss_bias_t_s=problem.gd.t_s.copy() if g_n is not None else None, gnss_bias_n=g_n, P_gnss_bias=P_g,
-    )
-    sol.gnss_residuals = gnss_residual_table(problem, values)
+    else:
+        tables = {}
+        for b in problem.blocks:
+            tables.update(b.tables(values, None))
+    sol = Solution(problem.frame, problem.t_kf.copy(), R_wb, p_w, v_w, P_pose, P_vel, problem.t_node.copy(), bias, P_bias)
+    sol.tables = tables
     return sol
-
-
-def gnss_residual_table(problem: Problem, values) -> pd.DataFrame:
-    """Normalised GNSS residuals (predicted minus measured, in sigmas, ENU) and robust weights per epoch."""
-    epochs = np.arange(len(problem.gd.t_s))
-    r = problem.gnss_residuals(values, epochs)
-    data = {"t_s": problem.gd.t_s}
-    for i, c in enumerate("enu"):
-        data[f"pos_{c}_sigma"] = r["rp"][:, i]
-    data["pos_weight"] = problem.weights_p
-    if problem.use_velocity:
-        rv = np.where(r["rows_v"], r["rv"], np.nan)
-        for i, c in enumerate("enu"):
-            data[f"vel_{c}_sigma"] = rv[:, i]
-        data["vel_weight"] = problem.weights_v
-    return pd.DataFrame(data)

@@ -1,0 +1,75 @@
+"""The interface between the graph assembly and one aiding sensor.
+
+A :class:`SensorBlock` owns one sensor's variables (calibration states, receiver biases) and
+factors.  :class:`~fgnav.graph.problem.Problem` owns the inertial backbone (keyframes, preintegrated
+IMU factors, IMU bias nodes) and asks every block for its part, over a range of keyframes, so the
+same blocks serve the whole-recording smoother, its windowed initialisation and other solvers.
+A new sensor is a new block (and a reader, a config model, a simulator) -- nothing else changes.
+"""
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+
+class SensorBlock:
+    """Base class: every method has a do-nothing default, so a block overrides only what it uses."""
+
+    #: short name used in messages, factor counts and output file names
+    name: str = "sensor"
+
+    def required_epochs(self) -> np.ndarray:
+        """Times [s] that must be keyframes (measurements that tie to one exact state)."""
+        return np.empty(0)
+
+    def attach(self, problem) -> None:
+        """Called once the keyframes exist: map epochs to keyframes, build what never changes."""
+        self.problem = problem
+
+    def insert_initial(self, values, i0: int, i1: int) -> None:
+        """Insert initial values of the block's own variables touched by keyframes ``i0..i1``."""
+
+    def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
+        """Factors that never change (exactly linear processes, priors), for keyframes ``i0..i1``.
+
+        ``first_window`` is true when ``i0`` is the first keyframe: the block's true priors belong
+        to the graph then; a later window gets :meth:`window_priors` instead.
+        """
+        return []
+
+    def linearized_factors(self, values, i0: int, i1: int) -> list:
+        """Factors rebuilt at ``values`` by every outer relinearisation."""
+        return []
+
+    def window_priors(self, values, i0: int, i1: int) -> list:
+        """Priors holding the block's variables of a later window near their current estimate."""
+        return []
+
+    def update_weights(self, values) -> float:
+        """Recompute robust weights at ``values``; return the largest change."""
+        return 0.0
+
+    def linearization_point(self, values) -> np.ndarray | None:
+        """What the linearised factors depend on, scaled to measurement sigmas (the outer loop stops
+        when it moves by less than ``outer_tol_sigma``)."""
+        return None
+
+    def fix(self, i: int, R_wb: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
+        """Body position and velocity in ``w`` measured at keyframe ``i`` (for initial guesses), or None."""
+        return None, None
+
+    def factor_counts(self) -> dict[str, int]:
+        """Number of factors by type."""
+        return {}
+
+    def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
+        """Output tables (file stem -> table): residuals, estimated biases, calibration."""
+        return {}
+
+    def key_kinds(self) -> dict[str, str]:
+        """Symbol characters of the block's variables -> human-readable kind (for diagnostics)."""
+        return {}
+
+    def key_time(self, char: str, index: int) -> float | None:
+        """Time of one of the block's variables, for diagnostics."""
+        return None

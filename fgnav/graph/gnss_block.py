@@ -1,0 +1,287 @@
+"""GNSS position and velocity (lever arm, optional Gauss-Markov receiver bias) as a sensor block.
+
+Variables: ``G(m)`` receiver position bias at GNSS epoch ``m`` (ENU at the epoch, metres), when
+``gnss.position_bias`` is configured.  Factors: linearised position and velocity residuals of
+:mod:`fgnav.sensors.gnss` (rebuilt by the outer loop, with IRLS robust weights) and the exactly
+linear bias process.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+import pandas as pd
+from gtsam.symbol_shorthand import G, V, X
+
+from ..errors import InitialisationError
+from ..recording import GnssStream
+from ..sensors.gnss import GnssPositionModel, GnssVelocityModel
+from .blocks import SensorBlock
+from .keyframes import index_of
+from .linear import linear_container, robust_weight
+
+
+@dataclass
+class GnssData:
+    """GNSS epochs prepared for the graph (all arrays indexed by epoch ``m``)."""
+
+    t_s: np.ndarray
+    z_w: np.ndarray  #: measured antenna position in the working frame [m]
+    C_wn: np.ndarray  #: local ENU at the epoch -> working frame
+    sigma_p: np.ndarray  #: position sigmas ENU [m]
+    vel_n: np.ndarray | None  #: measured velocity ENU [m/s] (NaN up where horizontal only)
+    sigma_v: np.ndarray | None
+    kf: np.ndarray | None = None  #: keyframe index of each epoch (set by attach)
+
+
+def withhold_outages(gnss: GnssStream, outages) -> GnssStream:
+    """GNSS stream without the epochs inside the given ``(start_s, duration_s)`` outages."""
+    if not outages:
+        return gnss
+    keep = np.ones(len(gnss), bool)
+    for start, dur in outages:
+        keep &= ~((gnss.t_s >= start) & (gnss.t_s < start + dur))
+    return gnss.select(keep)
+
+
+class GnssBlock(SensorBlock):
+    """GNSS receiver solution: antenna position (and velocity) with lever arm.
+
+    Parameters
+    ----------
+    rec : Recording
+    options : RunOptions
+    """
+
+    name = "gnss"
+
+    def __init__(self, rec, options):
+        gnss = withhold_outages(rec.gnss, options.gnss.outages)
+        t0, t1 = float(rec.imu.t_s[0]), float(rec.imu.t_s[-1])
+        gnss = gnss.select((gnss.t_s >= t0) & (gnss.t_s <= t1))
+        if len(gnss) == 0:
+            raise InitialisationError("no GNSS epoch inside the IMU time span after outages were withheld")
+        self.stream = gnss
+        self.opt = options.gnss
+        cfg = rec.config.gnss
+        self.lever_b = np.asarray(cfg.lever_arm_b_m, dtype=float)
+        self.pos_model = GnssPositionModel(self.lever_b)
+        self.vel_model = GnssVelocityModel(self.lever_b)
+        self.bias = cfg.position_bias
+        f = rec.frame
+        self.gd = GnssData(gnss.t_s, f.geodetic_to_w(gnss.lat_deg, gnss.lon_deg, gnss.h_m),
+                           f.R_wn(gnss.lat_deg, gnss.lon_deg), gnss.sigma_enu_m, gnss.vel_enu_mps, gnss.sigma_vel_enu_mps)
+        self.use_velocity = options.gnss.use_velocity and self.gd.vel_n is not None
+        n = len(gnss.t_s)
+        self.weights_p = np.ones(n)
+        self.weights_v = np.ones(n)
+
+    # ------------------------------------------------------------------ setup
+    def required_epochs(self) -> np.ndarray:
+        return self.gd.t_s
+
+    def attach(self, problem) -> None:
+        super().attach(problem)
+        self.gd.kf = index_of(problem.t_kf, self.gd.t_s)
+        self._epoch_at_kf = np.full(problem.K, -1)
+        self._epoch_at_kf[self.gd.kf] = np.arange(len(self.gd.kf))
+        self._bias_factors = self._build_bias_factors() if self.bias is not None else []
+
+    def position_guess(self, t_s: np.ndarray) -> np.ndarray:
+        """Antenna positions interpolated at ``t_s`` (a rough trajectory for gravity), ``(N, 3)``."""
+        return np.column_stack([np.interp(t_s, self.gd.t_s, self.gd.z_w[:, c]) for c in range(3)])
+
+    def epochs(self, i0: int, i1: int) -> np.ndarray:
+        """GNSS epoch indices whose keyframe lies in ``[i0, i1]``."""
+        return np.flatnonzero((self.gd.kf >= i0) & (self.gd.kf <= i1))
+
+    def key_kinds(self) -> dict[str, str]:
+        return {"g": "GNSS bias"}
+
+    def key_getters(self) -> dict[str, str]:
+        return {"g": "atVector"}
+
+    def key_time(self, char: str, index: int) -> float | None:
+        return float(self.gd.t_s[index]) if char == "g" else None
+
+    # ------------------------------------------------------------------ bias process (exactly linear)
+    def _sigma_bias(self) -> np.ndarray:
+        return np.array([self.bias.sigma_e_m, self.bias.sigma_n_m, self.bias.sigma_u_m])
+
+    def _build_bias_factors(self) -> list:
+        sig = self._sigma_bias()
+        t = self.gd.t_s
+        zero = np.zeros(3)
+        lin = gtsam.Values()
+        for m in range(len(t)):
+            lin.insert(G(m), zero)
+        out = [(int(self.gd.kf[0]), 0, linear_container([G(0)], [np.diag(1 / sig)], zero, lin))]
+        for m in range(len(t) - 1):
+            phi = np.exp(-(t[m + 1] - t[m]) / self.bias.corr_time_s)
+            sw = sig * np.sqrt(max(1.0 - phi**2, 1e-18))
+            f = linear_container([G(m + 1), G(m)], [np.diag(1 / sw), np.diag(-phi / sw)], zero, lin)
+            out.append((int(self.gd.kf[m + 1]), m, f))
+        return out
+
+    def insert_initial(self, values, i0: int, i1: int) -> None:
+        if self.bias is None:
+            return
+        for m in self.epochs(i0, i1):
+            if not values.exists(G(int(m))):
+                values.insert(G(int(m)), np.zeros(3))
+
+    def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
+        if self.bias is None:
+            return []
+        ep = self.epochs(i0, i1)
+        if len(ep) == 0:
+            return []
+        out = []
+        for kf, m_prev, f in self._bias_factors:
+            if len(f.keys()) == 1:
+                if first_window:
+                    out.append(f)
+            elif i0 <= kf <= i1 and m_prev >= ep[0]:
+                out.append(f)
+        return out
+
+    def window_priors(self, values, i0: int, i1: int) -> list:
+        ep = self.epochs(i0, i1)
+        if self.bias is None or len(ep) == 0:
+            return []
+        m0 = int(ep[0])
+        return [gtsam.PriorFactorVector(G(m0), values.atVector(G(m0)), gtsam.noiseModel.Diagonal.Sigmas(self._sigma_bias()))]
+
+    # ------------------------------------------------------------------ measurements
+    def residuals(self, values, epochs: np.ndarray) -> dict:
+        """Whitened residuals and Jacobians at ``values`` for the given epochs.
+
+        Returns a dict with ``rp`` (N,3) position residual / sigma, ``Jp_rot``, ``Jp_pos``,
+        ``Jp_bias`` (whitened, (N,3,3)), and for velocity ``rv``, ``Jv_rot``, ``Jv_vel``, ``rows_v``
+        (boolean (N,3): components measured).
+        """
+        gd, p = self.gd, self.problem
+        kf = gd.kf[epochs]
+        poses = [values.atPose3(X(int(i))) for i in kf]
+        R_wb = np.array([q.rotation().matrix() for q in poses])
+        p_w = np.array([q.translation() for q in poses])
+        C = gd.C_wn[epochs]
+        b_n = np.array([values.atVector(G(int(m))) for m in epochs]) if self.bias is not None else None
+        sp = gd.sigma_p[epochs]
+        rp = self.pos_model.residual(R_wb, p_w, gd.z_w[epochs], C, b_n) / sp
+        Jr, Jt, Jb = self.pos_model.jacobians(R_wb, C)
+        out = dict(rp=rp, Jp_rot=Jr / sp[:, :, None], Jp_pos=Jt / sp[:, :, None], Jp_bias=Jb / sp[:, :, None])
+        if self.use_velocity:
+            v_w = np.array([values.atVector(V(int(i))) for i in kf])
+            w_ib = p.gyro_at(values, gd.t_s[epochs], kf)
+            w_ie = p.frame.omega_ie_w
+            z = gd.vel_n[epochs]
+            rows = np.isfinite(z)
+            sv = np.where(rows, gd.sigma_v[epochs], 1.0)
+            rv = self.vel_model.residual(R_wb, v_w, np.where(rows, z, 0.0), C, w_ib, w_ie) / sv
+            Jvr, Jvv = self.vel_model.jacobians(R_wb, C, w_ib, w_ie)
+            out.update(rv=rv, Jv_rot=Jvr / sv[:, :, None], Jv_vel=Jvv / sv[:, :, None], rows_v=rows)
+        return out
+
+    def update_weights(self, values) -> float:
+        g = self.opt
+        r = self.residuals(values, np.arange(len(self.gd.t_s)))
+        wp = robust_weight(np.linalg.norm(r["rp"], axis=1), g.robust, g.robust_threshold)
+        change = float(np.max(np.abs(wp - self.weights_p))) if len(wp) else 0.0
+        self.weights_p = wp
+        if self.use_velocity:
+            rv = np.where(r["rows_v"], r["rv"], 0.0)
+            wv = robust_weight(np.linalg.norm(rv, axis=1), g.robust, g.robust_threshold)
+            change = max(change, float(np.max(np.abs(wv - self.weights_v))))
+            self.weights_v = wv
+        return change
+
+    def linearization_point(self, values) -> np.ndarray:
+        """Rotated lever arms at the epochs in position sigmas (what relinearising changes)."""
+        R = np.array([values.atPose3(X(int(i))).rotation().matrix() for i in self.gd.kf])
+        return (R @ self.lever_b) / self.gd.sigma_p.min(axis=1)[:, None]
+
+    def linearized_factors(self, values, i0: int, i1: int) -> list:
+        epochs = self.epochs(i0, i1)
+        if len(epochs) == 0:
+            return []
+        r = self.residuals(values, epochs)
+        zero3 = np.zeros((3, 3))
+        out = []
+        for n, m in enumerate(epochs):
+            i = int(self.gd.kf[m])
+            sw = np.sqrt(self.weights_p[m])
+            A_x = np.hstack([r["Jp_rot"][n], r["Jp_pos"][n]]) * sw
+            if self.bias is not None:
+                out.append(linear_container([X(i), G(int(m))], [A_x, r["Jp_bias"][n] * sw], r["rp"][n] * sw, values))
+            else:
+                out.append(linear_container([X(i)], [A_x], r["rp"][n] * sw, values))
+            if self.use_velocity:
+                rows = r["rows_v"][n]
+                if rows.any():
+                    sv = np.sqrt(self.weights_v[m])
+                    A_xv = np.hstack([r["Jv_rot"][n], zero3])[rows] * sv
+                    out.append(linear_container([X(i), V(i)], [A_xv, r["Jv_vel"][n][rows] * sv], r["rv"][n][rows] * sv, values))
+        return out
+
+    # ------------------------------------------------------------------ initial guesses, outputs
+    def fix(self, i: int, R_wb: np.ndarray):
+        m = self._epoch_at_kf[i]
+        if m < 0:
+            return None, None
+        p = self.gd.z_w[m] - R_wb @ self.lever_b
+        return p, self._velocity_guess[m] if np.isfinite(self._velocity_guess[m]).all() else None
+
+    @property
+    def _velocity_guess(self) -> np.ndarray:
+        """Velocity guess in ``w`` at each epoch (NaN where none): measured, else differenced positions."""
+        if not hasattr(self, "_vg"):
+            gd = self.gd
+            n = len(gd.t_s)
+            v_n = np.full((n, 3), np.nan)
+            if n >= 2:
+                dpos = np.gradient(gd.z_w, gd.t_s, axis=0)
+                dt = np.diff(gd.t_s)
+                close = np.ones(n, bool)
+                close[1:] &= dt < 2.5
+                close[:-1] &= dt < 2.5
+                v_n[close] = np.einsum("nji,nj->ni", gd.C_wn, dpos)[close]
+            if gd.vel_n is not None:
+                v_n = np.where(np.isfinite(gd.vel_n), gd.vel_n, v_n)
+            out = np.einsum("nij,nj->ni", gd.C_wn, np.nan_to_num(v_n))
+            out[~np.isfinite(v_n).all(axis=1)] = np.nan
+            self._vg = out
+        return self._vg
+
+    def factor_counts(self) -> dict[str, int]:
+        n_vel = int(np.any(np.isfinite(self.gd.vel_n), axis=1).sum()) if self.use_velocity else 0
+        return {"gnss_position": len(self.gd.t_s), "gnss_velocity": n_vel, "gnss_bias_process": len(self._bias_factors)}
+
+    def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
+        """``gnss_residuals`` (normalised residuals, weights) and, when modelled, ``gnss_bias``."""
+        epochs = np.arange(len(self.gd.t_s))
+        r = self.residuals(values, epochs)
+        data = {"t_s": self.gd.t_s}
+        for i, c in enumerate("enu"):
+            data[f"pos_{c}_sigma"] = r["rp"][:, i]
+        data["pos_weight"] = self.weights_p
+        if self.use_velocity:
+            rv = np.where(r["rows_v"], r["rv"], np.nan)
+            for i, c in enumerate("enu"):
+                data[f"vel_{c}_sigma"] = rv[:, i]
+            data["vel_weight"] = self.weights_v
+        out = {"gnss_residuals": pd.DataFrame(data)}
+        if self.bias is not None:
+            b = np.array([values.atVector(G(int(m))) for m in epochs])
+            if marginals is not None:
+                sig = np.array([np.sqrt(np.diag(marginals.covariance(G(int(m))))) for m in epochs])
+            else:
+                sig = np.full_like(b, np.nan)
+            tb = {"t_s": self.gd.t_s}
+            for i, c in enumerate("enu"):
+                tb[f"bias_{c}_m"] = b[:, i]
+            for i, c in enumerate("enu"):
+                tb[f"sigma_bias_{c}_m"] = sig[:, i]
+            out["gnss_bias"] = pd.DataFrame(tb)
+        return out
