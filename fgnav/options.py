@@ -68,6 +68,8 @@ class RunOptions(_Strict):
     """All options of ``fgnav run``."""
 
     mode: Literal["offline"] = "offline"
+    #: aiding sensors to leave out (ablations), e.g. ["odometer"]
+    without: list[str] = Field(default_factory=list)
     keyframes: KeyframeOptions = Field(default_factory=KeyframeOptions)
     gnss: GnssOptions = Field(default_factory=GnssOptions)
     solver: SolverOptions = Field(default_factory=SolverOptions)

@@ -126,6 +126,9 @@ class Recording:
     imu: ImuStream
     gnss: GnssStream | None = None
     truth: Truth | None = None
+    #: further sensor streams by their ``dataset.yaml`` key (``odometer``, ``baseline``, ...), read by
+    #: the readers registered in :mod:`fgnav.io.streams`
+    streams: dict = field(default_factory=dict)
     source: str = ""
     #: human-readable notes from the readers (warnings already shown to the user)
     notes: tuple[str, ...] = field(default_factory=tuple)

@@ -28,7 +28,7 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, M, V, X
 
-from ..errors import InitialisationError, UnderconstrainedError
+from ..errors import ConfigError, InitialisationError, UnderconstrainedError
 from ..options import RunOptions
 from ..recording import Recording
 from ..sensors.imu import ImuModel
@@ -46,12 +46,18 @@ _BACKBONE_KINDS = {"x": "pose", "v": "velocity", "b": "IMU bias", "m": "IMU turn
 _BACKBONE_GETTERS = {"x": "atPose3", "v": "atVector", "b": "atConstantBias", "m": "atConstantBias"}
 
 
+#: aiding sensors: name -> (does the recording have it?, block factory); a new sensor adds one line
+BLOCKS = {
+    "gnss": (lambda rec: rec.gnss is not None and rec.config.gnss is not None, GnssBlock),
+}
+
+
 def build_blocks(rec: Recording, options: RunOptions) -> list[SensorBlock]:
-    """The sensor blocks a recording calls for (one per configured aiding sensor)."""
-    blocks: list[SensorBlock] = []
-    if rec.gnss is not None and rec.config.gnss is not None:
-        blocks.append(GnssBlock(rec, options))
-    return blocks
+    """The sensor blocks a recording calls for (one per configured aiding sensor not in ``options.without``)."""
+    unknown = set(options.without) - set(BLOCKS)
+    if unknown:
+        raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(BLOCKS)}")
+    return [make(rec, options) for name, (present, make) in BLOCKS.items() if present(rec) and name not in options.without]
 
 
 class Problem:

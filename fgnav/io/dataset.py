@@ -15,6 +15,7 @@ from ..earth import LocalFrame
 from ..errors import DataError
 from ..recording import GnssStream, ImuStream, Recording, Truth
 from . import atomic
+from .streams import STREAM_READERS
 from .tables import TableSpec, check_rate, read_table
 
 log = logging.getLogger("fgnav")
@@ -196,6 +197,12 @@ def read_dataset(folder, with_truth: bool = True) -> Recording:
             notes.append(msg)
             gnss = gnss.select(inside)
     truth = read_truth(folder / cfg.truth.file) if (with_truth and cfg.truth is not None) else None
+    streams = {}
+    for key, reader in STREAM_READERS.items():
+        section = getattr(cfg, key, None)
+        if section is not None:
+            streams[key], n3 = reader(folder / section.file, section)
+            notes += n3
     if cfg.origin is not None:
         o = cfg.origin
         frame = LocalFrame(o.lat_deg, o.lon_deg, o.h_m)
@@ -205,7 +212,7 @@ def read_dataset(folder, with_truth: bool = True) -> Recording:
         frame = LocalFrame(float(truth.lat_deg[0]), float(truth.lon_deg[0]), float(truth.h_m[0]))
     else:
         raise DataError(folder / "dataset.yaml", "no GNSS and no origin: add origin: {lat_deg, lon_deg, h_m}", field="origin")
-    return Recording(cfg, frame, imu, gnss, truth, source=str(folder), notes=tuple(notes))
+    return Recording(cfg, frame, imu, gnss, truth, streams=streams, source=str(folder), notes=tuple(notes))
 
 
 # --- writing ---------------------------------------------------------------------------------------

@@ -116,6 +116,10 @@ def render_readme(sim) -> str:
       "spawn_key=(crc32(source name),)); sources: imu.gyro/accel.{turn_on, bias_drift, white, scale_factor, "
       "misalignment}, gnss.{position_bias, white_position, white_velocity, outlier}.\n")
 
+    for o in sim.extras:
+        a(f"### {o.key}\n")
+        a(o.readme + "\n")
+
     a("## Parameters\n")
     a("| parameter | value |")
     a("|---|---|")

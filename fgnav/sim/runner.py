@@ -1,7 +1,7 @@
 """Run a scenario: truth, ideal IMU, sensor errors, GNSS; write the dataset folder."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -61,6 +61,8 @@ class Simulation:
     gnss_errors: pd.DataFrame
     truth: Truth
     imu_bias: pd.DataFrame
+    #: outputs of the scenario's further sensors (:class:`fgnav.sim.sensors.SensorOutput`)
+    extras: list = field(default_factory=list)
 
 
 def resolve(preset, duration_s=None, imu_rate_hz=None, **overrides) -> Scenario:
@@ -113,8 +115,10 @@ def run(scenario: Scenario, seed: int = 0) -> Simulation:
         "bgx_radps": bg[:, 0], "bgy_radps": bg[:, 1], "bgz_radps": bg[:, 2],
         "bax_mps2": ba[:, 0], "bay_mps2": ba[:, 1], "baz_mps2": ba[:, 2],
     })
-    return Simulation(scenario, route, traj, int(seed), t, gyro_b, accel_b, gyro_s, accel_s, errors,
-                      gnss, gnss_err, truth, imu_bias)
+    sim = Simulation(scenario, route, traj, int(seed), t, gyro_b, accel_b, gyro_s, accel_s, errors,
+                     gnss, gnss_err, truth, imu_bias)
+    sim.extras = [sensor.simulate(sim, seed) for sensor in scenario.sensors]
+    return sim
 
 
 def dataset_config(sim: Simulation) -> DatasetConfig:
@@ -128,6 +132,7 @@ def dataset_config(sim: Simulation) -> DatasetConfig:
         gnss=GnssConfig(file="gnss.csv", lever_arm_b_m=tuple(float(x) for x in sc.gnss.lever_arm_b_m),
                         rate_hz=sc.gnss.rate_hz, position_bias=sc.gnss.position_bias),
         truth=TruthConfig(file="truth.csv", description="exact simulated trajectory of the IMU (body origin)"),
+        **{o.key: o.config for o in sim.extras},
     )
 
 
@@ -139,7 +144,8 @@ def write(sim: Simulation, out_dir) -> Path:
         imu_frame(sim.imu_t_s, sim.gyro_s, sim.accel_s),
         gnss=sim.gnss,
         truth=sim.truth,
-        extra_tables={IMU_BIAS_FILE: sim.imu_bias, GNSS_ERRORS_FILE: sim.gnss_errors},
+        extra_tables={IMU_BIAS_FILE: sim.imu_bias, GNSS_ERRORS_FILE: sim.gnss_errors,
+                      **{name: table for o in sim.extras for name, table in o.tables.items()}},
         readme=render_readme(sim),
     )
 

@@ -69,6 +69,8 @@ class Scenario:
     imu: ImuSpec = field(default_factory=ImuSpec)
     gnss: GnssSpec = field(default_factory=GnssSpec)
     gnss_events: tuple | None = None
+    #: further simulated sensors (:class:`fgnav.sim.sensors.SensorSim`), run after IMU and GNSS
+    sensors: tuple = ()
 
     def route(self) -> Route:  # pragma: no cover - abstract
         raise NotImplementedError
