@@ -41,6 +41,24 @@ class GnssOptions(_Strict):
     outages: list[tuple[float, float]] = Field(default_factory=list)
 
 
+class ZuptOptions(_Strict):
+    """Zero-velocity and heading-hold constraints while stationary (see :mod:`fgnav.graph.zupt_block`)."""
+
+    enabled: bool = True
+    #: velocity while standing [m/s] (suspension sway)
+    sigma_velocity_mps: float = Field(default=0.02, gt=0)
+    #: attitude change between keyframes while standing [deg]
+    sigma_rotation_deg: float = Field(default=0.02, gt=0)
+    #: displacement between keyframes while standing [m]
+    sigma_translation_m: float = Field(default=0.02, gt=0)
+    #: detector: window length [s], speed above which a window moves [m/s], shortest stop [s]
+    window_s: float = Field(default=0.5, gt=0)
+    max_speed_mps: float = Field(default=0.2, gt=0)
+    min_duration_s: float = Field(default=2.0, gt=0)
+    #: keyframes closer than this to the start or end of a stop get no constraint [s]
+    edge_margin_s: float = Field(default=0.5, ge=0)
+
+
 class SolverOptions(_Strict):
     """Batch solver settings."""
 
@@ -72,6 +90,7 @@ class RunOptions(_Strict):
     without: list[str] = Field(default_factory=list)
     keyframes: KeyframeOptions = Field(default_factory=KeyframeOptions)
     gnss: GnssOptions = Field(default_factory=GnssOptions)
+    zupt: ZuptOptions = Field(default_factory=ZuptOptions)
     solver: SolverOptions = Field(default_factory=SolverOptions)
     init: InitOptions = Field(default_factory=InitOptions)
     progress: bool = True

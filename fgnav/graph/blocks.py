@@ -58,6 +58,10 @@ class SensorBlock:
         """Body position and velocity in ``w`` measured at keyframe ``i`` (for initial guesses), or None."""
         return None, None
 
+    def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
+        """Times [s] and measured ground speeds [m/s] (for stationary detection); none by default."""
+        return np.empty(0), np.empty(0)
+
     def factor_counts(self) -> dict[str, int]:
         """Number of factors by type."""
         return {}

@@ -254,6 +254,12 @@ class GnssBlock(SensorBlock):
             self._vg = out
         return self._vg
 
+    def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
+        """Horizontal speed at the epochs (from velocity, or from position differences) [m/s]."""
+        v = self._velocity_guess
+        ok = np.isfinite(v).all(axis=1)
+        return self.gd.t_s[ok], np.hypot(v[ok, 0], v[ok, 1])
+
     def factor_counts(self) -> dict[str, int]:
         n_vel = int(np.any(np.isfinite(self.gd.vel_n), axis=1).sum()) if self.use_velocity else 0
         return {"gnss_position": len(self.gd.t_s), "gnss_velocity": n_vel, "gnss_bias_process": len(self._bias_factors)}

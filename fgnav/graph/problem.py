@@ -35,6 +35,7 @@ from ..sensors.imu import ImuModel
 from .blocks import SensorBlock
 from .gnss_block import GnssBlock
 from .keyframes import choose_keyframes
+from .zupt_block import ZuptBlock
 from .linear import linear_container
 
 log = logging.getLogger("fgnav")
@@ -49,6 +50,7 @@ _BACKBONE_GETTERS = {"x": "atPose3", "v": "atVector", "b": "atConstantBias", "m"
 #: aiding sensors: name -> (does the recording have it?, block factory); a new sensor adds one line
 BLOCKS = {
     "gnss": (lambda rec: rec.gnss is not None and rec.config.gnss is not None, GnssBlock),
+    "zupt": (lambda rec: True, ZuptBlock),
 }
 
 
@@ -57,7 +59,8 @@ def build_blocks(rec: Recording, options: RunOptions) -> list[SensorBlock]:
     unknown = set(options.without) - set(BLOCKS)
     if unknown:
         raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(BLOCKS)}")
-    return [make(rec, options) for name, (present, make) in BLOCKS.items() if present(rec) and name not in options.without]
+    skip = set(options.without) | (set() if options.zupt.enabled else {"zupt"})
+    return [make(rec, options) for name, (present, make) in BLOCKS.items() if present(rec) and name not in skip]
 
 
 class Problem:

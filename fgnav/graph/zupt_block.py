@@ -1,0 +1,77 @@
+"""Zero-velocity and heading-hold constraints while the vehicle stands still (ZUPT / ZARU).
+
+Stationary intervals come from :class:`fgnav.motion.StationaryDetector` with the speed evidence of
+the other blocks (GNSS speed, odometer).  At every keyframe inside an interval the velocity is zero
+(``PriorFactorVector`` on ``V(i)``), and between consecutive such keyframes the pose does not change
+(``BetweenFactorPose3`` with identity: no rotation, no displacement in the Earth-fixed frame).  The
+heading hold is what lets a MEMS gyro's vertical bias be estimated on a stop, where the heading itself
+stays unobservable.  Both are GTSAM C++ factors, built once.
+"""
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pandas as pd
+from gtsam.symbol_shorthand import V, X
+
+from ..motion import StationaryDetector
+from .blocks import SensorBlock
+
+
+class ZuptBlock(SensorBlock):
+    """Stationary constraints for a :class:`~fgnav.graph.problem.Problem`.
+
+    Parameters
+    ----------
+    rec : Recording
+    options : RunOptions
+        ``options.zupt`` holds the sigmas and the detector's thresholds.
+    """
+
+    name = "zupt"
+
+    def __init__(self, rec, options):
+        self.opt = options.zupt
+        self.detector = StationaryDetector(
+            window_s=self.opt.window_s, max_speed_mps=self.opt.max_speed_mps, min_duration_s=self.opt.min_duration_s)
+        self.rec = rec
+
+    def attach(self, problem) -> None:
+        super().attach(problem)
+        ts, vs = [], []
+        for b in problem.blocks:
+            if b is not self:
+                t, v = b.speed_evidence()
+                ts.append(t)
+                vs.append(v)
+        t = np.concatenate(ts) if ts else np.empty(0)
+        v = np.concatenate(vs) if vs else np.empty(0)
+        self.intervals = self.detector.intervals(problem.imu, self.rec.config.imu.noise, t, v)
+        margin = self.opt.edge_margin_s
+        tk = problem.t_kf
+        inside = np.zeros(problem.K, int) - 1
+        for n, (a, b) in enumerate(self.intervals):
+            inside[(tk >= a + margin) & (tk <= b - margin)] = n
+        self.kf_still = np.flatnonzero(inside >= 0)
+        same = (inside[:-1] >= 0) & (inside[:-1] == inside[1:])
+        self.pairs = np.flatnonzero(same)  # (i, i+1) both still, same interval
+        self._v_noise = gtsam.noiseModel.Isotropic.Sigma(3, self.opt.sigma_velocity_mps)
+        self._hold_noise = gtsam.noiseModel.Diagonal.Sigmas(
+            np.array([np.radians(self.opt.sigma_rotation_deg)] * 3 + [self.opt.sigma_translation_m] * 3))
+
+    def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
+        out = []
+        zero = np.zeros(3)
+        for i in self.kf_still[(self.kf_still >= i0) & (self.kf_still <= i1)]:
+            out.append(gtsam.PriorFactorVector(V(int(i)), zero, self._v_noise))
+        for i in self.pairs[(self.pairs >= i0) & (self.pairs < i1)]:
+            out.append(gtsam.BetweenFactorPose3(X(int(i)), X(int(i) + 1), gtsam.Pose3(), self._hold_noise))
+        return out
+
+    def factor_counts(self) -> dict[str, int]:
+        return {"zero_velocity": len(self.kf_still), "heading_hold": len(self.pairs)}
+
+    def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
+        """``stationary``: the detected stationary intervals."""
+        iv = np.array(self.intervals, float).reshape(-1, 2)
+        return {"stationary": pd.DataFrame({"t_start_s": iv[:, 0], "t_end_s": iv[:, 1], "duration_s": iv[:, 1] - iv[:, 0]})}
