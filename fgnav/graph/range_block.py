@@ -1,0 +1,626 @@
+"""Ranges to beacons as a sensor block: known, uncertain and unknown beacons, offsets, scale factors, clocks.
+
+Variables (GTSAM symbols)
+-------------------------
+``a(j)``  position of beacon ``j`` in the working frame [m] (3-D, or east/north for 2-D ranges), for
+          beacons known with an uncertainty (prior) and unknown ones (range-only SLAM)
+``q(0)``  range calibration ``[offsets [m]..., scale factors [-]...]``, per sensor or per beacon
+``c(m)``  emission-time / receiver-clock term of TOA epoch ``m`` [m] (free at every epoch)
+
+Factors
+-------
+- one linearised factor per range (:mod:`fgnav.sensors.ranges`: residual and Jacobians), a
+  ``JacobianFactor`` in a ``LinearContainerFactor`` rebuilt by the outer loop with IRLS weights of the
+  sensor's robust kernel (Huber, Cauchy, Tukey, Geman-McClure, optionally GNC-annealed:
+  :mod:`fgnav.graph.robust`); it converges to the exact non-linear cost like Gauss-Newton;
+- priors on uncertain beacons and on the calibration states (exactly linear, C++ ``PriorFactorVector``).
+
+Initialisation (no random guessing)
+-----------------------------------
+Epochs with enough ranges to beacons of known position give snapshot fixes
+(:func:`fgnav.multilateration.raim_fix`), offered to the initialisers through :meth:`fix`.  An
+unknown beacon is initialised once the trajectory estimated so far sees it from positions that
+determine it: closed-form multilateration (:func:`fgnav.multilateration.linear_fix`, whose covariance
+reveals a mirror ambiguity as a near-singular system), refined by Huber-IRLS Gauss-Newton.  Until
+then its ranges stay out of the initialisation windows.
+"""
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+
+import gtsam
+import numpy as np
+import pandas as pd
+from gtsam.symbol_shorthand import X
+
+from ..errors import InitialisationError
+from ..multilateration import fix_sigma, least_squares_fix, linear_fix, raim_fix, robust_fix
+from ..sensors.ranges import RangeModel, TdoaModel, dilution_of_precision
+from .blocks import SensorBlock
+from .keyframes import index_of
+from .linear import linear_container, robust_weight
+from .robust import kernel_from_options
+
+log = logging.getLogger("fgnav")
+
+
+class RangeBlock(SensorBlock):
+    """Range, TOA or TDOA measurements to beacons.
+
+    Parameters
+    ----------
+    rec : Recording
+        ``rec.streams["ranges"]`` is a :class:`fgnav.io.ranges.RangeStream`.
+    options : RunOptions
+        ``options.ranging.ranges`` holds the kernel and the initialisation settings.
+    """
+
+    name = "ranges"
+    CHR_BEACON, CHR_CAL, CHR_CLOCK = "a", "q", "c"
+
+    def __init__(self, rec, options):
+        st = rec.streams["ranges"]
+        t0, t1 = rec.t_start_s, rec.t_end_s
+        keep = (st.t_s >= t0) & (st.t_s <= t1)
+        self.notes: list[str] = []
+        if not keep.all():
+            self.notes.append(f"{int((~keep).sum())} range(s) outside the recording's time span ignored")
+            st = st.select(keep)
+        if len(st) == 0:
+            raise InitialisationError("no range measurement inside the recording's time span")
+        self.stream = st
+        self.opt = options.ranging.ranges
+        self.cfg = st.config
+        self.kind = self.cfg.measurement
+        self.dims = int(self.cfg.dimensions)
+        beacons = list(st.beacons)
+        if self.opt.beacons == "unknown":
+            beacons = [replace(b, status="unknown", enu_m=None, geodetic=None, sigma_enu_m=None) for b in beacons]
+        self.beacons = beacons
+        self.ids = np.array([b.id for b in beacons], dtype=np.int64)
+        self.model = RangeModel(np.asarray(st.lever_b, float), self.dims)
+        self.tdoa = TdoaModel(self.model)
+        nb = len(beacons)
+        self.b_w = np.full((nb, 3), np.nan)
+        self.prior_sigma = np.full((nb, 3), np.nan)
+        for j, b in enumerate(beacons):
+            pos = b.position_w(rec.frame)
+            if pos is not None:
+                self.b_w[j] = pos
+            if b.sigma_enu_m is not None:
+                # ENU sigmas at the beacon; the working frame's axes are ENU at the origin (a local area)
+                self.prior_sigma[j] = b.sigma_enu_m
+        if self.dims == 2:
+            self.b_w[:, 2] = np.where(np.isfinite(self.b_w[:, 2]), 0.0, np.nan)
+        self.status = np.array([b.status for b in beacons])
+        self.has_var = self.status != "known"
+        self.ready = self.status != "unknown"
+        self.init_sigma = np.full(nb, np.nan)
+        unc = self.status == "uncertain"
+        self.init_sigma[unc] = np.max(self.prior_sigma[unc], axis=1)
+        self._layout_calibration()
+        self.epoch_t, self.epoch_of = np.unique(st.t_s, return_inverse=True)
+        self.weights = np.ones(len(st))
+        self.kernel = kernel_from_options(self.opt)
+        self.frame = rec.frame
+        self._i1_seen = -1
+
+    # ------------------------------------------------------------------ layout
+    def _layout_calibration(self):
+        cfg, nb = self.cfg, len(self.beacons)
+        off_per, sc_per = cfg.offset.per, cfg.scale.per
+        if self.kind == "tdoa" and off_per == "sensor":
+            self.notes.append("a per-sensor range offset cancels in range differences (TDOA): not modelled")
+            off_per = "none"
+        self.off_col = np.full(nb, -1)
+        self.scale_col = np.full(nb, -1)
+        names, kinds, sig = [], [], []
+        if off_per == "sensor":
+            self.off_col[:] = 0
+            names.append("offset (sensor)")
+            kinds.append("offset")
+            sig.append(cfg.offset.sigma_m)
+        elif off_per == "beacon":
+            self.off_col = np.arange(nb)
+            names += [f"offset beacon {i}" for i in self.ids]
+            kinds += ["offset"] * nb
+            sig += [cfg.offset.sigma_m] * nb
+        base = len(names)
+        if sc_per == "sensor":
+            self.scale_col[:] = base
+            names.append("scale (sensor)")
+            kinds.append("scale")
+            sig.append(cfg.scale.sigma_ppm * 1e-6)
+        elif sc_per == "beacon":
+            self.scale_col = base + np.arange(nb)
+            names += [f"scale beacon {i}" for i in self.ids]
+            kinds += ["scale"] * nb
+            sig += [cfg.scale.sigma_ppm * 1e-6] * nb
+        self.cal_names, self.cal_kinds = names, kinds
+        self.cal_sigma = np.array(sig, float)
+        self.n_cal = len(names)
+
+    # ------------------------------------------------------------------ keys
+    def key_beacon(self, j: int) -> int:
+        return gtsam.symbol(self.CHR_BEACON, int(j))
+
+    @property
+    def key_cal(self) -> int:
+        return gtsam.symbol(self.CHR_CAL, 0)
+
+    def key_clock(self, m: int) -> int:
+        return gtsam.symbol(self.CHR_CLOCK, int(m))
+
+    def key_kinds(self) -> dict[str, str]:
+        return {self.CHR_BEACON: "beacon position", self.CHR_CAL: "range calibration", self.CHR_CLOCK: "range clock term"}
+
+    def key_getters(self) -> dict[str, str]:
+        return {self.CHR_BEACON: "atVector", self.CHR_CAL: "atVector", self.CHR_CLOCK: "atVector"}
+
+    def key_time(self, char: str, index: int) -> float | None:
+        if char == self.CHR_CLOCK:
+            return float(self.epoch_t[index])
+        if char == self.CHR_BEACON:
+            rows = np.flatnonzero((self.stream.beacon == index) | (self.stream.ref == index))
+            return float(self.stream.t_s[rows[0]]) if len(rows) else None
+        return None
+
+    # ------------------------------------------------------------------ setup
+    def required_epochs(self) -> np.ndarray:
+        return self.epoch_t
+
+    def attach(self, problem) -> None:
+        super().attach(problem)
+        self.kf_of_epoch = index_of(problem.t_kf, self.epoch_t)
+        self.kf = self.kf_of_epoch[self.epoch_of]
+        self._epoch_at_kf = np.full(problem.K, -1)
+        self._epoch_at_kf[self.kf_of_epoch] = np.arange(len(self.epoch_t))
+        if self.kernel.gnc:
+            need = self.kernel.max_steps() + 4
+            if problem.opt.solver.max_outer_iterations < need:
+                self.notes.append(f"GNC on ranges: solver.max_outer_iterations raised from "
+                                  f"{problem.opt.solver.max_outer_iterations} to {need}")
+                problem.opt.solver.max_outer_iterations = need
+        self._fixes = self._snapshot_fixes()
+
+    # ------------------------------------------------------------------ geometry helpers
+    def _beacon_w(self, values, j: np.ndarray) -> np.ndarray:
+        """Current beacon positions (working frame, 3-D) for beacon indices ``j``."""
+        out = self.b_w[j].copy()
+        for n, jj in enumerate(j):
+            if self.has_var[jj] and self.ready[jj] and values.exists(self.key_beacon(jj)):
+                out[n] = 0.0  # 2-D: the height plays no part
+                out[n, : self.dims] = values.atVector(self.key_beacon(jj))
+        return out
+
+    def _calibration(self, values) -> np.ndarray:
+        if self.n_cal and values.exists(self.key_cal):
+            return values.atVector(self.key_cal)
+        return np.zeros(self.n_cal)
+
+    def usable(self) -> np.ndarray:
+        """Measurements whose beacon (and reference beacon) has a position (known or initialised)."""
+        ok = self.ready[self.stream.beacon]
+        if self.kind == "tdoa":
+            ok &= self.ready[self.stream.ref]
+        return ok
+
+    def rows(self, i0: int, i1: int) -> np.ndarray:
+        """Usable measurements whose keyframe lies in ``[i0, i1]``."""
+        return np.flatnonzero(self.usable() & (self.kf >= i0) & (self.kf <= i1))
+
+    def evaluate(self, values, rows: np.ndarray) -> dict:
+        """Residuals [m] (predicted minus measured) and Jacobians at ``values`` for measurements ``rows``.
+
+        Returns a dict with ``r`` (N,), ``J_x`` (N,6) w.r.t. the pose ``[dtheta, dp]``, ``J_b1``,
+        ``J_b2`` (N,dims) w.r.t. the beacon and the reference beacon, ``J_cal`` (N,n_cal), ``J_clock``
+        (N,) and ``pred`` (N,) [m].
+        """
+        st = self.stream
+        kf = self.kf[rows]
+        poses = [values.atPose3(X(int(i))) for i in kf]
+        R = np.array([q.rotation().matrix() for q in poses]).reshape(-1, 3, 3)
+        p = np.array([q.translation() for q in poses]).reshape(-1, 3)
+        j1 = st.beacon[rows]
+        b1 = self._beacon_w(values, j1)
+        cal = self._calibration(values)
+        n = len(rows)
+        off = np.zeros(n)
+        oc1 = self.off_col[j1]
+        off[oc1 >= 0] = cal[oc1[oc1 >= 0]]
+        sc = np.zeros(n)
+        scol = self.scale_col[j1]
+        sc[scol >= 0] = cal[scol[scol >= 0]]
+        J_cal = np.zeros((n, self.n_cal))
+        z = st.range_m[rows]
+        if self.kind == "tdoa":
+            j2 = st.ref[rows]
+            b2 = self._beacon_w(values, j2)
+            oc2 = self.off_col[j2]
+            off2 = np.zeros(n)
+            off2[oc2 >= 0] = cal[oc2[oc2 >= 0]]
+            r = self.tdoa.residual(R, p, b1, b2, z, off, off2, sc)
+            J = self.tdoa.jacobians(R, p, b1, b2, sc)
+            Jb1, Jb2, Jsc = J["beacon1"], J["beacon2"], J["scale"]
+            for k in range(n):
+                if oc1[k] >= 0:
+                    J_cal[k, oc1[k]] += 1.0
+                if oc2[k] >= 0:
+                    J_cal[k, oc2[k]] -= 1.0
+            clock = np.zeros(n)
+        else:
+            clock = np.zeros(n)
+            if self.kind == "toa":
+                m = self.epoch_of[rows]
+                clock = np.array([values.atVector(self.key_clock(int(mm)))[0] if values.exists(self.key_clock(int(mm)))
+                                  else 0.0 for mm in m])
+            r = self.model.residual(R, p, b1, z, off, sc, clock)
+            J = self.model.jacobians(R, p, b1, sc)
+            Jb1, Jb2, Jsc = J["beacon"], None, J["scale"]
+            J_cal[oc1 >= 0, oc1[oc1 >= 0]] = 1.0
+        J_cal[scol >= 0, scol[scol >= 0]] = Jsc[scol >= 0]
+        return {"r": r, "pred": r + z, "J_x": np.hstack([J["rot"], J["pos"]]), "J_b1": Jb1[:, : self.dims],
+                "J_b2": None if Jb2 is None else Jb2[:, : self.dims], "J_cal": J_cal,
+                "J_clock": np.ones(n) if self.kind == "toa" else None}
+
+    # ------------------------------------------------------------------ snapshot fixes
+    def _snapshot_fixes(self) -> dict:
+        """Antenna positions from single epochs with enough ranges to positioned beacons (RAIM-checked)."""
+        st, out = self.stream, {}
+        positioned = self.status != "unknown"
+        clock = self.kind in ("toa", "tdoa")
+        need = self.dims + (1 if clock else 0) + 1
+        order = np.argsort(self.epoch_of, kind="stable")
+        bounds = np.searchsorted(self.epoch_of[order], np.arange(len(self.epoch_t) + 1))
+        for m in range(len(self.epoch_t)):
+            rows = order[bounds[m]:bounds[m + 1]]
+            rows = rows[positioned[st.beacon[rows]]]
+            if self.kind == "tdoa":
+                rows = rows[positioned[st.ref[rows]]]
+                refs = np.unique(st.ref[rows])
+                if len(refs) != 1:
+                    continue
+                pts = np.vstack([self.b_w[st.beacon[rows]], self.b_w[refs]])
+                z = np.concatenate([st.range_m[rows], [0.0]])
+                s = np.concatenate([st.sigma_m[rows], [np.median(st.sigma_m[rows]) if len(rows) else 1.0]])
+            else:
+                pts, z, s = self.b_w[st.beacon[rows]], st.range_m[rows], st.sigma_m[rows]
+            if len(np.unique(pts, axis=0)) < need:
+                continue
+            f = raim_fix(pts, z, s, self.dims, clock, side=self.opt.fix_side) if len(z) > need else \
+                least_squares_fix(pts, z, s, self.dims, clock, side=self.opt.fix_side)
+            if f.ok and np.all(np.isfinite(f.x)) and fix_sigma(f, self.dims) < 100.0 * float(np.median(s)):
+                a = np.zeros(3)
+                a[: self.dims] = f.x
+                out[int(self.kf_of_epoch[m])] = a
+        return out
+
+    def fix(self, i: int, R_wb: np.ndarray):
+        a = self._fixes.get(int(i))
+        if a is None:
+            return None, None
+        p = a - R_wb @ self.model.lever_b
+        if self.dims == 2:
+            p[2] = 0.0
+        return p, None
+
+    # ------------------------------------------------------------------ initial values
+    def insert_initial(self, values, i0: int, i1: int) -> None:
+        self._i1_seen = max(self._i1_seen, i1)
+        if self.n_cal and not values.exists(self.key_cal):
+            values.insert(self.key_cal, np.zeros(self.n_cal))
+        for j in np.flatnonzero(self.status == "uncertain"):
+            if not values.exists(self.key_beacon(j)):
+                values.insert(self.key_beacon(j), self.b_w[j, : self.dims].copy())
+        last = i1 >= self.problem.K - 1
+        for j in np.flatnonzero(~self.ready):
+            self._init_beacon(values, int(j), i1, force=last)
+        if self.kind == "toa":
+            self._insert_clocks(values, i1)
+
+    def _antenna(self, values, kf: np.ndarray) -> np.ndarray:
+        poses = [values.atPose3(X(int(i))) for i in kf]
+        R = np.array([q.rotation().matrix() for q in poses]).reshape(-1, 3, 3)
+        p = np.array([q.translation() for q in poses]).reshape(-1, 3)
+        return self.model.antenna_w(R, p), R, p
+
+    def _insert_clocks(self, values, i1: int) -> None:
+        st = self.stream
+        rows = np.flatnonzero(self.usable() & (self.kf <= i1))
+        if not len(rows):
+            return
+        m_all = self.epoch_of[rows]
+        new = np.array([not values.exists(self.key_clock(int(m))) for m in m_all])
+        rows, m_all = rows[new], m_all[new]
+        if not len(rows):
+            return
+        have = np.array([values.exists(X(int(i))) for i in self.kf[rows]])
+        est = np.zeros(len(rows))
+        if have.any():
+            a, _, _ = self._antenna(values, self.kf[rows[have]])
+            rho, _ = self.model.geometry(np.broadcast_to(np.eye(3), (int(have.sum()), 3, 3)), a,
+                                         self._beacon_w(values, st.beacon[rows[have]]))
+            est[have] = st.range_m[rows[have]] - rho
+        for m in np.unique(m_all):
+            sel = m_all == m
+            values.insert(self.key_clock(int(m)), np.array([float(np.median(est[sel]))]))
+
+    def _init_beacon(self, values, j: int, i1: int, force: bool) -> None:
+        """Initialise unknown beacon ``j`` by multilateration from the keyframes estimated so far."""
+        st = self.stream
+        sel = np.flatnonzero(((st.beacon == j) | (st.ref == j)) & (self.kf <= i1))
+        sel = sel[[values.exists(X(int(i))) for i in self.kf[sel]]]
+        if len(sel) < self.dims + 2:
+            if force:
+                self._give_up(j, f"only {len(sel)} ranges to it")
+            return
+        a, _, _ = self._antenna(values, self.kf[sel])
+        rng = st.range_m[sel].copy()
+        good = np.ones(len(sel), bool)
+        if self.kind == "toa":
+            for n, k in enumerate(sel):
+                key = self.key_clock(int(self.epoch_of[k]))
+                if values.exists(key):
+                    rng[n] -= values.atVector(key)[0]
+                else:
+                    good[n] = False
+        elif self.kind == "tdoa":
+            for n, k in enumerate(sel):
+                other = st.ref[k] if st.beacon[k] == j else st.beacon[k]
+                if not self.ready[other]:
+                    good[n] = False
+                    continue
+                rho_o, _ = self.model.geometry(np.eye(3)[None], a[n][None], self._beacon_w(values, np.array([other])))
+                rng[n] = rng[n] + rho_o[0] if st.beacon[k] == j else rho_o[0] - rng[n]
+        a, rng, sig = a[good], rng[good], st.sigma_m[sel][good]
+        if len(rng) < self.dims + 2 or np.any(rng <= 0):
+            if force:
+                self._give_up(j, "not enough usable ranges")
+            return
+        lin = linear_fix(a, rng, sig, self.dims)
+        if not lin.ok:
+            if force:
+                self._give_up(j, lin.reason)
+            return
+        f = robust_fix(a, rng, sig, self.dims, kernel="huber", threshold=3.0, gnc=False)
+        if not f.ok:
+            if force:
+                self._give_up(j, f.reason)
+            return
+        scale = max(1.0, f.chi2 / max(f.dof, 1))
+        sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(lin.P[: self.dims, : self.dims])) * scale))
+        limit = self.opt.init_max_sigma * float(np.median(sig))
+        if sigma > limit and not force:
+            return
+        values.insert(self.key_beacon(j), np.asarray(f.x[: self.dims], float))
+        self.ready[j] = True
+        self.init_sigma[j] = max(sigma, float(np.median(sig)))
+        msg = (f"beacon {self.ids[j]}: initialised by multilateration from {len(rng)} ranges at "
+               f"t <= {float(self.problem.t_kf[i1]):.1f} s (predicted 1-sigma {sigma:.3g} m)")
+        if sigma > limit:
+            msg += f"; the geometry is weak (limit {limit:.3g} m): its position may be ambiguous"
+        self.notes.append(msg)
+        log.info(msg)
+
+    def _give_up(self, j: int, why: str) -> None:
+        msg = f"beacon {self.ids[j]}: cannot be initialised ({why}); its ranges are not used"
+        if msg not in self.notes:
+            self.notes.append(msg)
+            log.warning(msg)
+
+    # ------------------------------------------------------------------ factors
+    def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
+        if not first_window:
+            return []
+        out = []
+        for j in np.flatnonzero(self.status == "uncertain"):
+            out.append(gtsam.PriorFactorVector(self.key_beacon(j), self.b_w[j, : self.dims].copy(),
+                                               gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma[j, : self.dims])))
+        if self.n_cal:
+            out.append(gtsam.PriorFactorVector(self.key_cal, np.zeros(self.n_cal), gtsam.noiseModel.Diagonal.Sigmas(self.cal_sigma)))
+        return out
+
+    def window_priors(self, values, i0: int, i1: int) -> list:
+        rows = self.rows(i0, i1)
+        if not len(rows):
+            return []
+        st = self.stream
+        js = np.unique(np.concatenate([st.beacon[rows], st.ref[rows][st.ref[rows] >= 0]]))
+        out = []
+        for j in js:
+            if self.has_var[j] and values.exists(self.key_beacon(j)):
+                sig = self.prior_sigma[j, : self.dims] if self.status[j] == "uncertain" else np.full(self.dims, self.init_sigma[j])
+                out.append(gtsam.PriorFactorVector(self.key_beacon(j), values.atVector(self.key_beacon(j)),
+                                                   gtsam.noiseModel.Diagonal.Sigmas(sig)))
+        if self.n_cal and values.exists(self.key_cal):
+            out.append(gtsam.PriorFactorVector(self.key_cal, values.atVector(self.key_cal),
+                                               gtsam.noiseModel.Diagonal.Sigmas(self.cal_sigma)))
+        return out
+
+    def linearized_factors(self, values, i0: int, i1: int) -> list:
+        rows = self.rows(i0, i1)
+        if not len(rows):
+            return []
+        e = self.evaluate(values, rows)
+        st = self.stream
+        out = []
+        for n, k in enumerate(rows):
+            g = np.sqrt(self.weights[k]) / st.sigma_m[k]
+            keys = [X(int(self.kf[k]))]
+            blocks = [e["J_x"][n][None, :] * g]
+            j1 = int(st.beacon[k])
+            if self.has_var[j1]:
+                keys.append(self.key_beacon(j1))
+                blocks.append(e["J_b1"][n][None, :] * g)
+            if self.kind == "tdoa":
+                j2 = int(st.ref[k])
+                if self.has_var[j2]:
+                    keys.append(self.key_beacon(j2))
+                    blocks.append(e["J_b2"][n][None, :] * g)
+            if self.n_cal and np.any(e["J_cal"][n] != 0):
+                keys.append(self.key_cal)
+                blocks.append(e["J_cal"][n][None, :] * g)
+            if self.kind == "toa":
+                keys.append(self.key_clock(int(self.epoch_of[k])))
+                blocks.append(np.array([[g]]))
+            out.append(linear_container(keys, blocks, np.array([e["r"][n] * g]), values))
+        return out
+
+    # ------------------------------------------------------------------ robust weights and the outer loop
+    def _all_rows(self, values) -> np.ndarray:
+        rows = np.flatnonzero(self.usable())
+        if not len(rows):
+            return rows
+        return rows[[values.exists(X(int(i))) for i in self.kf[rows]]]
+
+    def update_weights(self, values) -> float:
+        rows = self._all_rows(values)
+        if not len(rows):
+            return 0.0
+        e = self.evaluate(values, rows)
+        d = np.abs(e["r"]) / self.stream.sigma_m[rows]
+        w = self.kernel.weights(d)
+        change = float(np.max(np.abs(w - self.weights[rows])))
+        self.weights[rows] = w
+        return max(change, 1.0) if self.kernel.annealing else change
+
+    def init_weights(self, values, i0: int, i1: int) -> float:
+        """Huber weights (convex, whatever the final kernel) for the ranges of an initialisation window."""
+        rows = self.rows(i0, i1)
+        if not len(rows) or self.kernel.kind == "none":
+            return 0.0
+        e = self.evaluate(values, rows)
+        d = np.abs(e["r"]) / self.stream.sigma_m[rows]
+        w = robust_weight(d, "huber", self.kernel.threshold)
+        change = float(np.max(np.abs(w - self.weights[rows])))
+        self.weights[rows] = w
+        return change
+
+    def linearization_point(self, values) -> np.ndarray | None:
+        """Antenna positions at the range epochs and the estimated beacons, in range sigmas."""
+        rows = self._all_rows(values)
+        if not len(rows):
+            return None
+        kf = np.unique(self.kf[rows])
+        a, _, _ = self._antenna(values, kf)
+        js = [j for j in np.flatnonzero(self.has_var & self.ready) if values.exists(self.key_beacon(j))]
+        b = self._beacon_w(values, np.array(js, dtype=int)) if js else np.zeros((0, 3))
+        b = np.nan_to_num(b)
+        return np.vstack([a, b]) / float(np.min(self.stream.sigma_m))
+
+    # ------------------------------------------------------------------ outputs
+    def factor_counts(self) -> dict[str, int]:
+        n = int(self.usable().sum())
+        return {f"range_{self.kind}": n, "range_priors": int((self.status == "uncertain").sum()) + (1 if self.n_cal else 0)}
+
+    def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
+        """``range_residuals``, ``range_beacons``, ``range_calibration`` and for TOA ``range_clock``, ``range_dop``."""
+        st = self.stream
+        n = len(st)
+        pred = np.full(n, np.nan)
+        rows = self._all_rows(values)
+        if len(rows):
+            pred[rows] = self.evaluate(values, rows)["pred"]
+        used = np.zeros(n, bool)
+        used[rows] = True
+        res = pred - st.range_m
+        resid = {"t_s": st.t_s, "sensor": np.full(n, "ranges"), "beacon_id": self.ids[st.beacon]}
+        if self.kind == "tdoa":
+            resid["ref_beacon_id"] = self.ids[st.ref]
+        resid.update(range_m=st.range_m, sigma_m=st.sigma_m, predicted_m=pred, residual_m=res,
+                     residual_sigma=res / st.sigma_m, weight=np.where(used, self.weights, np.nan), used=used)
+        out = {"range_residuals": pd.DataFrame(resid)}
+        out["range_beacons"] = self._beacon_table(values, marginals, res / st.sigma_m, used)
+        if self.n_cal:
+            out["range_calibration"] = self._calibration_table(values, marginals)
+        if self.kind == "toa":
+            out.update(self._clock_tables(values, marginals))
+        return out
+
+    def _beacon_table(self, values, marginals, rs, used) -> pd.DataFrame:
+        st = self.stream
+        nb = len(self.beacons)
+        pos = self._beacon_w(values, np.arange(nb))
+        sig = np.zeros((nb, 3))
+        for j in range(nb):
+            if not self.ready[j]:
+                sig[j] = np.nan
+            elif self.has_var[j]:
+                if marginals is not None and values.exists(self.key_beacon(j)):
+                    sig[j, : self.dims] = np.sqrt(np.diag(marginals.covariance(self.key_beacon(j))))
+                else:
+                    sig[j] = np.nan
+        if self.dims == 2:
+            sig[:, 2] = np.nan
+            pos[:, 2] = np.nan
+        nr = np.array([int(((st.beacon == j) | (st.ref == j)).sum()) for j in range(nb)])
+        rms = np.array([float(np.sqrt(np.mean(rs[used & ((st.beacon == j) | (st.ref == j))] ** 2)))
+                        if (used & ((st.beacon == j) | (st.ref == j))).any() else np.nan for j in range(nb)])
+        return pd.DataFrame({
+            "beacon_id": self.ids, "status": self.status, "e_m": pos[:, 0], "n_m": pos[:, 1], "u_m": pos[:, 2],
+            "sigma_e_m": sig[:, 0], "sigma_n_m": sig[:, 1], "sigma_u_m": sig[:, 2],
+            "prior_sigma_e_m": self.prior_sigma[:, 0], "prior_sigma_n_m": self.prior_sigma[:, 1],
+            "prior_sigma_u_m": self.prior_sigma[:, 2], "ranges": nr, "rms_residual_sigma": rms,
+        })
+
+    def _calibration_table(self, values, marginals) -> pd.DataFrame:
+        cal = self._calibration(values)
+        if marginals is not None and values.exists(self.key_cal):
+            P = marginals.covariance(self.key_cal)
+            sig = np.sqrt(np.diag(P))
+        else:
+            sig = np.full(self.n_cal, np.nan)
+        unit = np.array([1.0 if k == "offset" else 1e6 for k in self.cal_kinds])
+        return pd.DataFrame({
+            "state": self.cal_names, "kind": self.cal_kinds, "unit": ["m" if k == "offset" else "ppm" for k in self.cal_kinds],
+            "value": cal * unit, "sigma": sig * unit, "prior_sigma": self.cal_sigma * unit,
+            # 1 - posterior/prior sigma: 0 when the data say nothing about the state, 1 when they fix it
+            "estimability": 1.0 - sig / self.cal_sigma,
+        })
+
+    def _clock_tables(self, values, marginals) -> dict[str, pd.DataFrame]:
+        ms = [m for m in range(len(self.epoch_t)) if values.exists(self.key_clock(m))]
+        c = np.array([values.atVector(self.key_clock(m))[0] for m in ms])
+        sc = (np.array([np.sqrt(marginals.covariance(self.key_clock(m))[0, 0]) for m in ms])
+              if marginals is not None else np.full(len(ms), np.nan))
+        out = {"range_clock": pd.DataFrame({"t_s": self.epoch_t[ms], "clock_m": c, "sigma_clock_m": sc})}
+        if marginals is not None and ms:
+            rows = []
+            st = self.stream
+            for m, s_c in zip(ms, sc):
+                i = int(self.kf_of_epoch[m])
+                pose = values.atPose3(X(i))
+                R = pose.rotation().matrix()
+                C_nw = self.frame.R_wn_at(pose.translation()).T
+                A = C_nw @ R
+                P = A @ marginals.covariance(X(i))[3:, 3:] @ A.T
+                Pfull = np.zeros((4, 4))
+                Pfull[:3, :3] = P
+                Pfull[3, 3] = s_c**2
+                sel = (self.epoch_of == m) & self.usable()
+                sigma = float(np.median(st.sigma_m[sel])) if sel.any() else np.nan
+                d = dilution_of_precision(Pfull, sigma)
+                rows.append({"t_s": float(self.epoch_t[m]), "ranges": int(sel.sum()), "sigma_m": sigma, **d})
+            out["range_dop"] = pd.DataFrame(rows)
+        return out
+
+    def diagnostics(self, sol=None) -> list[str]:
+        """Notes for the run summary (initialisation of beacons, settings changed)."""
+        return list(self.notes)
+
+    def calibration_entries(self, values, marginals) -> list[dict]:
+        """Range offsets and scale factors for the run's calibration report (:mod:`fgnav.calibration`)."""
+        if not self.n_cal:
+            return []
+        cal = self._calibration(values)
+        sig = (np.sqrt(np.diag(marginals.covariance(self.key_cal))) if marginals is not None and values.exists(self.key_cal)
+               else np.full(self.n_cal, np.nan))
+        out = []
+        for k in range(self.n_cal):
+            f, unit = (1.0, "m") if self.cal_kinds[k] == "offset" else (1e6, "ppm")
+            out.append({"name": "ranges." + self.cal_names[k].replace(" ", "_").replace("(", "").replace(")", ""),
+                        "unit": unit, "estimate": np.array([cal[k] * f]), "sigma": np.array([sig[k] * f]),
+                        "prior_sigma": np.array([self.cal_sigma[k] * f]), "t_s": np.array([float(self.epoch_t[0])]),
+                        "constant": True})
+        return out

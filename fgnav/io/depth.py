@@ -1,0 +1,52 @@
+"""Reader of pressure depth (``depth.csv``: ``t_s, depth_m[, sigma_m]``), positive down, metres below the
+datum of the ``depth`` section of ``dataset.yaml``.  Knows nothing of factors."""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import DataError
+from .tables import TableSpec, check_rate, read_table
+
+DEPTH_SPEC = TableSpec(required=("t_s", "depth_m"), optional=("sigma_m",))
+
+
+@dataclass(frozen=True)
+class DepthStream:
+    """Depth below the datum [m] (positive down) with 1-sigma; sensor lever arm and datum from the config."""
+
+    t_s: np.ndarray
+    depth_m: np.ndarray
+    sigma_m: np.ndarray
+    lever_b: np.ndarray
+    datum_h_m: float
+
+    def __len__(self) -> int:
+        return len(self.t_s)
+
+
+def read_depth(path, cfg) -> tuple[DepthStream, list[str]]:
+    """Read ``depth.csv``; check sigmas and plausible depths (a pressure in Pa or dbar shows up here)."""
+    path = Path(path)
+    tab = read_table(path, DEPTH_SPEC, "depth")
+    n = len(tab["t_s"])
+    notes = check_rate(path, tab["t_s"], cfg.rate_hz, "depth", tolerance=0.25) if cfg.rate_hz is not None else []
+    bad = np.flatnonzero(np.abs(tab["depth_m"]) > 12000.0)
+    if len(bad):
+        i = int(bad[0])
+        raise DataError(path, f"depth {tab['depth_m'][i]:.6g} m is deeper than any ocean: the data look like a pressure; "
+                              "give metres below the datum", line=i + 2, field="depth_m")
+    if "sigma_m" in tab:
+        s = tab["sigma_m"]
+        bad = np.flatnonzero(s <= 0)
+        if len(bad):
+            i = int(bad[0])
+            raise DataError(path, f"sigma must be positive, got {s[i]}", line=i + 2, field="sigma_m")
+    elif cfg.sigma_m is not None:
+        s = np.full(n, cfg.sigma_m)
+    else:
+        raise DataError(path, "no sigma_m column and no depth.sigma_m in dataset.yaml", line=1)
+    return DepthStream(tab["t_s"], tab["depth_m"], np.asarray(s, float), np.asarray(cfg.lever_arm_b_m, float),
+                       float(cfg.datum_h_m)), notes
