@@ -1,0 +1,510 @@
+"""Odometer as a sensor block: forward speed at keyframes, distance travelled, calibration states.
+
+Variables
+---------
+``O(j)``  odometer calibration node ``j``: ``[k, theta_m, psi_m]`` -- scale-factor error (true speed =
+          (1 + k) x measured), pitch and heading of the vehicle axis relative to the IMU [rad] --
+          constant over the keyframes of its span (``odometer.calibration_interval_s``, default 60 s).
+
+Process (exactly linear, built once): ``k`` a random walk (S1) or first-order Gauss-Markov process (S2);
+the mounting angles a random walk of ``mounting_rw_deg_per_sqrt_h`` (default 0: constant, held by a
+numerically tight 1e-6 rad link between nodes).  One vector per node keeps every measurement factor
+on three keys (``X``, ``V``, ``O``), which GTSAM builds directly in C++.
+
+Measurements
+------------
+- speed at every keyframe whose window holds odometer samples (:func:`fgnav.sensors.odometer.keyframe_speeds`:
+  a least-squares polynomial over the samples nearest that keyframe, evaluated at its time, with the
+  exact variance that implies), against :class:`~fgnav.sensors.odometer.OdometerSpeedModel`: a
+  linearised factor rebuilt by the outer loop with IRLS robust weights (wheel slip);
+- distance travelled over windows of about ``distance_window_m`` (S2: 1 km) for distance and pulse
+  odometers, whose count does not accumulate quantisation error
+  (:class:`~fgnav.sensors.odometer.DistanceModel`).  A factor on every pose of a window would make
+  the graph dense (measured: marginals 45x slower on 10 minutes), so the path length of the
+  measurement point is carried by auxiliary scalars that keep it banded.  With ``q_i`` the point's
+  position at keyframe ``i``, ``g_i = f_i u_i`` (``u_i`` the chord direction of interval ``i``, ``f_i``
+  its arc/chord ratio, at the linearisation point) and ``D(i)`` the path length up to keyframe ``i``,
+  ``D(i+1) - D(i) = g_i.(q_{i+1} - q_i) + n_i``.  The helper ``E(i) = D(i) - g_i.(q_i - r_i)``, with
+  ``r_i`` the point's position at the linearisation point (so that ``E`` is the path length there and
+  keeps its meaning when ``g`` changes), turns this into one three-key link per keyframe,
+  ``E(i+1) - E(i) - (g_i - g_{i+1}).q_{i+1} + g_i.r_i - g_{i+1}.r_{i+1} = n_i``; ``D`` exists only at
+  window ends, tied by ``D(a) = E(a) + g_a.(q_a - r_a)``, and the window measurement
+  ``D(b) - D(a) = (1 + k) D_meas`` is exactly linear.  Where the odometer says the vehicle stood
+  (under 5 cm over the interval) the chord's direction is noise: its length is kept as a constant.
+"""
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pandas as pd
+from gtsam.symbol_shorthand import B, D, E, O, V, X
+
+from ..errors import ConfigError
+from ..sensors.odometer import DistanceModel, OdometerSpeedModel, R_vb, keyframe_speeds
+from .blocks import SensorBlock
+from ..transform import skew as _skew
+from .linear import linear_container, robust_weight, unit_noise
+
+#: link between consecutive nodes of a constant state [rad]: tight, yet conditioned like the IMU bias chain
+_CONSTANT_LINK_RAD = 1e-6
+#: compliance of one path-length link, relative to its chord, and its floor [m]: the chord-to-arc model
+#: itself is good to 1e-5, but a link that stiff resists the rotation of a GNSS-free stretch between
+#: relinearisations (chord x dpsi^2 / 2) and the outer loop crawls; 1e-3 of the chord adds only 0.12 m
+#: per km (sqrt of 67 links of 15 m) to a window whose own sigma is 0.2 m (distance_sigma_rel)
+_ARC_SIGMA_REL = 1e-3
+_ARC_SIGMA_FLOOR_M = 1e-3
+#: sigma of the tie between a window end's path length and the chain helper (a definition) [m]
+_TIE_SIGMA_M = 1e-3
+#: below this measured distance over an interval the chord's direction is noise: the link keeps its
+#: value but not its pose Jacobian (a data-based switch, so the outer loop cannot oscillate) [m]
+_ARC_MIN_MOVE_M = 0.05
+
+
+class CalibrationNodes:
+    """Nodes of a slowly varying calibration vector over the keyframes, and their exactly linear process.
+
+    Parameters
+    ----------
+    t_kf : (K,) float
+        Keyframe times [s].
+    interval_s : float
+        Node spacing; node ``j`` holds the keyframes with ``floor((t - t0) / interval_s) == j``.
+    symbol : callable
+        Key of node ``j`` (e.g. ``gtsam.symbol_shorthand.O``).
+    """
+
+    def __init__(self, t_kf: np.ndarray, interval_s: float, symbol):
+        raw = np.floor((t_kf - t_kf[0]) / interval_s + 1e-9).astype(int)
+        _, self.node_of_kf = np.unique(raw, return_inverse=True)
+        self.J = int(self.node_of_kf.max()) + 1
+        self.node_kf = np.array([int(np.flatnonzero(self.node_of_kf == j)[0]) for j in range(self.J)])
+        self.t_node = t_kf[self.node_kf]
+        self.symbol = symbol
+
+    def key(self, j: int) -> int:
+        return self.symbol(int(j))
+
+    def nodes(self, i0: int, i1: int) -> np.ndarray:
+        """Nodes touched by keyframes ``i0..i1``."""
+        return np.arange(int(self.node_of_kf[i0]), int(self.node_of_kf[i1]) + 1)
+
+    def process_factors(self, phi_sigma) -> list:
+        """``(keyframe, factor)`` pairs linking node ``j`` to ``j+1``: ``O(j+1) - phi O(j) = w``.
+
+        ``phi_sigma(dt_s) -> (phi, sigma_w)`` per component.
+        """
+        dim = len(phi_sigma(1.0)[0])
+        lin = gtsam.Values()
+        for j in range(self.J):
+            lin.insert(self.key(j), np.zeros(dim))
+        out = []
+        for j in range(self.J - 1):
+            phi, sw = phi_sigma(float(self.t_node[j + 1] - self.t_node[j]))
+            f = linear_container([self.key(j + 1), self.key(j)], [np.diag(1 / sw), np.diag(-phi / sw)], np.zeros(dim), lin)
+            out.append((int(self.node_kf[j + 1]), f))
+        return out
+
+    def select(self, factors, i0: int, i1: int) -> list:
+        """Process factors inside keyframes ``i0..i1`` (both of their nodes touched by the window)."""
+        return [f for kf, f in factors if i0 < kf <= i1]
+
+
+def corrected_gyro(problem, values, kf: np.ndarray) -> np.ndarray:
+    """Bias-corrected gyro at keyframes ``kf``: what :meth:`Problem.gyro_at` gives, one bias lookup per node."""
+    imu = problem.imu
+    kf = np.asarray(kf, int)
+    k = np.clip(np.searchsorted(imu.t_s, problem.t_kf[kf], side="left"), 0, len(imu.t_s) - 1)
+    nodes = problem.node_of[np.minimum(kf, problem.K - 2)]
+    u, inv = np.unique(nodes, return_inverse=True)
+    bias = np.array([values.atConstantBias(B(int(j))).gyroscope() for j in u]).reshape(-1, 3)
+    return imu.gyro_radps[k] - bias[inv]
+
+
+def _gm_or_rw(sigma0: float, rw_per_sqrt_s: float, tau_s: float | None):
+    """``(phi, sigma_w)`` of a scalar random walk (``tau_s`` None) or Gauss-Markov process (stationary sigma0)."""
+    def f(dt):
+        if tau_s is None:
+            return 1.0, rw_per_sqrt_s * np.sqrt(dt)
+        phi = np.exp(-dt / tau_s)
+        return phi, sigma0 * np.sqrt(max(1.0 - phi * phi, 1e-18))
+    return f
+
+
+class OdometerBlock(SensorBlock):
+    """Odometer speed (and distance) with scale factor and mounting angles as states.
+
+    Parameters
+    ----------
+    rec : Recording
+        Needs ``rec.config.odometer`` and ``rec.streams["odometer"]``.
+    options : RunOptions
+        ``options.aiding.odometer`` (keyframe speeds, robust kernel, calibration nodes, distance windows).
+    """
+
+    name = "odometer"
+
+    def __init__(self, rec, options):
+        self.cfg = cfg = rec.config.odometer
+        self.opt = options.aiding.odometer
+        stream = rec.streams["odometer"]
+        after = options.aiding.withhold_after_s.get("odometer")
+        if after is not None:
+            stream = stream.select(stream.t_s <= after)
+        if len(stream) < 2:
+            raise ConfigError("odometer: fewer than two samples left (check --after / withhold_after_s)")
+        self.stream = stream
+        self.lever_b = np.asarray(cfg.lever_arm_b_m, float)
+        self.model = OdometerSpeedModel(self.lever_b)
+        self.distance_model = DistanceModel(self.lever_b)
+        sf = cfg.scale_factor
+        self.sigma_k0 = sf.initial_sigma
+        self.k_process = _gm_or_rw(sf.initial_sigma, sf.rw_per_sqrt_h / 60.0, sf.corr_time_s)
+        self.mount0 = np.radians([cfg.mounting_pitch_deg, cfg.mounting_heading_deg])
+        self.sigma_mount = np.radians(cfg.mounting_sigma_deg)
+        self.mount_rw = np.radians(self.opt.mounting_rw_deg_per_sqrt_h) / 60.0  # rad/sqrt(s)
+
+    # ------------------------------------------------------------------ setup
+    @property
+    def prior_mean(self) -> np.ndarray:
+        return np.array([0.0, *self.mount0])
+
+    @property
+    def prior_sigma(self) -> np.ndarray:
+        return np.array([self.sigma_k0, self.sigma_mount, self.sigma_mount])
+
+    def _phi_sigma(self, dt):
+        phi_k, s_k = self.k_process(dt)
+        s_m = max(self.mount_rw * np.sqrt(dt), _CONSTANT_LINK_RAD)
+        return np.array([phi_k, 1.0, 1.0]), np.array([max(s_k, 1e-12), s_m, s_m])
+
+    def attach(self, problem) -> None:
+        super().attach(problem)
+        self.nodes = CalibrationNodes(problem.t_kf, self.opt.calibration_interval_s, O)
+        self.meas = keyframe_speeds(self.stream, problem.t_kf, self.opt.keyframe_speed, self.opt.min_samples)
+        self.weights = np.ones(len(self.meas.kf))
+        self._process = self.nodes.process_factors(self._phi_sigma)
+        self._prior_noise = gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
+        self._meas_at_kf = np.full(problem.K, -1)
+        self._meas_at_kf[self.meas.kf] = np.arange(len(self.meas.kf))
+        #: measurements whose row the non-holonomic block stacks into its own factor (same keys), set by it
+        self.merged = np.zeros(len(self.meas.kf), bool)
+        self.windows = self._distance_windows(problem) if self.stream.kind == "distance" and self.opt.distance_window_m > 0 else []
+        if self.windows:
+            self.chain = (self.windows[0]["a"], self.windows[-1]["b"])
+            self.alpha = self._turn_angles(problem)
+            self.moving = np.diff(self.stream.distance_at(problem.t_kf)) >= _ARC_MIN_MOVE_M
+            self.ends = np.unique([w["a"] for w in self.windows] + [w["b"] for w in self.windows])
+            self.window_weights = np.ones(len(self.windows))
+        else:
+            self.chain = None
+
+    def _distance_windows(self, problem) -> list[dict]:
+        """Consecutive keyframe windows of about ``distance_window_m`` measured distance."""
+        t = problem.t_kf
+        D = self.stream.distance_at(t)
+        ok = np.isfinite(D)
+        out, a = [], None
+        W = self.opt.distance_window_m
+        for i in np.flatnonzero(ok):
+            if a is None:
+                a = i
+                continue
+            if D[i] - D[a] >= W:
+                out.append(self._window(problem, int(a), int(i), float(D[i] - D[a])))
+                a = i
+        return out
+
+    def _window(self, problem, a: int, b: int, D: float) -> dict:
+        # both ends interpolated in the cumulative distance (quantisation included in stream.sigma), and
+        # the odometer's own distance error beyond its scale factor (tyre slip, uneven road)
+        sigma = float(np.sqrt(2.0 * self.stream.sigma**2 + (self.opt.distance_sigma_rel * D) ** 2))
+        node = int(self.nodes.node_of_kf[(a + b) // 2])
+        return {"a": a, "b": b, "D_m": D, "sigma_m": max(sigma, 1e-4), "node": node}
+
+    @staticmethod
+    def _turn_angles(problem) -> np.ndarray:
+        """Change of the travel direction over every keyframe interval: the gyro's pitch and yaw angles [rad]."""
+        imu = problem.imu
+        cum = np.concatenate([np.zeros((1, 2)), np.cumsum(imu.gyro_radps[:, 1:] * imu.dt_s[:, None], axis=0)])
+        t_cum = np.concatenate([[imu.t_s[0] - imu.dt_s[0]], imu.t_s])
+        ang = np.column_stack([np.interp(problem.t_kf, t_cum, cum[:, c]) for c in range(2)])
+        return np.linalg.norm(np.diff(ang, axis=0), axis=1)
+
+    def window_residuals(self, values) -> np.ndarray:
+        """Whitened ``D(b) - D(a) - (1 + k) D_meas`` of every distance window at ``values``."""
+        return np.array([(values.atVector(D(w["b"]))[0] - values.atVector(D(w["a"]))[0]
+                          - (1.0 + values.atVector(O(w["node"]))[0]) * w["D_m"]) / w["sigma_m"] for w in self.windows])
+
+    def _window_factors(self, values) -> list:
+        """The distance windows: linear in ``D`` and ``k``, with their IRLS robust weights (slip)."""
+        r = self.window_residuals(values)
+        out = []
+        for w, rr, wt in zip(self.windows, r, self.window_weights, strict=True):
+            s = w["sigma_m"] / np.sqrt(wt)
+            out.append(linear_container([D(w["b"]), D(w["a"]), O(w["node"])],
+                                        [np.array([[1 / s]]), np.array([[-1 / s]]), np.array([[-w["D_m"] / s, 0.0, 0.0]])],
+                                        np.array([rr * np.sqrt(wt)]), values))
+        return out
+
+    # ------------------------------------------------------------------ keys
+    def key_kinds(self) -> dict[str, str]:
+        return {"o": "odometer calibration (scale factor, mounting angles)", "d": "odometer path length at a window end",
+                "e": "odometer path-length helper"}
+
+    def key_getters(self) -> dict[str, str]:
+        return {"o": "atVector", "d": "atVector", "e": "atVector"}
+
+    def key_time(self, char: str, index: int) -> float | None:
+        if char == "o":
+            return float(self.nodes.t_node[index])
+        return float(self.problem.t_kf[index]) if char in "de" else None
+
+    def calibration_key(self, i: int) -> int:
+        """Key of the calibration node used at keyframe ``i``."""
+        return O(int(self.nodes.node_of_kf[i]))
+
+    def calibration_at(self, values, kf: np.ndarray) -> np.ndarray:
+        """Calibration ``[k, theta_m, psi_m]`` at keyframes ``kf``, ``(N, 3)`` (one lookup per node)."""
+        nodes = self.nodes.node_of_kf[np.asarray(kf, int)]
+        u, inv = np.unique(nodes, return_inverse=True)
+        c = np.array([values.atVector(O(int(j))) for j in u]).reshape(-1, 3)
+        return c[inv]
+
+    def mount_at(self, values, kf: np.ndarray) -> np.ndarray:
+        """Mounting angles ``[theta_m, psi_m]`` [rad] at keyframes ``kf``, ``(N, 2)``."""
+        return self.calibration_at(values, kf)[:, 1:]
+
+    # ------------------------------------------------------------------ static part
+    def insert_initial(self, values, i0: int, i1: int) -> None:
+        for j in self.nodes.nodes(i0, i1):
+            k = self.nodes.key(j)
+            if not values.exists(k):
+                prev = self.nodes.key(j - 1) if j > 0 else None
+                values.insert(k, values.atVector(prev) if prev is not None and values.exists(prev) else self.prior_mean)
+
+    def _insert_chain(self, values) -> None:
+        """The path-length helpers, from the (initialised) trajectory: every link and tie at zero residual."""
+        c0, c1 = self.chain
+        g, q, _, kappa, _ = self._geometry(values, c0, c1)
+        inc = np.einsum("ni,ni->n", g[:-1], q[1:] - q[:-1]) + kappa[:-1]
+        e = np.concatenate([[0.0], np.cumsum(inc)])
+        for n, i in enumerate(range(c0, c1 + 1)):
+            values.insert(E(i), np.array([e[n]]))
+            if i in self.ends:
+                values.insert(D(i), np.array([e[n]]))
+
+    def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
+        out = [gtsam.PriorFactorVector(O(0), self.prior_mean, self._prior_noise)] if first_window else []
+        out += self.nodes.select(self._process, i0, i1)
+        if self.chain is not None and i0 == 0 and i1 == self.problem.K - 1:
+            # the path length's origin (a gauge: only differences are measured); global solve only
+            out.append(gtsam.PriorFactorVector(D(self.chain[0]), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, 1.0)))
+        return out
+
+    def window_priors(self, values, i0: int, i1: int) -> list:
+        k = self.calibration_key(i0)
+        return [gtsam.PriorFactorVector(k, values.atVector(k), self._prior_noise)]
+
+    # ------------------------------------------------------------------ speed measurements
+    def _states(self, values, kf):
+        p = self.problem
+        poses = [values.atPose3(X(int(i))) for i in kf]
+        R = np.array([q.rotation().matrix() for q in poses]).reshape(-1, 3, 3)
+        v = np.array([values.atVector(V(int(i))) for i in kf]).reshape(-1, 3)
+        w = corrected_gyro(p, values, kf)
+        return R, v, w, self.calibration_at(values, kf)
+
+    def speed_rows(self, values, m: np.ndarray) -> dict:
+        """Whitened, robust-weighted rows of measurements ``m``: ``r`` (M,), ``A_x`` (M,6), ``A_v``, ``A_c`` (M,3)."""
+        r = self.residuals(values, m)
+        sw = np.sqrt(self.weights[m])[:, None]
+        A_x = np.hstack([r["Jr"], np.zeros((len(m), 3))]) * sw
+        return {"r": r["r"] * sw[:, 0], "A_x": A_x, "A_v": r["Jv"] * sw, "A_c": r["Jc"] * sw}
+
+    def residuals(self, values, m: np.ndarray) -> dict:
+        """Whitened speed residuals and Jacobians at ``values`` for measurements ``m``."""
+        kf = self.meas.kf[m]
+        R, v, w, c = self._states(values, kf)
+        s, sig = self.meas.speed_mps[m], self.meas.sigma_mps[m]
+        w_ie = self.problem.frame.omega_ie_w
+        r = self.model.residual(R, v, w, w_ie, c, s) / sig
+        Jr, Jv, Jc = self.model.jacobians(R, v, w, w_ie, c, s)
+        return {"r": r, "Jr": Jr / sig[:, None], "Jv": Jv / sig[:, None], "Jc": Jc / sig[:, None], "kf": kf}
+
+    def linearized_factors(self, values, i0: int, i1: int) -> list:
+        out = self._speed_factors(values, i0, i1)
+        if self.chain is not None and i0 == 0 and i1 == self.problem.K - 1:
+            # the distance chain in the global solve only: the forward initialisation resets its
+            # dead reckoning to every GNSS fix (metre-level chords on a stop) and has no robust
+            # weights yet (a slipping wheel would bend it).  Its variables are created here, the first
+            # time the whole graph is built, from the initialised trajectory.
+            if not values.exists(E(self.chain[0])):
+                self._insert_chain(values)
+            out += self._link_factors(values, i0, i1) + self._window_factors(values)
+        return out
+
+    def _geometry(self, values, a: int, b: int):
+        """Chain geometry at ``values`` for keyframes ``a..b``.
+
+        Returns ``g`` (n, 3): ``f u`` of each keyframe's interval (the last keyframe of the chain takes
+        its predecessor's; zero where the vehicle stood), ``q`` (n, 3) the point's positions, ``J_q``
+        (n, 3, 6) their Jacobians w.r.t. the poses, ``kappa`` (n,) the arc length the linear part misses
+        (the kept chord length where the vehicle stood, else 0), and the chord lengths of intervals
+        ``a..b-1``.  ``g_b`` uses the interval after ``b`` when its pose exists (else the one before):
+        only its consistency within one graph matters, the helpers absorb it.
+        """
+        c1 = self.chain[1]
+        hi = b + 1 if (b < c1 and values.exists(X(b + 1))) else b  # chords a .. hi-1
+        idx = np.arange(a, hi + 1)
+        poses = [values.atPose3(X(int(i))) for i in idx]
+        R = np.array([x.rotation().matrix() for x in poses])
+        q = np.array([x.translation() for x in poses]) + R @ self.lever_b
+        d = np.diff(q, axis=0)
+        c = np.linalg.norm(d, axis=1)
+        f = self.distance_model.arc_factor(self.alpha[a:hi])
+        mv = self.moving[a:hi] & (c > 1e-6)
+        g = np.where(mv[:, None], f[:, None] * d / np.maximum(c, 1e-9)[:, None], 0.0)
+        kappa = np.where(mv, 0.0, f * c)
+        n = b - a + 1
+        if len(g) < n:  # b is the chain's last keyframe
+            g = np.vstack([g, g[-1:] if len(g) else np.zeros((1, 3))])
+            kappa = np.concatenate([kappa, [0.0]])
+        J_q = np.concatenate([-R[:n] @ _skew(self.lever_b), R[:n]], axis=2)
+        return g[:n], q[:n], J_q, kappa[:n], c[: n - 1]
+
+    def _link_factors(self, values, i0: int, i1: int) -> list:
+        """Path-length links and the ties at window ends, linearised at ``values`` (where ``q = r``)."""
+        if self.chain is None:
+            return []
+        c0, c1 = self.chain
+        a, b = max(i0, c0), min(i1, c1)
+        if a > b:
+            return []
+        g, q, J_q, kappa, c = self._geometry(values, a, b)
+        e = np.array([values.atVector(E(int(i)))[0] for i in range(a, b + 1)])
+        f = self.distance_model.arc_factor(self.alpha[a:b]) if b > a else np.empty(0)
+        sig = np.maximum(_ARC_SIGMA_REL * f * c, _ARC_SIGMA_FLOOR_M) if b > a else np.empty(0)
+        out = []
+        unit = unit_noise(1)
+        dg = g[:-1] - g[1:]
+        # at the linearisation point q = r: the link's residual is E(i+1) - E(i) - g_i.(q_{i+1} - q_i) - kappa_i
+        r = (e[1:] - e[:-1] - np.einsum("ni,ni->n", g[:-1], q[1:] - q[:-1]) - kappa[:-1]) / sig
+        A_q = -np.einsum("ni,nij->nj", dg, J_q[1:]) / sig[:, None]
+        for n in range(b - a):
+            i = a + n
+            one = np.array([[1.0 / sig[n]]])
+            jf = gtsam.JacobianFactor(E(i + 1), one, E(i), -one, X(i + 1), A_q[n][None, :], np.array([-r[n]]), unit)
+            out.append(gtsam.LinearContainerFactor(jf, values))
+        tie = np.array([[1.0 / _TIE_SIGMA_M]])
+        for i in self.ends[(self.ends >= a) & (self.ends <= b)]:
+            n = int(i) - a
+            r = (values.atVector(D(int(i)))[0] - e[n]) / _TIE_SIGMA_M
+            out.append(linear_container([D(int(i)), E(int(i)), X(int(i))], [tie, -tie, -(g[n] @ J_q[n])[None, :] / _TIE_SIGMA_M],
+                                        np.array([r]), values))
+        return out
+
+    def _speed_factors(self, values, i0: int, i1: int) -> list:
+        m = np.flatnonzero((self.meas.kf >= i0) & (self.meas.kf <= i1) & ~self.merged)
+        if len(m) == 0:
+            return []
+        r = self.residuals(values, m)
+        z3 = np.zeros(3)
+        out = []
+        for n, mm in enumerate(m):
+            i = int(r["kf"][n])
+            sw = np.sqrt(self.weights[mm])
+            A_x = np.concatenate([r["Jr"][n], z3])[None, :] * sw
+            out.append(linear_container([X(i), V(i), self.calibration_key(i)],
+                                        [A_x, r["Jv"][n][None, :] * sw, r["Jc"][n][None, :] * sw],
+                                        np.array([r["r"][n] * sw]), values))
+        return out
+
+    def update_weights(self, values) -> float:
+        if len(self.meas.kf) == 0:
+            return 0.0
+        r = self.residuals(values, np.arange(len(self.meas.kf)))["r"]
+        w = robust_weight(np.abs(r), self.opt.robust, self.opt.robust_threshold)
+        change = float(np.max(np.abs(w - self.weights)))
+        self.weights = w
+        if self.chain is not None and values.exists(D(int(self.ends[-1]))):
+            ww = robust_weight(np.abs(self.window_residuals(values)), self.opt.robust, self.opt.robust_threshold)
+            change = max(change, float(np.max(np.abs(ww - self.window_weights))))
+            self.window_weights = ww
+        return change
+
+    def linearization_point(self, values) -> np.ndarray | None:
+        """Velocity of the measurement point in vehicle axes at the measured keyframes, in sigmas."""
+        if len(self.meas.kf) == 0:
+            return None
+        R, v, w, c = self._states(values, self.meas.kf)
+        u = self.model.velocity.velocity_v(R, v, w, self.problem.frame.omega_ie_w, c[:, 1], c[:, 2])
+        return u / self.meas.sigma_mps[:, None]
+
+    # ------------------------------------------------------------------ initial guesses, evidence, outputs
+    def fix(self, i: int, R_wb: np.ndarray):
+        """Velocity guess at keyframe ``i`` from the measured speed along the nominal vehicle axis."""
+        m = self._meas_at_kf[i] if hasattr(self, "_meas_at_kf") else -1
+        if m < 0:
+            return None, None
+        u_b = R_vb(*self.mount0).T @ np.array([self.meas.speed_mps[m], 0.0, 0.0])
+        p = self.problem
+        k = int(np.clip(np.searchsorted(p.imu.t_s, p.t_kf[i]), 0, len(p.imu.t_s) - 1))
+        w_b = p.imu.gyro_radps[k]
+        return None, R_wb @ (u_b - np.cross(w_b, self.lever_b))
+
+    def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
+        t, v = self.stream.speeds()
+        return t, np.abs(v)
+
+    def factor_counts(self) -> dict[str, int]:
+        n_links = 0 if self.chain is None else (self.chain[1] - self.chain[0]) + len(self.ends)
+        return {"odometer_speed": int(len(self.meas.kf)), "odometer_distance": len(self.windows),
+                "odometer_path_links": n_links, "odometer_calibration_process": len(self._process)}
+
+    def node_estimates(self, values, marginals) -> tuple[np.ndarray, np.ndarray]:
+        """Calibration ``[k, theta_m, psi_m]`` and 1-sigma at every node, ``(J, 3)`` each."""
+        est = np.array([values.atVector(O(j)) for j in range(self.nodes.J)])
+        if marginals is None:
+            return est, np.full_like(est, np.nan)
+        sig = np.array([np.sqrt(np.diag(marginals.covariance(O(j)))) for j in range(self.nodes.J)])
+        return est, sig
+
+    def prior_sigma_nodes(self) -> np.ndarray:
+        """Prior 1-sigma of ``[k, theta_m, psi_m]`` at every node (the process alone), ``(J, 3)``."""
+        t = self.nodes.t_node - self.nodes.t_node[0]
+        sf = self.cfg.scale_factor
+        if sf.corr_time_s is None:
+            sk = np.sqrt(self.sigma_k0**2 + (sf.rw_per_sqrt_h / 60.0) ** 2 * t)
+        else:
+            sk = np.full(len(t), self.sigma_k0)
+        sm = np.sqrt(self.sigma_mount**2 + self.mount_rw**2 * t)
+        return np.column_stack([sk, sm, sm])
+
+    def calibration_entries(self, values, marginals) -> list[dict]:
+        """Scale factor and mounting angles for :mod:`fgnav.calibration` (first node; all nodes summarised)."""
+        est, sig = self.node_estimates(values, marginals)
+        prior = self.prior_sigma_nodes()
+        names = [("odometer.scale_factor", "1", 1.0), ("odometer.mounting_pitch", "deg", np.degrees(1.0)),
+                 ("odometer.mounting_heading", "deg", np.degrees(1.0))]
+        out = []
+        for c, (name, unit, f) in enumerate(names):
+            out.append({"name": name, "unit": unit, "estimate": est[:, c] * f, "sigma": sig[:, c] * f,
+                        "prior_sigma": prior[:, c] * f, "t_s": self.nodes.t_node,
+                        "constant": c > 0 and self.mount_rw == 0.0})
+        return out
+
+    def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
+        """``odometer_residuals`` (speed at keyframes, normalised residual, weight) and ``odometer_calibration``."""
+        out = {}
+        if len(self.meas.kf):
+            r = self.residuals(values, np.arange(len(self.meas.kf)))["r"]
+            out["odometer_residuals"] = pd.DataFrame({
+                "t_s": self.problem.t_kf[self.meas.kf], "speed_mps": self.meas.speed_mps, "sigma_mps": self.meas.sigma_mps,
+                "n_samples": self.meas.n_samples, "residual_sigma": r, "weight": self.weights})
+        est, sig = self.node_estimates(values, marginals)
+        d = np.degrees(1.0)
+        out["odometer_calibration"] = pd.DataFrame({
+            "t_s": self.nodes.t_node, "scale_factor": est[:, 0], "mounting_pitch_deg": est[:, 1] * d,
+            "mounting_heading_deg": est[:, 2] * d, "sigma_scale_factor": sig[:, 0],
+            "sigma_mounting_pitch_deg": sig[:, 1] * d, "sigma_mounting_heading_deg": sig[:, 2] * d})
+        return out
