@@ -1,0 +1,253 @@
+"""Camera: tracked features as GTSAM smart projection factors (landmarks eliminated), visual-inertial.
+
+Every feature track becomes one ``gtsam.SmartProjectionPoseFactorCal3_S2`` on the body poses ``X(i)``
+of the keyframes at its frames, with the body-to-camera extrinsic as ``body_P_sensor``; GTSAM
+triangulates the landmark and eliminates it (Schur complement) inside the factor, in C++.  Pixels are
+undistorted with OpenCV first (:class:`fgnav.vision.camera.CameraModel`), so the factor uses an ideal
+pinhole with the same focal lengths.  The scale comes from the IMU and GNSS of the same graph.
+
+Robustness and degeneracy, checked at the current estimate each time the factors are rebuilt (by the
+windowed initialisation and by every outer relinearisation):
+
+- the track is triangulated (linear least squares on the rays); observations whose reprojection error
+  exceeds ``outlier_sigma`` sigmas are dropped one at a time, worst first (wrong matches);
+- a track with fewer than ``min_views`` remaining views, a largest angle between its rays below
+  ``min_parallax_deg`` (no triangulation from tiny parallax: a car standing still or a point far ahead),
+  a landmark behind a camera or farther than ``max_range_m`` gives no factor;
+- the rest get an IRLS Huber weight on their RMS whitened reprojection error (the factor's isotropic
+  sigma is ``sigma_px / sqrt(w)``), and GTSAM's ``ZERO_ON_DEGENERACY`` guards the triangulations the
+  optimiser does itself.
+"""
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pandas as pd
+from gtsam.symbol_shorthand import X
+
+from .blocks import SensorBlock
+from .keyframes import index_of
+from .linear import robust_weight
+
+
+def triangulate(R_wc: np.ndarray, c_w: np.ndarray, xn: np.ndarray) -> tuple[np.ndarray, float]:
+    """Linear least-squares point closest to the rays ``c_w + s R_wc xn`` and the largest ray angle [deg].
+
+    ``R_wc`` (n,3,3), ``c_w`` (n,3), ``xn`` (n,3) normalised image coordinates (z = 1).
+    """
+    d = np.einsum("nij,nj->ni", R_wc, xn)
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+    A = P.sum(axis=0)
+    b = np.einsum("nij,nj->i", P, c_w)
+    cosmin = float(np.clip((d @ d.T).min(), -1.0, 1.0))
+    try:
+        Xw = np.linalg.solve(A, b)
+    except np.linalg.LinAlgError:
+        Xw = np.full(3, np.nan)
+    return Xw, float(np.degrees(np.arccos(cosmin)))
+
+
+class CameraBlock(SensorBlock):
+    """Tracked features of one camera (``rec.streams["camera"]``).
+
+    Parameters
+    ----------
+    rec : Recording
+    options : RunOptions
+        ``options.camera``: :class:`fgnav.options.CameraOptions`.
+    """
+
+    name = "camera"
+
+    def __init__(self, rec, options):
+        self.opt = options.camera
+        fs = rec.streams["camera"]
+        cam = fs.camera
+        t0, t1 = rec.t_start_s, rec.t_end_s
+        keep = (fs.t_s >= t0) & (fs.t_s <= t1)
+        frames = np.unique(fs.t_s[keep])
+        if self.opt.frame_interval_s > 0 and len(frames):
+            sel = [frames[0]]
+            for t in frames[1:]:
+                if t - sel[-1] >= self.opt.frame_interval_s - 1e-9:
+                    sel.append(t)
+            frames = np.array(sel)
+        keep &= np.isin(fs.t_s, frames)
+        self.t_frames = frames
+        self.t_obs = fs.t_s[keep]
+        self.track = fs.track_id[keep]
+        self.uv = cam.undistort(fs.uv_px[keep])  # ideal pinhole pixels
+        self.camera = cam
+        self.sigma_px = cam.pixel_sigma_px
+        K = cam.K
+        self.K = gtsam.Cal3_S2(K[0, 0], K[1, 1], K[0, 1], K[0, 2], K[1, 2])
+        self.xn = np.column_stack([self.uv, np.ones(len(self.uv))]) @ np.linalg.inv(K).T
+        self.body_P_cam = gtsam.Pose3(gtsam.Rot3(cam.R_bc), cam.t_bc)
+        order = np.lexsort((self.t_obs, self.track))
+        ids, start = np.unique(self.track[order], return_index=True)
+        self.tracks = np.split(order, start[1:])  # observation indices of each track, in time order
+        self._order, self._starts = order, start
+        self._track_of_sorted = np.repeat(np.arange(len(start)), np.diff(np.append(start, len(order))))
+        self.track_ids = ids
+        self.inlier = np.ones(len(self.t_obs), bool)
+        self.weight = np.ones(len(self.tracks))
+        self.status = np.zeros(len(self.tracks), int)  # 0 unused, 1 used, 2 degenerate, 3 too few views
+        params = gtsam.SmartProjectionParams()
+        params.setDegeneracyMode(gtsam.DegeneracyMode.ZERO_ON_DEGENERACY)
+        params.setLinearizationMode(gtsam.LinearizationMode.JACOBIAN_SVD)  # Jacobian factors: QR marginals need them
+        params.setLandmarkDistanceThreshold(self.opt.max_range_m)
+        params.setDynamicOutlierRejectionThreshold(self.opt.outlier_sigma * self.sigma_px)
+        self.params = params
+
+    # ------------------------------------------------------------------ setup
+    def required_epochs(self) -> np.ndarray:
+        return self.t_frames
+
+    def attach(self, problem) -> None:
+        super().attach(problem)
+        self.kf_obs = index_of(problem.t_kf, self.t_obs)
+
+    # ------------------------------------------------------------------ geometry at an estimate
+    def _check_tracks(self, values, in_window: np.ndarray):
+        """Inliers and status of every track at ``values``, using only observations in ``in_window``.
+
+        Vectorised over all tracks (observations sorted by track): each round triangulates every track
+        with its current inliers (linear least squares on the rays), then drops the worst observation of
+        each track whose reprojection error exceeds ``outlier_sigma``; rounds stop when none is dropped.
+
+        Returns ``(use (n_obs,) bool, status (n_tracks,) int, rms (n_tracks,) float)``; status 1 usable,
+        2 degenerate (parallax, depth, range, singular), 3 too few views, 0 no observation in the window.
+        """
+        o = self.opt
+        kf = self.kf_obs
+        full_order = self._order
+        order = full_order[in_window[full_order]]  # in-window observations, sorted by track
+        nT_all = len(self._starts)
+        out_use = np.zeros(len(self.t_obs), bool)
+        status_all = np.zeros(nT_all, int)
+        rms_all = np.full(nT_all, np.nan)
+        if len(order) == 0:
+            return out_use, status_all, rms_all
+        tr_sorted = self._track_of_sorted[in_window[full_order]]
+        starts = np.flatnonzero(np.r_[True, tr_sorted[1:] != tr_sorted[:-1]])
+        tracks_here = tr_sorted[starts]
+        track_of = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(order))))
+        kfs = np.unique(kf[order])
+        R_wc = np.zeros((self.problem.K, 3, 3))
+        c_w = np.zeros((self.problem.K, 3))
+        for i in kfs:
+            pose = values.atPose3(X(int(i)))
+            R = pose.rotation().matrix()
+            R_wc[i] = R @ self.camera.R_bc
+            c_w[i] = pose.translation() + R @ self.camera.t_bc
+        Rs, cs = R_wc[kf[order]], c_w[kf[order]]
+        use = np.ones(len(order), bool)
+        d = np.einsum("nij,nj->ni", Rs, self.xn[order])
+        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        P = np.eye(3)[None] - d[:, :, None] * d[:, None, :]
+        Pc = np.einsum("nij,nj->ni", P, cs)
+        fx, fy, px, py = self.K.fx(), self.K.fy(), self.K.px(), self.K.py()
+        uv_obs = self.uv[order]
+        for _ in range(20):
+            cnt = np.add.reduceat(use.astype(int), starts)
+            A = np.add.reduceat(np.where(use[:, None, None], P, 0.0), starts)
+            bb = np.add.reduceat(np.where(use[:, None], Pc, 0.0), starts)
+            ok = cnt >= o.min_views
+            A[~ok] = np.eye(3)
+            det = np.linalg.det(A)
+            ok &= np.abs(det) > 1e-12
+            # parallax: twice the largest angle between a ray and the track's mean ray (about the largest
+            # angle between two rays); a track below min_parallax_deg is degenerate, never pruned
+            dm = np.add.reduceat(np.where(use[:, None], d, 0.0), starts)
+            dm /= np.maximum(np.linalg.norm(dm, axis=1, keepdims=True), 1e-300)
+            cosang = np.where(use, np.einsum("ni,ni->n", d, dm[track_of]), 1.0)
+            parallax = 2.0 * np.degrees(np.arccos(np.clip(np.minimum.reduceat(cosang, starts), -1, 1)))
+            ok &= parallax >= o.min_parallax_deg
+            A[~ok] = np.eye(3)
+            Xw = np.linalg.solve(A, bb[:, :, None])[:, :, 0]
+            # re-solve with each ray weighted by 1 / distance^2 (angular, reprojection-like errors instead
+            # of metric ones, so a near camera counts as much as a far one) times a Cauchy weight on its
+            # reprojection error (so one wrong match cannot drag the point before it is pruned)
+            for _ in range(4):
+                Xo = Xw[track_of]
+                dist2 = np.maximum(np.sum((Xo - cs) ** 2, axis=1), 1e-6)
+                pc = np.einsum("nji,nj->ni", Rs, Xo - cs)
+                z = np.where(pc[:, 2] > 0.1, pc[:, 2], 1.0)
+                e_px = np.hypot(fx * pc[:, 0] / z + px - uv_obs[:, 0], fy * pc[:, 1] / z + py - uv_obs[:, 1])
+                e_px = np.where(pc[:, 2] > 0.1, e_px, 1e6)
+                cauchy = 1.0 / (1.0 + (e_px / (o.outlier_sigma * self.sigma_px)) ** 2)
+                wr = np.where(use, cauchy / dist2, 0.0)
+                A2 = np.add.reduceat(P * wr[:, None, None], starts)
+                b2 = np.add.reduceat(Pc * wr[:, None], starts)
+                A2[~ok] = np.eye(3)
+                Xw = np.linalg.solve(A2, b2[:, :, None])[:, :, 0]
+            Xo = Xw[track_of]
+            pc = np.einsum("nji,nj->ni", Rs, Xo - cs)
+            front = pc[:, 2] > 0.1
+            z = np.where(front, pc[:, 2], 1.0)
+            uv = np.column_stack([fx * pc[:, 0] / z + px, fy * pc[:, 1] / z + py])
+            err = np.where(front, np.linalg.norm(uv - uv_obs, axis=1) / self.sigma_px, np.inf)
+            e_use = np.where(use, err, -1.0)
+            worst = np.maximum.reduceat(e_use, starts)
+            drop_track = ok & (worst > o.outlier_sigma)
+            if not drop_track.any():
+                break
+            # drop the worst observation of each such track
+            is_worst = use & drop_track[track_of] & (e_use == worst[track_of])
+            first = np.zeros(len(use), bool)
+            idx = np.flatnonzero(is_worst)
+            _, keep_first = np.unique(track_of[idx], return_index=True)
+            first[idx[keep_first]] = True
+            use &= ~first
+        cnt = np.add.reduceat(use.astype(int), starts)
+        dist = np.where(use, np.linalg.norm(Xo - cs, axis=1), 0.0)
+        far = np.maximum.reduceat(dist, starts) > o.max_range_m
+        behind = np.add.reduceat((use & ~front).astype(int), starts) > 0
+        sq = np.add.reduceat(np.where(use & front, err, 0.0) ** 2, starts)
+        rms = np.sqrt(sq / np.maximum(cnt, 1))
+        status = np.where(cnt < o.min_views, 3, np.where(~ok | (parallax < o.min_parallax_deg) | far | behind, 2, 1))
+        out_use[order] = use
+        status_all[tracks_here] = status
+        rms_all[tracks_here] = rms
+        return out_use, status_all, rms_all
+
+    # ------------------------------------------------------------------ factors
+    def linearized_factors(self, values, i0: int, i1: int) -> list:
+        inwin = (self.kf_obs >= i0) & (self.kf_obs <= i1)
+        use, status, _ = self._check_tracks(values, inwin)
+        out = []
+        for n in np.flatnonzero(status == 1):
+            obs = self.tracks[n]
+            obs = obs[use[obs]]
+            noise = gtsam.noiseModel.Isotropic.Sigma(2, self.sigma_px / np.sqrt(self.weight[n]))
+            f = gtsam.SmartProjectionPoseFactorCal3_S2(noise, self.K, self.body_P_cam, self.params)
+            for j in obs:
+                f.add(self.uv[j], X(int(self.kf_obs[j])))
+            out.append(f)
+        return out
+
+    def update_weights(self, values) -> float:
+        """Outlier masks, statuses and Huber weights of every track at ``values``; the largest change."""
+        o = self.opt
+        use, status, rms = self._check_tracks(values, np.ones(len(self.t_obs), bool))
+        w = np.where(status == 1, robust_weight(rms, o.robust, o.robust_threshold), 1.0)
+        flipped = bool(np.any(use != self.inlier) or np.any(status != self.status))
+        change = max(float(np.max(np.abs(w - self.weight))) if len(w) else 0.0, 1.0 if flipped else 0.0)
+        self.inlier, self.status, self.weight = use, status, w
+        return change
+
+    def factor_counts(self) -> dict[str, int]:
+        used = self.status == 1
+        n_obs = int(sum(int(self.inlier[self.tracks[n]].sum()) for n in np.flatnonzero(used)))
+        return {"camera_tracks": int(used.sum()), "camera_observations": n_obs,
+                "camera_tracks_degenerate": int((self.status == 2).sum()), "camera_outliers": int((~self.inlier).sum())}
+
+    def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
+        """``camera_tracks``: per track its views, inliers, status and weight."""
+        n_views = np.array([len(t) for t in self.tracks])
+        n_in = np.array([int(self.inlier[t].sum()) for t in self.tracks])
+        t_first = np.array([self.t_obs[t[0]] for t in self.tracks])
+        names = np.array(["unused", "used", "degenerate", "too few views"])
+        return {"camera_tracks": pd.DataFrame({"track_id": self.track_ids, "t_first_s": t_first, "views": n_views,
+                                               "inliers": n_in, "status": names[self.status], "weight": self.weight})}
