@@ -57,6 +57,13 @@ def _parse_outage(text: str) -> tuple[float, float]:
     return start, dur
 
 
+def _parse_set(text: str):
+    """``KEY=VALUE`` of ``fgnav simulate --set`` (the same parser as ``fgnav montecarlo --set``)."""
+    from .compare import parse_override
+
+    return parse_override(text)
+
+
 def _options_from_args(args):
     from .options import RunOptions, load_options
 
@@ -72,8 +79,68 @@ def _options_from_args(args):
     if args.robust_threshold is not None:
         opt.gnss.robust_threshold = args.robust_threshold
     opt.gnss.outages = list(opt.gnss.outages) + list(args.outage or [])
+    if getattr(args, "baseline", None):  # dual-antenna baseline input (issue 4)
+        opt.attitude.baseline.use = args.baseline
+    if getattr(args, "heading", None):
+        opt.attitude.alignment.heading = args.heading
+    _aiding_from_args(args, opt)
+    _online_from_args(args, opt)
+    _ranging_from_args(args, opt)
     opt.progress = not args.quiet
     return opt
+
+
+def _ranging_from_args(args, opt) -> None:
+    """``--range-robust``, ``--range-threshold``, ``--gnc``, ``--beacons`` (issue 8) into ``opt``."""
+    rg = opt.ranging.ranges
+    if getattr(args, "range_robust", None) is not None:
+        rg.robust = args.range_robust
+    if getattr(args, "range_threshold", None) is not None:
+        rg.robust_threshold = args.range_threshold
+    if getattr(args, "beacons", None) is not None:
+        rg.beacons = args.beacons
+    if getattr(args, "gnc", False):
+        rg.gnc = True
+        if opt.gnss.robust in ("cauchy", "tukey", "gm"):
+            opt.gnss.gnc = True
+
+
+def _online_from_args(args, opt) -> None:
+    """``--mode online --lag S --realtime ...`` (issue 6) into ``opt``."""
+    if getattr(args, "mode", None):
+        opt.mode = args.mode
+    for flag, key in (("lag", "lag_s"), ("max_delay", "max_delay_s"), ("replay_latency", "replay_latency_s"),
+                      ("engine", "engine"), ("propagated_every", "propagated_every")):
+        v = getattr(args, flag, None)
+        if v is not None:
+            setattr(opt.online, key, v)
+    if getattr(args, "realtime", False):
+        opt.online.realtime = True
+    online_only = [f"--{f.replace('_', '-')}" for f in ("lag", "max_delay", "replay_latency", "engine", "propagated_every")
+                   if getattr(args, f, None) is not None] + (["--realtime"] if getattr(args, "realtime", False) else [])
+    if online_only and opt.mode != "online":
+        raise FgnavError(f"{', '.join(online_only)} apply to the online mode: add --mode online")
+
+
+def _aiding_from_args(args, opt) -> None:
+    """``--without``/``--after`` ablations, odometer and GNSS-QC flags (issue 3) into ``opt``."""
+    without = [n.strip() for w in (getattr(args, "without", None) or []) for n in w.split(",") if n.strip()]
+    after = getattr(args, "after", None)
+    if after is not None:
+        if not without:
+            raise FgnavError("--after T needs --without NAME (the sensors to withhold after T), e.g. --without gnss --after 1200")
+        bad = sorted(set(without) - {"gnss", "odometer", "nhc"})
+        if bad:
+            raise FgnavError(f"--without {', '.join(bad)} --after: only gnss, odometer and nhc can be withheld after a time")
+        opt.aiding.withhold_after_s = {**opt.aiding.withhold_after_s, **{n: float(after) for n in without}}
+    else:
+        opt.without = list(opt.without) + without
+    if getattr(args, "estimate_lever_arm", False):
+        opt.aiding.gnss_lever_arm.estimate = True
+    if getattr(args, "two_pass", False):
+        opt.aiding.gnss_qc.two_pass = True
+    if getattr(args, "distance_window", None) is not None:
+        opt.aiding.odometer.distance_window_m = args.distance_window
 
 
 def cmd_run(args) -> int:
@@ -87,12 +154,62 @@ def cmd_run(args) -> int:
         if args.outage_duration is None:
             raise FgnavError("--outage-every needs --outage-duration")
         opt.gnss.outages += periodic_outages(rec.t_start_s, rec.t_end_s, args.outage_every, args.outage_duration, args.outage_first)
+    if opt.mode == "online":
+        return _run_online(args, rec, opt)
     sol, summary = run(rec, args.out, opt)
     out = Path(args.out)
     if not args.no_plots:
         plot_solution(sol, summary, out / "trajectory.png")
     _print_run(summary, sol, out)
+    _print_calibration(sol)
     return 0
+
+
+def _run_online(args, rec, opt) -> int:
+    """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md)."""
+    from .online import run_online, table_view
+    from .report.plots import plot_solution
+
+    _, summary = run_online(rec, args.out, opt, keep_solution=False)
+    out = Path(args.out)
+    traj = pd.read_csv(out / "trajectory.csv")
+    if not args.no_plots:
+        plot_solution(table_view(traj), summary, out / "trajectory.png")
+    d, on = summary["dataset"], summary["online"]
+    lat = on["latency_ms"]
+    print(f"fgnav {__version__}: {d['name']}: {d['duration_s']:.1f} s online, lag {on['lag_s']:g} s, "
+          f"{d['gnss_epochs_used']} of {d['gnss_epochs_total']} GNSS epochs used")
+    if summary["alignment"]:
+        al = summary["alignment"]
+        print(f"  start-up at t = {on['startup']['startups'][0]['t_s']:.1f} s: roll {al['roll_deg']:.2f}, "
+              f"pitch {al['pitch_deg']:.2f}, heading {al['heading_deg']:.2f} deg")
+    if lat.get("p50") is not None:
+        print(f"  {on['updates']} keyframe updates: latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, "
+              f"max {lat['max']:.1f} ms")
+    print(f"  processing {summary['timings_s']['processing_s']:.1f} s ({summary['real_time_factor']:.1f}x real time), "
+          f"peak memory {summary['peak_memory_mb']:.0f} MB")
+    med = traj.median(numeric_only=True)
+    print(f"  median 1-sigma: horizontal {np.hypot(med['sigma_e_m'], med['sigma_n_m']):.3f} m, "
+          f"vertical {med['sigma_u_m']:.3f} m, heading {med['sigma_heading_deg']:.3f} deg")
+    for msg in summary["diagnostics"]:
+        print(f"  note: {msg}")
+    if any(on["late_dropped"].values()):
+        print(f"  late measurements not used: {on['late_dropped']}")
+    print(f"  outputs in {out}/: trajectory.csv (causal, lag {on['lag_s']:g} s), trajectory_filtered.csv, "
+          "imu_bias.csv, latency.csv, gnss_residuals.csv, trajectory.tum, summary.json")
+    return 0
+
+
+def _print_calibration(sol) -> None:
+    """Calibration states sorted by estimability, and the GNSS QC count (issue 3)."""
+    from .calibration import format_calibration
+
+    if "calibration" in sol.tables and len(sol.tables["calibration"]):
+        print("  " + format_calibration(sol.tables["calibration"]).replace("\n", "\n  "))
+    qc = sol.tables.get("gnss_qc")
+    if qc is not None and len(qc):
+        print(f"  GNSS QC: {int(qc['rejected'].sum())} epochs rejected by the two-pass screening, "
+              f"{int((qc['rejected'] == 0).sum())} down-weighted by the robust kernel (gnss_qc.csv)")
 
 
 def _print_run(summary, sol, out: Path) -> None:
@@ -154,7 +271,8 @@ def cmd_simulate(args) -> int:
 
     if args.preset not in PRESETS:
         raise FgnavError(f"unknown preset {args.preset!r}; available: {', '.join(sorted(PRESETS))}")
-    path = simulate(args.preset, args.out, seed=args.seed, duration_s=args.duration, imu_rate_hz=args.imu_rate)
+    path = simulate(args.preset, args.out, seed=args.seed, duration_s=args.duration, imu_rate_hz=args.imu_rate,
+                    **dict(getattr(args, "set", None) or []))
     print(f"simulated {args.preset} (seed {args.seed}) into {path}")
     return 0
 
@@ -182,7 +300,10 @@ def cmd_demo(args) -> int:
 def cmd_convert(args) -> int:
     from .io import converters
 
-    fn = {"rtklib-drive": converters.convert_rtklib_drive, "comma2k19": converters.convert_comma2k19}[args.format]
+    from .io.converters.ranging import convert_librsf_uwb, convert_plaza  # range beacons (issue 8)
+
+    fn = {"rtklib-drive": converters.convert_rtklib_drive, "comma2k19": converters.convert_comma2k19,
+          "librsf-uwb": convert_librsf_uwb, "plaza": convert_plaza}[args.format]
     report = fn(args.source, args.out)
     print(f"converted {args.source} into {args.out}: " + ", ".join(f"{k} {v}" for k, v in report.counts.items()))
     for name, value in report.time_offsets_s.items():
@@ -191,6 +312,49 @@ def cmd_convert(args) -> int:
         print(f"  warning: {w}")
     print(f"  findings and assumptions: {Path(args.out) / 'README.md'}")
     return 0
+
+
+def cmd_compare(args) -> int:
+    from .compare import CompareOptions, compare, format_comparison
+    from .kalman import KalmanOptions
+
+    opt = _options_from_args(args)
+    opt.progress = False
+    co = CompareOptions(run=opt, kalman=KalmanOptions(gating=args.gating), isolate=not args.in_process,
+                        plots=not args.no_plots)
+    summary = compare(args.dataset, args.methods, args.out, co)
+    print(format_comparison(summary))
+    print(f"comparison written to {Path(args.out) / 'comparison.json'} (plots: position.png, velocity.png, attitude.png)")
+    return 0
+
+
+def cmd_montecarlo(args) -> int:
+    from .kalman import KalmanOptions
+    from .montecarlo import MonteCarloOptions, format_summary, montecarlo
+
+    opt = _options_from_args(args)
+    opt.progress = False
+    mo = MonteCarloOptions(workers=args.workers, scheduler=args.scheduler, first_seed=args.first_seed,
+                           duration_s=args.duration, imu_rate_hz=args.imu_rate, overrides=dict(args.set or []),
+                           run=opt, kalman=KalmanOptions(gating=args.gating), progress=not args.quiet)
+    summary = montecarlo(args.scenario, args.runs, args.methods, args.out, mo)
+    print(format_summary(summary))
+    print(f"Monte Carlo written to {Path(args.out)}/: montecarlo.json, runs.csv, anees_<method>.csv, anees.png")
+    return 0
+
+
+def _add_aiding_flags(r) -> None:
+    """Ablations, odometer and GNSS-QC flags of ``fgnav run`` (issue 3; docs/odometer.md)."""
+    r.add_argument("--without", action="append", metavar="NAME",
+                   help="leave a sensor out (repeatable or comma-separated): gnss, odometer, nhc, zupt, ...")
+    r.add_argument("--after", type=float, metavar="T",
+                   help="with --without: withhold those sensors' data only after T [s] (gnss, odometer, nhc), "
+                        "e.g. --without gnss --after 1200")
+    r.add_argument("--estimate-lever-arm", action="store_true", help="estimate the GNSS antenna lever arm as a state")
+    r.add_argument("--two-pass", action="store_true",
+                   help="S1's two-pass GNSS screening: reject 5 s windows whose residual scatter exceeds 3 sigma")
+    r.add_argument("--distance-window", type=float, metavar="M",
+                   help="distance-travelled factor over windows of M metres (distance/pulse odometers; default off)")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -211,7 +375,14 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--keyframe-interval", type=float, metavar="S", help="largest interval between keyframes [s] (default 1)")
     r.add_argument("--bias-interval", type=float, metavar="S", help="spacing of IMU bias nodes [s] (default 10)")
     r.add_argument("--no-gnss-velocity", action="store_true", help="ignore GNSS velocity columns")
-    r.add_argument("--robust", choices=["none", "huber", "cauchy"], help="robust kernel on GNSS residuals (default huber)")
+    r.add_argument("--robust", choices=["none", "huber", "cauchy", "tukey", "gm"], help="robust kernel on GNSS residuals (default huber)")
+    r.add_argument("--range-robust", choices=["none", "huber", "cauchy", "tukey", "gm"],
+                   help="robust kernel on range residuals (default huber; gm = Geman-McClure)")
+    r.add_argument("--range-threshold", type=float, metavar="SIGMAS", help="range kernel threshold in sigmas (default 3)")
+    r.add_argument("--gnc", action="store_true",
+                   help="graduated non-convexity of the redescending kernels (ranges; GNSS too when its kernel redescends)")
+    r.add_argument("--beacons", choices=["as_given", "unknown"],
+                   help="unknown: estimate every beacon position (range-only SLAM) whatever beacons.yaml says")
     r.add_argument("--robust-threshold", type=float, metavar="SIGMAS", help="kernel threshold in sigmas (default 5)")
     r.add_argument("--outage", type=_parse_outage, action="append", metavar="START:DURATION",
                    help="withhold GNSS from START for DURATION seconds (repeatable)")
@@ -219,7 +390,24 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--outage-duration", type=float, metavar="S", help="... for S seconds each")
     r.add_argument("--outage-first", type=float, metavar="T", help="start time of the first periodic outage")
     r.add_argument("--no-plots", action="store_true", help="do not write trajectory.png")
+    r.add_argument("--baseline", choices=["angles", "phases"],
+                   help="dual-antenna input: the receiver's baseline angles (default) or its carrier phases")
+    r.add_argument("--heading", choices=["auto", "baseline", "gyrocompass", "course"],
+                   help="initial heading source (default auto: the most accurate available)")
+    _add_aiding_flags(r)
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    o = r.add_argument_group("online mode (issue 6; docs/online.md)")
+    o.add_argument("--mode", choices=["offline", "online"], help="offline: whole recording (default); online: replay "
+                   "as a stream through the fixed-lag smoother, writing the estimates available at the time")
+    o.add_argument("--lag", type=float, metavar="S", help="online: smoother lag; each keyframe is written as estimated "
+                   "S seconds after it (default 10)")
+    o.add_argument("--realtime", action="store_true", help="online: replay at the recording's pace")
+    o.add_argument("--max-delay", type=float, metavar="S", help="online: how late an aiding measurement may arrive (default 0.5)")
+    o.add_argument("--replay-latency", type=float, metavar="S", help="online replay: deliver aiding measurements S seconds "
+                   "after their time stamp (default 0)")
+    o.add_argument("--engine", choices=["gtsam-ifls", "isam2"], help="online: fixed-lag engine (default gtsam-ifls)")
+    o.add_argument("--propagated-every", type=int, metavar="N", help="online: write the IMU-rate state every N IMU "
+                   "samples to propagated.csv")
     r.set_defaults(func=cmd_run)
 
     e = sub.add_parser("evaluate", help="errors, consistency (NEES) and outage drift against a reference")
@@ -235,6 +423,8 @@ def build_parser() -> argparse.ArgumentParser:
     s.add_argument("--seed", type=int, default=0, help="random seed (same seed, same data)")
     s.add_argument("--duration", type=float, metavar="S", help="scenario duration [s] (preset default otherwise)")
     s.add_argument("--imu-rate", type=float, metavar="HZ", help="IMU rate [Hz] (preset default otherwise)")
+    s.add_argument("--set", type=_parse_set, action="append", metavar="KEY=VALUE",
+                   help="preset field override, e.g. --set site=town --set baseline_length_m=0.15 (repeatable)")
     s.set_defaults(func=cmd_simulate)
 
     d = sub.add_parser("demo", help="smooth and evaluate the bundled simulated drive")
@@ -243,10 +433,41 @@ def build_parser() -> argparse.ArgumentParser:
     d.set_defaults(func=cmd_demo)
 
     c = sub.add_parser("convert", help="convert a public recording into a fgnav dataset")
-    c.add_argument("format", choices=["rtklib-drive", "comma2k19"], help="source format")
-    c.add_argument("source", help="source folder")
+    c.add_argument("format", choices=["rtklib-drive", "comma2k19", "librsf-uwb", "plaza"], help="source format")
+    c.add_argument("source", help="source folder (plaza: 1 or 2 for the gtsam package's Plaza1/Plaza2, or a .mat file)")
     c.add_argument("--out", required=True, help="dataset folder to write")
     c.set_defaults(func=cmd_convert)
+
+    k = sub.add_parser("compare", help="run several methods (batch, online, ekf, rts) on one dataset and compare them",
+                       formatter_class=argparse.RawDescriptionHelpFormatter,
+                       epilog="example:\n  fgnav compare sim/car-s1 --methods batch,ekf,rts --out out/cmp")
+    k.add_argument("dataset", help="dataset folder with truth.csv")
+    k.add_argument("--out", required=True, help="output folder: comparison.json, comparison.txt, <group>.png, <method>/")
+    from .compare import add_shared_arguments, parse_override
+
+    add_shared_arguments(k, _parse_outage)
+    k.add_argument("--in-process", action="store_true", help="run the methods in this process (no per-method peak memory)")
+    k.add_argument("--no-plots", action="store_true", help="do not write the plots")
+    k.set_defaults(func=cmd_compare)
+
+    mc = sub.add_parser("montecarlo", help="simulate N seeds of a scenario and run every method on each, on Dask",
+                        formatter_class=argparse.RawDescriptionHelpFormatter,
+                        epilog="examples:\n  fgnav montecarlo car-s1 --runs 50 --duration 300 --workers 2 --out out/mc\n"
+                               "  fgnav montecarlo car-s1 --runs 50 --duration 300 --scheduler tcp://127.0.0.1:8786 --out out/mc")
+    mc.add_argument("scenario", help="simulator preset, e.g. car-s1")
+    mc.add_argument("--runs", type=int, required=True, help="number of seeds")
+    mc.add_argument("--out", required=True, help="output folder: montecarlo.json, runs.csv, anees_<method>.csv, anees.png")
+    add_shared_arguments(mc, _parse_outage)
+    mc.add_argument("--workers", type=int, default=2, help="worker processes of the local Dask cluster (default 2)")
+    mc.add_argument("--scheduler", metavar="tcp://HOST:PORT", help="use an existing Dask scheduler instead of a local cluster")
+    mc.add_argument("--first-seed", type=int, default=0, help="first seed (default 0)")
+    mc.add_argument("--duration", type=float, metavar="S", help="scenario duration [s] (preset default otherwise)")
+    mc.add_argument("--imu-rate", type=float, metavar="HZ", help="IMU rate [Hz] (preset default otherwise)")
+    mc.add_argument("--set", type=parse_override, action="append", metavar="KEY=VALUE",
+                    help="scenario override for every seed, e.g. --set gnss_rate_hz=10 (repeatable)")
+    mc.set_defaults(func=cmd_montecarlo)
+    from .perception_cli import add_parsers as _add_perception_parsers  # camera, lidar, tracking (issue 7)
+    _add_perception_parsers(sub)
     return p
 
 

@@ -9,7 +9,7 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from .errors import ConfigError
 
@@ -34,9 +34,11 @@ class GnssOptions(_Strict):
 
     use_velocity: bool = True
     #: robust kernel on the GNSS position residual (norm of the whitened 3-vector)
-    robust: Literal["none", "huber", "cauchy"] = "huber"
+    robust: Literal["none", "huber", "cauchy", "tukey", "gm"] = "huber"
     #: kernel threshold in sigmas
     robust_threshold: float = Field(default=5.0, gt=0)
+    #: graduated non-convexity of a redescending kernel over the outer loop (see fgnav.graph.robust)
+    gnc: bool = False
     #: simulated outages: (start_s, duration_s) pairs on the dataset time base; epochs inside are withheld
     outages: list[tuple[float, float]] = Field(default_factory=list)
 
@@ -82,10 +84,300 @@ class InitOptions(_Strict):
     prior_velocity_mps: float = Field(default=10.0, gt=0)
 
 
+# --- dual-antenna baseline and automatic alignment (issue 4) ----------------------------------------
+
+class BaselineOptions(_Strict):
+    """How the dual-antenna baseline enters the graph (see :mod:`fgnav.graph.baseline_block`)."""
+
+    #: "angles": the receiver's baseline direction; "phases": its single-difference carrier phases
+    #: instead (fractional part only; needs ``baseline.phase`` in dataset.yaml)
+    use: Literal["angles", "phases"] = "angles"
+    #: robust kernel on each epoch's whitened residual (2-D norm; per satellite for phases)
+    robust: Literal["none", "huber", "cauchy"] = "huber"
+    robust_threshold: float = Field(default=4.0, gt=0)
+    #: heading jumps: a centred window of this length [s] whose weighted mean azimuth residual is more
+    #: than jump_threshold_sigma of its own sigma (and at least jump_min_deg) away from zero is a jump
+    jump_window_s: float = Field(default=4.0, gt=0)
+    jump_threshold_sigma: float = Field(default=5.0, gt=0)
+    jump_min_deg: float = Field(default=0.3, ge=0)
+
+
+class AlignmentOptions(_Strict):
+    """Automatic initial alignment (see :mod:`fgnav.alignment`)."""
+
+    #: heading source: "auto" picks the best available (baseline, gyrocompassing, GNSS course)
+    heading: Literal["auto", "baseline", "gyrocompass", "course"] = "auto"
+    #: gyrocompassing is used only when its predicted heading sigma is below this [deg]
+    max_gyrocompass_sigma_deg: float = Field(default=1.0, gt=0)
+    #: static test of the start on a disturbed base: window of the means [s]
+    static_window_s: float = Field(default=5.0, gt=0)
+
+
+class AttitudeOptions(_Strict):
+    """Attitude aiding and alignment: dual-antenna baseline and initial alignment."""
+
+    baseline: BaselineOptions = Field(default_factory=BaselineOptions)
+    alignment: AlignmentOptions = Field(default_factory=AlignmentOptions)
+
+
+# --- range beacons, robust estimation, vehicles without IMU, wheel odometry (issue 8) --------------
+
+class RangeOptions(_Strict):
+    """How ranges to beacons enter the graph (see :mod:`fgnav.graph.range_block`)."""
+
+    #: robust kernel on each whitened range residual: none, huber, cauchy, tukey, gm (Geman-McClure)
+    robust: Literal["none", "huber", "cauchy", "tukey", "gm"] = "huber"
+    #: kernel threshold in sigmas
+    robust_threshold: float = Field(default=3.0, gt=0)
+    #: graduated non-convexity of a redescending kernel over the outer loop (see fgnav.graph.robust)
+    gnc: bool = False
+    #: "as_given": beacons as beacons.yaml says; "unknown": estimate every beacon (range-only SLAM)
+    beacons: Literal["as_given", "unknown"] = "as_given"
+    #: an unknown beacon is initialised (multilateration from the trajectory estimated so far) once the
+    #: predicted 1-sigma of that fix is below this many range sigmas and the geometry has no mirror ambiguity
+    init_max_sigma: float = Field(default=5.0, gt=0)
+    #: 3-D snapshot fixes from near-coplanar beacons have a mirror solution about their mean height:
+    #: "any" takes the better fit, "above"/"below" the side the vehicle is on (aircraft over ground stations)
+    fix_side: Literal["any", "above", "below"] = "any"
+
+
+class KinematicOptions(_Strict):
+    """Backbone of a vehicle without IMU (see :mod:`fgnav.graph.kinematic`).
+
+    White-noise acceleration (constant velocity) between keyframes, per axis of the working frame, and
+    a random walk of the attitude when no sensor measures rotation.
+    """
+
+    #: white-noise acceleration density, horizontal and vertical [m/s^2/sqrt(Hz)]
+    accel_h_mps2_per_sqrt_hz: float = Field(default=0.5, gt=0)
+    accel_v_mps2_per_sqrt_hz: float = Field(default=0.1, gt=0)
+    #: attitude random walk when nothing measures rotation [deg/sqrt(s)]
+    attitude_rw_deg_per_sqrt_s: float = Field(default=5.0, gt=0)
+    #: planar vehicle (height, roll and pitch held at the first state's): "auto" when the ranges are 2-D
+    planar: Literal["auto", "yes", "no"] = "auto"
+    #: sigmas of the planar constraint on height [m] and on roll and pitch [deg] at each keyframe
+    planar_sigma_m: float = Field(default=0.01, gt=0)
+    planar_sigma_deg: float = Field(default=0.1, gt=0)
+    #: keyframes at every range / odometry epoch plus fill so that no interval exceeds this [s]
+    max_interval_s: float = Field(default=1.0, gt=0)
+    #: initialisation windows grow to this length [s]
+    init_window_s: float = Field(default=30.0, gt=0)
+
+
+class WheelOptions(_Strict):
+    """Differential-drive wheel odometry (see :mod:`fgnav.graph.wheel_block`)."""
+
+    #: motion the wheels do not measure, per metre travelled: sideways slip [m/m], height [m/m], roll and
+    #: pitch [deg/m] (a planar vehicle; large values free them)
+    sigma_lateral_m_per_m: float = Field(default=0.01, gt=0)
+    sigma_vertical_m_per_m: float = Field(default=0.01, gt=0)
+    sigma_tilt_deg_per_m: float = Field(default=0.5, gt=0)
+    #: floor of those sigmas for an interval without motion
+    sigma_floor_m: float = Field(default=1e-4, gt=0)
+
+
+class RangingOptions(_Strict):
+    """Range beacons, the IMU-less kinematic backbone and wheel odometry (issue 8)."""
+
+    ranges: RangeOptions = Field(default_factory=RangeOptions)
+    kinematic: KinematicOptions = Field(default_factory=KinematicOptions)
+    wheels: WheelOptions = Field(default_factory=WheelOptions)
+
+
+# --- odometer, non-holonomic constraint, calibration states, GNSS quality control (issue 3) --------
+
+class OdometerOptions(_Strict):
+    """How the odometer enters the graph (see :mod:`fgnav.graph.odometer_block`)."""
+
+    #: odometer samples -> speed at each keyframe: "window" (least-squares polynomial over the samples
+    #: nearest the keyframe, evaluated at its time) or "interpolate" (the two samples around it)
+    keyframe_speed: Literal["window", "interpolate"] = "window"
+    #: fewest samples in a keyframe's window for a speed measurement there
+    min_samples: int = Field(default=3, ge=2)
+    #: robust kernel on the whitened speed residual (wheel slip, skids) and its threshold in sigmas
+    robust: Literal["none", "huber", "cauchy"] = "huber"
+    robust_threshold: float = Field(default=5.0, gt=0)
+    #: spacing of the calibration nodes (scale factor and mounting angles) [s]
+    calibration_interval_s: float = Field(default=60.0, gt=0)
+    #: random walk of the mounting angles [deg/sqrt(h)]; 0 holds them constant
+    mounting_rw_deg_per_sqrt_h: float = Field(default=0.0, ge=0)
+    #: distance-travelled factor over windows of this length [m] (S2: 1000; distance and pulse odometers).
+    #: Off by default: with the speed factors it adds little and costs much (docs/odometer.md)
+    distance_window_m: float = Field(default=0.0, ge=0)
+    #: the odometer's distance error per window beyond its scale factor, relative (tyre slip, road)
+    distance_sigma_rel: float = Field(default=2e-4, ge=0)
+
+
+class NhcOptions(_Strict):
+    """Non-holonomic constraint: no lateral or vertical velocity of the vehicle (:mod:`fgnav.graph.nhc_block`)."""
+
+    sigma_lateral_mps: float = Field(default=0.1, gt=0)
+    sigma_vertical_mps: float = Field(default=0.1, gt=0)
+    #: the point that does not slip, body frame [m]; default: odometer.nhc_point_b_m, else the odometer's
+    #: measurement point, else the body origin
+    point_b_m: tuple[float, float, float] | None = None
+    #: prior sigma of the mounting angles when there is no odometer section [deg]
+    mounting_sigma_deg: float = Field(default=2.0, gt=0)
+    robust: Literal["none", "huber", "cauchy"] = "huber"
+    robust_threshold: float = Field(default=5.0, gt=0)
+
+
+class GnssQcOptions(_Strict):
+    """GNSS quality control beyond the robust kernel: S1's two-pass screening (:mod:`fgnav.graph.gnss_qc`)."""
+
+    #: after the first pass, reject every window whose normalised GNSS-minus-solution scatter is too large
+    two_pass: bool = False
+    window_s: float = Field(default=5.0, gt=0)
+    #: threshold on the standard deviation of the normalised position residuals in a window [sigmas]
+    threshold_sigma: float = Field(default=3.0, gt=0)
+
+
+class LeverArmOptions(_Strict):
+    """GNSS antenna lever arm as a state (off by default)."""
+
+    estimate: bool = False
+    #: prior sigma per axis around dataset.yaml's gnss.lever_arm_b_m [m]
+    sigma_m: float = Field(default=0.3, gt=0)
+
+
+class AidingOptions(_Strict):
+    """Odometer, non-holonomic constraint, GNSS lever arm and quality control, data withholding (issue 3)."""
+
+    odometer: OdometerOptions = Field(default_factory=OdometerOptions)
+    nhc: NhcOptions = Field(default_factory=NhcOptions)
+    gnss_qc: GnssQcOptions = Field(default_factory=GnssQcOptions)
+    gnss_lever_arm: LeverArmOptions = Field(default_factory=LeverArmOptions)
+    #: sensor name -> time [s] after which its data are withheld (``fgnav run --without gnss --after T``)
+    withhold_after_s: dict[str, float] = Field(default_factory=dict)
+
+    @field_validator("withhold_after_s")
+    @classmethod
+    def _known_sensors(cls, v):
+        unknown = sorted(set(v) - {"gnss", "odometer", "nhc"})
+        if unknown:
+            raise ValueError(f"cannot withhold {', '.join(unknown)} after a time; sensors that can: gnss, odometer, nhc")
+        return v
+
+
+# --- camera (issue 7) -------------------------------------------------------------------------------
+
+class CameraOptions(_Strict):
+    """How tracked features enter the graph (see :mod:`fgnav.graph.camera_block`)."""
+
+    #: use frames at least this far apart (a keyframe selection) [s]; 0 uses every frame
+    frame_interval_s: float = Field(default=0.0, ge=0)
+    #: a track needs this many inlier views
+    min_views: int = Field(default=3, ge=2)
+    #: no triangulation below this angle between the rays of a track [deg]
+    min_parallax_deg: float = Field(default=1.0, ge=0)
+    #: observations with a reprojection error above this many pixel sigmas are wrong matches
+    outlier_sigma: float = Field(default=5.0, gt=0)
+    #: Huber kernel on a track's RMS reprojection error [sigmas]
+    robust: Literal["none", "huber", "cauchy"] = "huber"
+    robust_threshold: float = Field(default=2.0, gt=0)
+    #: landmarks farther than this from a camera are not used [m]
+    max_range_m: float = Field(default=150.0, gt=0)
+
+
+class LidarOptions(_Strict):
+    """How lidar scans enter the graph (see :mod:`fgnav.graph.lidar_block`)."""
+
+    #: register the scans nearest to multiples of this interval (they become keyframes) [s]; 0: every scan
+    scan_interval_s: float = Field(default=0.5, ge=0)
+    #: "map": against the last map_scans scans; "scan": against the previous scan
+    mode: Literal["map", "scan"] = "map"
+    map_scans: int = Field(default=4, ge=1)
+    method: Literal["point_to_plane", "gicp"] = "point_to_plane"
+    voxel_m: float = Field(default=0.3, ge=0)
+    max_correspondence_m: float = Field(default=1.0, gt=0)
+    huber_m: float = Field(default=0.1, gt=0)
+    max_iterations: int = Field(default=30, ge=1)
+    #: Huber kernel of the relative-pose factors [sigmas]
+    robust_threshold: float = Field(default=3.0, gt=0)
+    #: multiplies the registration's information matrix (1: as computed)
+    information_scale: float = Field(default=1.0, gt=0)
+    #: correct the motion distortion of sweeps with per-point times (gyro + estimated velocity)
+    deskew: bool = True
+
+
+# --- online mode: fixed-lag smoother over a stream (issue 6) ------------------------------------------
+
+class OnlineOptions(_Strict):
+    """The online mode (``fgnav run --mode online``; :mod:`fgnav.online`, ``docs/online.md``)."""
+
+    #: states older than this are marginalised, and the written estimate of a keyframe is the one
+    #: available this long after it (the causal solution) [s]
+    lag_s: float = Field(default=10.0, ge=0)
+    #: how much later than the IMU an aiding measurement may arrive and still be used [s]; keyframes
+    #: wait at most this long for the aiding streams
+    max_delay_s: float = Field(default=0.5, ge=0)
+    #: the smoother reaches back to each aiding stream's last measurement for at most this long, so
+    #: that chained states (a receiver bias) link across gaps [s]
+    hold_s: float = Field(default=120.0, ge=0)
+    #: robust weights and linearisation points of the linearised factors newer than this are re-checked [s]
+    relinearize_horizon_s: float = Field(default=5.0, ge=0)
+    #: re-weighting passes per update that adds aiding factors (post-fit IRLS)
+    irls_iterations: int = Field(default=2, ge=0)
+    #: ... when a new factor is further than this from the new estimate [sigma], and every this many updates
+    irls_trigger_sigma: float = Field(default=3.0, gt=0)
+    irls_every: int = Field(default=10, ge=1)
+    #: keyframes are marginalised this many at a time (the cost of one marginalisation hardly depends on it)
+    marginalize_every: int = Field(default=10, ge=1)
+    #: the blocks are looked at when an aiding epoch arrives and at least this often otherwise [s]
+    #: (0: at every keyframe)
+    window_every_s: float = Field(default=0.5, ge=0)
+    #: older keyframes are written in batches this long (lag L to L + this) [s]
+    output_batch_s: float = Field(default=1.0, ge=0)
+    #: a linearised factor is replaced when its whitened Jacobian or residual moved by more than this [sigma]
+    relinearize_tol_sigma: float = Field(default=0.01, gt=0)
+    #: data before the oldest decision the blocks' windows see (stop detection) [s]
+    context_s: float = Field(default=5.0, ge=0)
+    #: "gtsam-ifls": GTSAM's IncrementalFixedLagSmoother; "isam2": fgnav's own marginalisation on iSAM2
+    engine: Literal["gtsam-ifls", "isam2"] = "gtsam-ifls"
+    factorization: Literal["QR", "CHOLESKY"] = "QR"
+    #: iSAM2 relinearises a variable whose update exceeds these: attitude [rad], position [m],
+    #: velocity [m/s], IMU biases (SI), the blocks' variables (SI).  The IMU factor is linear in
+    #: position, velocity and (to first order) bias up to the attitude, so attitude is what matters;
+    #: the linearised sensor factors are relinearised by the online mode itself.
+    relinearize_rotation_rad: float = Field(default=5e-3, gt=0)
+    relinearize_position_m: float = Field(default=1.0, gt=0)
+    relinearize_velocity_mps: float = Field(default=0.2, gt=0)
+    relinearize_other: float = Field(default=0.1, gt=0)
+    relinearize_block: float = Field(default=1.0, gt=0)
+    #: start-up: at least this much data [s]; at most this much buffered while waiting for motion [s];
+    #: start this long after the GNSS speed first exceeds init.min_course_speed_mps [s]; retry every [s]
+    init_min_s: float = Field(default=10.0, gt=0)
+    init_max_s: float = Field(default=900.0, gt=0)
+    init_after_motion_s: float = Field(default=10.0, ge=0)
+    init_retry_s: float = Field(default=60.0, gt=0)
+    #: keyframe spacing of the start-up batch (the stretch before the vehicle first moves can be long) [s]
+    startup_keyframe_interval_s: float = Field(default=1.0, gt=0)
+    #: marginal covariances of the written estimates
+    covariances: bool = True
+    #: write the IMU-rate propagated state every this many IMU samples (propagated.csv; 0: never)
+    propagated_every: int = Field(default=0, ge=0)
+    #: record the resident memory every this many updates
+    memory_every: int = Field(default=50, ge=1)
+    #: an IMU time stamp this far behind the previous one is a clock reset: start again [s]
+    clock_reset_s: float = Field(default=1.0, gt=0)
+    #: an IMU gap up to this long is bridged (state carried at constant velocity, uncertainty grown);
+    #: a longer one starts the navigation again after it [s]
+    max_bridge_s: float = Field(default=5.0, ge=0)
+    #: a block whose factors make an update fail is left out this long (for good the second time) [s]
+    quarantine_s: float = Field(default=60.0, ge=0)
+    #: growth of the attitude [rad/s] and velocity [m/s^2] uncertainty across a bridged IMU gap
+    gap_rate_radps: float = Field(default=0.05, gt=0)
+    gap_accel_mps2: float = Field(default=2.0, gt=0)
+    #: replay at the recording's pace instead of as fast as possible
+    realtime: bool = False
+    #: replay: aiding measurements reach the navigator this long after their time stamp [s]
+    replay_latency_s: float = Field(default=0.0, ge=0)
+
+
 class RunOptions(_Strict):
     """All options of ``fgnav run``."""
 
-    mode: Literal["offline"] = "offline"
+    mode: Literal["offline", "online"] = "offline"
     #: aiding sensors to leave out (ablations), e.g. ["odometer"]
     without: list[str] = Field(default_factory=list)
     keyframes: KeyframeOptions = Field(default_factory=KeyframeOptions)
@@ -93,6 +385,12 @@ class RunOptions(_Strict):
     zupt: ZuptOptions = Field(default_factory=ZuptOptions)
     solver: SolverOptions = Field(default_factory=SolverOptions)
     init: InitOptions = Field(default_factory=InitOptions)
+    camera: CameraOptions = Field(default_factory=CameraOptions)  # issue 7
+    lidar: LidarOptions = Field(default_factory=LidarOptions)  # issue 7
+    attitude: AttitudeOptions = Field(default_factory=AttitudeOptions)  # baseline, alignment (issue 4)
+    ranging: RangingOptions = Field(default_factory=RangingOptions)  # ranges, no-IMU backbone, wheels (issue 8)
+    aiding: AidingOptions = Field(default_factory=AidingOptions)  # odometer, NHC, calibration, GNSS QC (issue 3)
+    online: OnlineOptions = Field(default_factory=OnlineOptions)  # fixed-lag smoother over a stream (issue 6)
     progress: bool = True
 
 

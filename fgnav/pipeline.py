@@ -7,6 +7,7 @@ import psutil
 
 from . import __version__
 from .evaluate import gnss_outages
+from .graph.kinematic import KinematicProblem
 from .graph.problem import Problem
 from .io.dataset import read_dataset
 from .io.outputs import write_solution
@@ -25,10 +26,13 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
     """
     options = options or RunOptions()
     progress = options.progress if progress is None else progress
+    if options.mode == "online":  # replay as a stream through the fixed-lag smoother (issue 6)
+        from .online import run_online
+        return run_online(dataset, out_dir, options, progress)
     t_start = time.perf_counter()
     rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
     t_read = time.perf_counter()
-    problem = Problem(rec, options)
+    problem = Problem(rec, options) if rec.imu is not None else KinematicProblem(rec, options)  # no IMU: issue 8
     t_build = time.perf_counter()
     sol = smooth(problem, progress=progress)
     t_done = time.perf_counter()
@@ -38,9 +42,9 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
     summary = {
         "fgnav_version": __version__,
         "dataset": {"name": rec.config.name, "source": rec.source, "t_start_s": rec.t_start_s,
-                    "t_end_s": rec.t_end_s, "duration_s": duration, "imu_samples": len(rec.imu),
+                    "t_end_s": rec.t_end_s, "duration_s": duration, "imu_samples": 0 if rec.imu is None else len(rec.imu),
                     "gnss_epochs_total": 0 if rec.gnss is None else len(rec.gnss),
-                    "gnss_epochs_used": len(problem.gnss.gd.t_s)},
+                    "gnss_epochs_used": 0 if problem.gnss is None else len(problem.gnss.gd.t_s)},
         "origin": {"lat_deg": rec.frame.lat0_deg, "lon_deg": rec.frame.lon0_deg, "h_m": rec.frame.h0_m},
         "mode": options.mode,
         "options": options.model_dump(mode="json"),
@@ -51,7 +55,7 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         "real_time_factor": duration / processing if processing > 0 else None,
         "peak_memory_mb": psutil.Process().memory_info().rss / 2**20,
         "gnss_withheld": [list(o) for o in options.gnss.outages],
-        "gnss_outages": [list(o) for o in gnss_outages(problem.gnss.gd.t_s)],
+        "gnss_outages": [] if problem.gnss is None else [list(o) for o in gnss_outages(problem.gnss.gd.t_s)],
         "diagnostics": sol.diagnostics,
         "notes": list(rec.notes),
     }

@@ -123,7 +123,7 @@ class Recording:
 
     config: DatasetConfig
     frame: LocalFrame
-    imu: ImuStream
+    imu: ImuStream | None  # None: a vehicle without IMU (kinematic backbone, issue 8)
     gnss: GnssStream | None = None
     truth: Truth | None = None
     #: further sensor streams by their ``dataset.yaml`` key (``odometer``, ``baseline``, ...), read by
@@ -135,11 +135,19 @@ class Recording:
 
     @property
     def t_start_s(self) -> float:
-        return float(self.imu.t_s[0])
+        return float(self.imu.t_s[0] if self.imu is not None else min(t[0] for t in self._stream_times()))
 
     @property
     def t_end_s(self) -> float:
-        return float(self.imu.t_s[-1])
+        return float(self.imu.t_s[-1] if self.imu is not None else max(t[-1] for t in self._stream_times()))
+
+    def _stream_times(self) -> list:
+        """Time columns of GNSS and the further streams (span of a recording without IMU, issue 8)."""
+        ts = [self.gnss.t_s] if self.gnss is not None else []
+        ts += [s.t_s for s in self.streams.values() if len(getattr(s, "t_s", ())) > 0]
+        if not ts:
+            raise ValueError("a recording without IMU needs at least one timed stream")
+        return ts
 
     def with_gnss(self, gnss: GnssStream | None) -> "Recording":
         """A copy with another GNSS stream (e.g. with outages cut out)."""

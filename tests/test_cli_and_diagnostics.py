@@ -5,7 +5,7 @@ import pandas as pd
 import pytest
 
 from fgnav.cli import main
-from fgnav.errors import InitialisationError, UnderconstrainedError
+from fgnav.errors import UnderconstrainedError
 from fgnav.graph.keyframes import choose_keyframes
 from fgnav.graph.problem import Problem
 from fgnav.io import atomic
@@ -41,11 +41,15 @@ def test_missing_dataset_and_missing_run_output(tmp_path, capsys):
     assert "run 'fgnav run DATASET" in capsys.readouterr().err
 
 
-def test_static_data_cannot_initialise_heading(tmp_path):
+def test_static_data_report_heading_unobservable(tmp_path):
+    # issue 4: a static MEMS IMU without a baseline solves and says heading is unobservable until motion
+    # (instead of raising); the marginal against the prior is tested in tests/test_alignment.py
+    from fgnav.pipeline import run
+
     ds = straight_drive(tmp_path / "ds", duration_s=30.0, v_w=(0.0, 0.0, 0.0))
-    with pytest.raises(InitialisationError, match="heading cannot be initialised: the GNSS speed never exceeds"):
-        from fgnav.pipeline import run
-        run(read_dataset(ds), None, RunOptions(progress=False))
+    sol, summary = run(read_dataset(ds), None, RunOptions(progress=False))
+    assert summary["alignment"]["heading_method"] == "none" and not summary["alignment"]["heading_observable"]
+    assert any("heading unobservable until motion" in d for d in summary["diagnostics"])
 
 
 def test_imu_gap_is_diagnosed_with_time_and_line(tmp_path):

@@ -22,7 +22,8 @@ from fgnav.sim.gnss import simulate_gnss
 from fgnav.sim.imu import body_rates, ideal_imu
 from fgnav.sim.imu_errors import measure, realise_errors, white_sigma_per_sample
 from fgnav.sim.rng import gauss_markov, stream
-from fgnav.transform import log_so3
+from fgnav.sensors.odometer import R_vb
+from fgnav.transform import R_nb_to_euler, euler_to_R_nb, log_so3
 
 FILES = ("dataset.yaml", "imu.csv", "gnss.csv", "truth.csv", "README.md", "truth_imu_bias.csv", "truth_gnss_errors.csv")
 K = 5.0  # bound in standard deviations of the estimator
@@ -105,7 +106,11 @@ def test_truth_structure_of_car_s1(car_rec, car):
     p_end = fr.geodetic_to_w(tr.lat_deg[-1], tr.lon_deg[-1], tr.h_m[-1])
     assert np.linalg.norm(p_end[:2]) < 150.0
     assert np.all(np.abs(tr.h_m - 150.0) < 40.0)
-    assert np.all(np.abs(tr.rph_deg[:, 1]) <= np.degrees(np.arctan(0.02)) + 1e-9)  # hills of +-2 %
+    # the road's grade is the vehicle's pitch: the body (IMU) is mounted at an angle to the vehicle axis
+    veh = car.scenario.vehicle
+    R_nv = euler_to_R_nb(*tr.rph_deg.T) @ R_vb(np.radians(veh.mount_pitch_deg),
+                                                          np.radians(veh.mount_heading_deg)).T
+    assert np.all(np.abs(R_nb_to_euler(R_nv)[1]) <= np.degrees(np.arctan(0.02)) + 1e-9)  # hills of +-2 %
     assert 0.2 < np.max(np.abs(tr.rph_deg[:, 0])) < 2.0  # body roll in turns, crossfall
 
 

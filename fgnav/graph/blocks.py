@@ -5,6 +5,22 @@ factors.  :class:`~fgnav.graph.problem.Problem` owns the inertial backbone (keyf
 IMU factors, IMU bias nodes) and asks every block for its part, over a range of keyframes, so the
 same blocks serve the whole-recording smoother, its windowed initialisation and other solvers.
 A new sensor is a new block (and a reader, a config model, a simulator) -- nothing else changes.
+
+Online use (``fgnav run --mode online``, :mod:`fgnav.online`) needs nothing more from a block: at
+every new keyframe the streaming builder (:mod:`fgnav.graph.streaming`) constructs the blocks over a
+short window of the stream (the last seconds of data) with :meth:`Problem.window
+<fgnav.graph.problem.Problem.window>`, calls these same batch methods on it, and keeps the factors
+that are *due*: those whose newest variable (keyframe, or a block variable by :meth:`key_time`) lies
+in the time just released, less the block's :meth:`online_delay_s`.  Their keys are translated to the
+smoother's: keyframes by position, a block's variables by ``(symbol character, key_time)``; a variable
+whose ``key_time`` is None must have an index that means the same thing in every window (a
+calibration constant ``L(0)``, an id taken from the data).  ``static_factors`` is called with
+``first_window=False`` (the first window is a batch problem); ``linearized_factors`` and
+``update_weights`` (robust weights from post-fit residuals) are re-run over the recent window to
+relinearise and re-weight, and a changed factor is replaced in the smoother; ``window_priors`` seeds a
+block's variables when its stream restarts after a gap longer than the online hold.  Factors must be
+GTSAM C++ factors (``rekey`` works on them) or linear container factors built with
+:func:`fgnav.graph.linear.linear_container`.
 """
 from __future__ import annotations
 
@@ -57,6 +73,15 @@ class SensorBlock:
     def fix(self, i: int, R_wb: np.ndarray) -> tuple[np.ndarray | None, np.ndarray | None]:
         """Body position and velocity in ``w`` measured at keyframe ``i`` (for initial guesses), or None."""
         return None, None
+
+    def online_delay_s(self) -> float:
+        """How long after time ``t`` the block's factors for states up to ``t`` are final [s] (online mode).
+
+        A block that decides from data around a state (a stop detector looks at the windows after it)
+        gets its factors for a keyframe added this long after the keyframe; the smoother keeps the
+        keyframe until then whatever the lag.  Default 0: factors are final when their data arrive.
+        """
+        return 0.0
 
     def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
         """Times [s] and measured ground speeds [m/s] (for stationary detection); none by default."""

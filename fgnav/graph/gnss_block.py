@@ -1,7 +1,8 @@
 """GNSS position and velocity (lever arm, optional Gauss-Markov receiver bias) as a sensor block.
 
 Variables: ``G(m)`` receiver position bias at GNSS epoch ``m`` (ENU at the epoch, metres), when
-``gnss.position_bias`` is configured.  Factors: linearised position and velocity residuals of
+``gnss.position_bias`` is configured; ``L(0)`` the antenna lever arm (body frame, metres) when
+``aiding.gnss_lever_arm.estimate`` is set (issue 3; off by default, and then nothing changes).  Factors: linearised position and velocity residuals of
 :mod:`fgnav.sensors.gnss` (rebuilt by the outer loop, with IRLS robust weights) and the exactly
 linear bias process.
 """
@@ -12,14 +13,16 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 import pandas as pd
-from gtsam.symbol_shorthand import G, V, X
+from gtsam.symbol_shorthand import G, L, V, X
 
 from ..errors import InitialisationError
 from ..recording import GnssStream
 from ..sensors.gnss import GnssPositionModel, GnssVelocityModel
 from .blocks import SensorBlock
+from . import gnss_qc
 from .keyframes import index_of
-from .linear import linear_container, robust_weight
+from .linear import linear_container
+from .robust import kernel_from_options
 
 
 @dataclass
@@ -58,7 +61,10 @@ class GnssBlock(SensorBlock):
 
     def __init__(self, rec, options):
         gnss = withhold_outages(rec.gnss, options.gnss.outages)
-        t0, t1 = float(rec.imu.t_s[0]), float(rec.imu.t_s[-1])
+        after = options.aiding.withhold_after_s.get("gnss")  # fgnav run --without gnss --after T (issue 3)
+        if after is not None:
+            gnss = gnss.select(gnss.t_s <= after)
+        t0, t1 = rec.t_start_s, rec.t_end_s  # the IMU span (or the streams' without IMU, issue 8)
         gnss = gnss.select((gnss.t_s >= t0) & (gnss.t_s <= t1))
         if len(gnss) == 0:
             raise InitialisationError("no GNSS epoch inside the IMU time span after outages were withheld")
@@ -76,6 +82,13 @@ class GnssBlock(SensorBlock):
         n = len(gnss.t_s)
         self.weights_p = np.ones(n)
         self.weights_v = np.ones(n)
+        #: epochs kept by quality control (fgnav.graph.gnss_qc rejects windows; issue 3)
+        self.accept = np.ones(n, bool)
+        #: antenna lever arm as a state (issue 3)
+        self.lever_opt = options.aiding.gnss_lever_arm
+        self.estimate_lever = bool(self.lever_opt.estimate)
+        self.qc_opt = options.aiding.gnss_qc
+        self._screened = False
 
     # ------------------------------------------------------------------ setup
     def required_epochs(self) -> np.ndarray:
@@ -97,10 +110,10 @@ class GnssBlock(SensorBlock):
         return np.flatnonzero((self.gd.kf >= i0) & (self.gd.kf <= i1))
 
     def key_kinds(self) -> dict[str, str]:
-        return {"g": "GNSS bias"}
+        return {"g": "GNSS bias", "l": "GNSS antenna lever arm"}
 
     def key_getters(self) -> dict[str, str]:
-        return {"g": "atVector"}
+        return {"g": "atVector", "l": "atVector"}
 
     def key_time(self, char: str, index: int) -> float | None:
         return float(self.gd.t_s[index]) if char == "g" else None
@@ -125,6 +138,8 @@ class GnssBlock(SensorBlock):
         return out
 
     def insert_initial(self, values, i0: int, i1: int) -> None:
+        if self.estimate_lever and not values.exists(L(0)):
+            values.insert(L(0), self.lever_b.copy())
         if self.bias is None:
             return
         for m in self.epochs(i0, i1):
@@ -132,6 +147,30 @@ class GnssBlock(SensorBlock):
                 values.insert(G(int(m)), np.zeros(3))
 
     def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
+        if self.estimate_lever and first_window:
+            return [self._lever_prior(self.lever_b)] + self._bias_static(i0, i1, first_window)
+        return self._bias_static(i0, i1, first_window)
+
+    def _lever_prior(self, mean) -> gtsam.PriorFactorVector:
+        return gtsam.PriorFactorVector(L(0), mean, gtsam.noiseModel.Isotropic.Sigma(3, self.lever_opt.sigma_m))
+
+    def _lever(self, values) -> np.ndarray:
+        """The antenna lever arm: its current estimate when it is a state, else dataset.yaml's."""
+        return values.atVector(L(0)) if self.estimate_lever else self.lever_b
+
+    def _models(self, values):
+        if not self.estimate_lever:
+            return self.pos_model, self.vel_model
+        lever = self._lever(values)
+        return GnssPositionModel(lever), GnssVelocityModel(lever)
+
+    def reject(self, mask) -> None:
+        """Exclude epochs (quality control): their factors get weight 0 from now on."""
+        self.accept &= ~np.asarray(mask, bool)
+        self.weights_p = np.where(self.accept, self.weights_p, 0.0)
+        self.weights_v = np.where(self.accept, self.weights_v, 0.0)
+
+    def _bias_static(self, i0: int, i1: int, first_window: bool) -> list:
         if self.bias is None:
             return []
         ep = self.epochs(i0, i1)
@@ -148,10 +187,11 @@ class GnssBlock(SensorBlock):
 
     def window_priors(self, values, i0: int, i1: int) -> list:
         ep = self.epochs(i0, i1)
+        lever = [self._lever_prior(values.atVector(L(0)))] if self.estimate_lever and values.exists(L(0)) else []
         if self.bias is None or len(ep) == 0:
-            return []
+            return lever
         m0 = int(ep[0])
-        return [gtsam.PriorFactorVector(G(m0), values.atVector(G(m0)), gtsam.noiseModel.Diagonal.Sigmas(self._sigma_bias()))]
+        return lever + [gtsam.PriorFactorVector(G(m0), values.atVector(G(m0)), gtsam.noiseModel.Diagonal.Sigmas(self._sigma_bias()))]
 
     # ------------------------------------------------------------------ measurements
     def residuals(self, values, epochs: np.ndarray) -> dict:
@@ -169,9 +209,12 @@ class GnssBlock(SensorBlock):
         C = gd.C_wn[epochs]
         b_n = np.array([values.atVector(G(int(m))) for m in epochs]) if self.bias is not None else None
         sp = gd.sigma_p[epochs]
-        rp = self.pos_model.residual(R_wb, p_w, gd.z_w[epochs], C, b_n) / sp
-        Jr, Jt, Jb = self.pos_model.jacobians(R_wb, C)
+        pos_model, vel_model = self._models(values)
+        rp = pos_model.residual(R_wb, p_w, gd.z_w[epochs], C, b_n) / sp
+        Jr, Jt, Jb = pos_model.jacobians(R_wb, C)
         out = dict(rp=rp, Jp_rot=Jr / sp[:, :, None], Jp_pos=Jt / sp[:, :, None], Jp_bias=Jb / sp[:, :, None])
+        if self.estimate_lever:
+            out["Jp_lever"] = pos_model.jacobian_lever(R_wb, C) / sp[:, :, None]
         if self.use_velocity:
             v_w = np.array([values.atVector(V(int(i))) for i in kf])
             w_ib = p.gyro_at(values, gd.t_s[epochs], kf)
@@ -179,28 +222,36 @@ class GnssBlock(SensorBlock):
             z = gd.vel_n[epochs]
             rows = np.isfinite(z)
             sv = np.where(rows, gd.sigma_v[epochs], 1.0)
-            rv = self.vel_model.residual(R_wb, v_w, np.where(rows, z, 0.0), C, w_ib, w_ie) / sv
-            Jvr, Jvv = self.vel_model.jacobians(R_wb, C, w_ib, w_ie)
+            rv = vel_model.residual(R_wb, v_w, np.where(rows, z, 0.0), C, w_ib, w_ie) / sv
+            Jvr, Jvv = vel_model.jacobians(R_wb, C, w_ib, w_ie)
             out.update(rv=rv, Jv_rot=Jvr / sv[:, :, None], Jv_vel=Jvv / sv[:, :, None], rows_v=rows)
+            if self.estimate_lever:
+                out["Jv_lever"] = vel_model.jacobian_lever(R_wb, C, w_ib, w_ie) / sv[:, :, None]
         return out
 
     def update_weights(self, values) -> float:
         g = self.opt
+        screened = False
+        if self.qc_opt.two_pass and not self._screened:  # S1's second pass, once, after the first (issue 3)
+            self._screened = True
+            screened = gnss_qc.screen(self, values, self.qc_opt)
         r = self.residuals(values, np.arange(len(self.gd.t_s)))
-        wp = robust_weight(np.linalg.norm(r["rp"], axis=1), g.robust, g.robust_threshold)
+        if not hasattr(self, "_kernels"):  # per-sensor kernel with optional GNC (fgnav.graph.robust, issue 8)
+            self._kernels = (kernel_from_options(g), kernel_from_options(g))
+        wp = self._kernels[0].weights(np.linalg.norm(r["rp"], axis=1)) * self.accept
         change = float(np.max(np.abs(wp - self.weights_p))) if len(wp) else 0.0
         self.weights_p = wp
         if self.use_velocity:
             rv = np.where(r["rows_v"], r["rv"], 0.0)
-            wv = robust_weight(np.linalg.norm(rv, axis=1), g.robust, g.robust_threshold)
+            wv = self._kernels[1].weights(np.linalg.norm(rv, axis=1)) * self.accept
             change = max(change, float(np.max(np.abs(wv - self.weights_v))))
             self.weights_v = wv
-        return change
+        return max(change, 1.0) if self._kernels[0].annealing or screened else change
 
     def linearization_point(self, values) -> np.ndarray:
         """Rotated lever arms at the epochs in position sigmas (what relinearising changes)."""
         R = np.array([values.atPose3(X(int(i))).rotation().matrix() for i in self.gd.kf])
-        return (R @ self.lever_b) / self.gd.sigma_p.min(axis=1)[:, None]
+        return (R @ self._lever(values)) / self.gd.sigma_p.min(axis=1)[:, None]
 
     def linearized_factors(self, values, i0: int, i1: int) -> list:
         epochs = self.epochs(i0, i1)
@@ -213,16 +264,24 @@ class GnssBlock(SensorBlock):
             i = int(self.gd.kf[m])
             sw = np.sqrt(self.weights_p[m])
             A_x = np.hstack([r["Jp_rot"][n], r["Jp_pos"][n]]) * sw
+            keys, blocks = [X(i)], [A_x]
             if self.bias is not None:
-                out.append(linear_container([X(i), G(int(m))], [A_x, r["Jp_bias"][n] * sw], r["rp"][n] * sw, values))
-            else:
-                out.append(linear_container([X(i)], [A_x], r["rp"][n] * sw, values))
+                keys.append(G(int(m)))
+                blocks.append(r["Jp_bias"][n] * sw)
+            if self.estimate_lever:
+                keys.append(L(0))
+                blocks.append(r["Jp_lever"][n] * sw)
+            out.append(linear_container(keys, blocks, r["rp"][n] * sw, values))
             if self.use_velocity:
                 rows = r["rows_v"][n]
                 if rows.any():
                     sv = np.sqrt(self.weights_v[m])
                     A_xv = np.hstack([r["Jv_rot"][n], zero3])[rows] * sv
-                    out.append(linear_container([X(i), V(i)], [A_xv, r["Jv_vel"][n][rows] * sv], r["rv"][n][rows] * sv, values))
+                    keys, blocks = [X(i), V(i)], [A_xv, r["Jv_vel"][n][rows] * sv]
+                    if self.estimate_lever:
+                        keys.append(L(0))
+                        blocks.append(r["Jv_lever"][n][rows] * sv)
+                    out.append(linear_container(keys, blocks, r["rv"][n][rows] * sv, values))
         return out
 
     # ------------------------------------------------------------------ initial guesses, outputs
@@ -260,6 +319,16 @@ class GnssBlock(SensorBlock):
         ok = np.isfinite(v).all(axis=1)
         return self.gd.t_s[ok], np.hypot(v[ok, 0], v[ok, 1])
 
+    def calibration_entries(self, values, marginals) -> list[dict]:
+        """The antenna lever arm, when estimated (for :mod:`fgnav.calibration`)."""
+        if not self.estimate_lever:
+            return []
+        est = values.atVector(L(0))
+        sig = np.sqrt(np.diag(marginals.covariance(L(0)))) if marginals is not None else np.full(3, np.nan)
+        return [{"name": f"gnss.lever_arm_{c}", "unit": "m", "estimate": np.array([est[k]]), "sigma": np.array([sig[k]]),
+                 "prior_sigma": np.array([self.lever_opt.sigma_m]), "t_s": np.array([self.gd.t_s[0]]), "constant": True}
+                for k, c in enumerate("xyz")]
+
     def factor_counts(self) -> dict[str, int]:
         n_vel = int(np.any(np.isfinite(self.gd.vel_n), axis=1).sum()) if self.use_velocity else 0
         return {"gnss_position": len(self.gd.t_s), "gnss_velocity": n_vel, "gnss_bias_process": len(self._bias_factors)}
@@ -277,7 +346,7 @@ class GnssBlock(SensorBlock):
             for i, c in enumerate("enu"):
                 data[f"vel_{c}_sigma"] = rv[:, i]
             data["vel_weight"] = self.weights_v
-        out = {"gnss_residuals": pd.DataFrame(data)}
+        out = {"gnss_residuals": pd.DataFrame(data), "gnss_qc": gnss_qc.qc_table(self, values)}
         if self.bias is not None:
             b = np.array([values.atVector(G(int(m))) for m in epochs])
             if marginals is not None:

@@ -28,14 +28,22 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, M, V, X
 
-from ..errors import ConfigError, InitialisationError, UnderconstrainedError
+from ..errors import ConfigError, FgnavError, InitialisationError, UnderconstrainedError
 from ..options import RunOptions
 from ..recording import Recording
 from ..sensors.imu import ImuModel
+from .baseline_block import BaselineBlock
 from .blocks import SensorBlock
+from .camera_block import CameraBlock
+from .lidar_block import LidarBlock
 from .gnss_block import GnssBlock
 from .keyframes import choose_keyframes
+from .nhc_block import NhcBlock
+from .odometer_block import OdometerBlock
 from .zupt_block import ZuptBlock
+from .range_block import RangeBlock
+from .wheel_block import WheelBlock
+from .depth_block import DepthBlock
 from .linear import linear_container
 
 log = logging.getLogger("fgnav")
@@ -51,6 +59,14 @@ _BACKBONE_GETTERS = {"x": "atPose3", "v": "atVector", "b": "atConstantBias", "m"
 BLOCKS = {
     "gnss": (lambda rec: rec.gnss is not None and rec.config.gnss is not None, GnssBlock),
     "zupt": (lambda rec: True, ZuptBlock),
+    "ranges": (lambda rec: "ranges" in rec.streams, RangeBlock),  # range beacons (issue 8)
+    "wheels": (lambda rec: "wheels" in rec.streams, WheelBlock),  # differential-drive odometry (issue 8)
+    "depth": (lambda rec: "depth" in rec.streams, DepthBlock),  # pressure depth (issue 8)
+    "baseline": (lambda rec: rec.config.baseline is not None and "baseline" in rec.streams, BaselineBlock),  # issue 4
+    "camera": (lambda rec: "camera" in rec.streams, CameraBlock),  # tracked features, smart projection factors (issue 7)
+    "lidar": (lambda rec: "lidar" in rec.streams, LidarBlock),  # scan registration factors (issue 7)
+    "odometer": (lambda rec: rec.config.odometer is not None and "odometer" in rec.streams, OdometerBlock),  # issue 3
+    "nhc": (lambda rec: rec.config.odometer is not None, NhcBlock),  # non-holonomic constraint of a road vehicle (issue 3)
 }
 
 
@@ -61,6 +77,46 @@ def build_blocks(rec: Recording, options: RunOptions) -> list[SensorBlock]:
         raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(BLOCKS)}")
     skip = set(options.without) | (set() if options.zupt.enabled else {"zupt"})
     return [make(rec, options) for name, (present, make) in BLOCKS.items() if present(rec) and name not in skip]
+
+
+def _zero_bias_values(keys) -> gtsam.Values:
+    lin = gtsam.Values()
+    for k in keys:
+        lin.insert(k, gtsam.imuBias.ConstantBias())
+    return lin
+
+
+def bias_prior_factors(bias_proc, use_M: bool, key_first: int) -> list:
+    """Priors of the IMU bias at its first node (and of the turn-on part ``M(0)`` when Gauss-Markov).
+
+    The first node's deviation from the turn-on mean (Gauss-Markov) or the bias itself (random walk)
+    has the process sigma; ``M(0)`` has the turn-on sigma.  Exactly linear factors.
+    """
+    bp = bias_proc
+    gm = bp.is_gauss_markov.astype(float)
+    s_first = np.where(bp.is_gauss_markov, bp.sigma, bp.sigma0)
+    if use_M:
+        lin = _zero_bias_values([key_first, M(0)])
+        return [linear_container([key_first, M(0)], [np.diag(1 / s_first), np.diag(-gm / s_first)], np.zeros(6), lin),
+                linear_container([M(0)], [np.diag(1 / bp.sigma0)], np.zeros(6), lin)]
+    return [linear_container([key_first], [np.diag(1 / s_first)], np.zeros(6), _zero_bias_values([key_first]))]
+
+
+def bias_process_factor(bias_proc, use_M: bool, dt_s: float, key_prev: int, key_next: int):
+    """The bias process between two nodes ``dt_s`` apart: ``B_next - phi B_prev - (1 - phi) M = w``.
+
+    Exactly linear (a ``JacobianFactor`` in a ``LinearContainerFactor``); ``M(0)`` enters for the
+    Gauss-Markov components only.
+    """
+    bp = bias_proc
+    gm = bp.is_gauss_markov.astype(float)
+    phi, sw = bp.transition(float(dt_s))
+    keys = [key_next, key_prev]
+    blocks = [np.diag(1 / sw), np.diag(-phi / sw)]
+    if use_M:
+        keys.append(M(0))
+        blocks.append(np.diag(-(1 - phi) * gm / sw))
+    return linear_container(keys, blocks, np.zeros(6), _zero_bias_values(keys))
 
 
 class Problem:
@@ -77,13 +133,8 @@ class Problem:
     """
 
     def __init__(self, rec: Recording, options: RunOptions, blocks: list[SensorBlock] | None = None):
-        self.rec = rec
-        self.opt = options
-        self.frame = rec.frame
-        imu = rec.imu
-        self.imu = imu
-        self.imu_model = ImuModel(rec.config.imu.noise, rec.frame)
-        self.blocks = build_blocks(rec, options) if blocks is None else blocks
+        self._setup(rec, options, blocks)
+        imu = self.imu
         if self.block("gnss") is None:
             raise InitialisationError("no GNSS stream: fgnav needs GNSS positions to anchor the trajectory")
         t0, t1 = float(imu.t_s[0]), float(imu.t_s[-1])
@@ -101,8 +152,6 @@ class Problem:
         self.J = int(self.node_of.max()) + 1
         self.node_kf = np.array([int(np.flatnonzero(self.node_of == j)[0]) for j in range(self.J)])
         self.t_node = self.t_kf[self.node_kf]
-        self.bias_proc = self.imu_model.bias
-        self.use_M = bool(self.bias_proc.is_gauss_markov.any())
 
         for b in self.blocks:
             b.attach(self)
@@ -117,6 +166,68 @@ class Problem:
             for i in range(self.K - 1)
         ]
         self._bias_factors = self._build_bias_factors()
+
+    def _setup(self, rec: Recording, options: RunOptions, blocks: list[SensorBlock] | None) -> None:
+        """What every problem holds before its keyframes exist: input, options, IMU model, blocks."""
+        self.rec = rec
+        self.opt = options
+        self.frame = rec.frame
+        self.imu = rec.imu
+        self.imu_model = ImuModel(rec.config.imu.noise, rec.frame)
+        self.bias_proc = self.imu_model.bias
+        self.use_M = bool(self.bias_proc.is_gauss_markov.any())
+        self.blocks = build_blocks(rec, options) if blocks is None else blocks
+
+    @classmethod
+    def window(cls, rec: Recording, options: RunOptions, t_kf: np.ndarray, node_of: np.ndarray,
+               blocks: list[SensorBlock] | None = None) -> Problem:
+        """The blocks of a stretch of a stream, attached to given keyframes (the online mode's view).
+
+        Unlike a full problem it has no backbone factors (the online smoother builds those as
+        keyframes arrive) and needs no GNSS; a block that cannot be built or attached on so short a
+        stretch is left out (``skipped``: name -> reason).  Keyframe ``i`` here is local to the window;
+        ``node_of[i]`` is the *global* IMU-bias node of the interval starting at keyframe ``i``, so the
+        bias keys blocks ask for (:meth:`bias_key_of_kf`) are the smoother's own.
+
+        Parameters
+        ----------
+        rec : Recording
+            The data of the window (IMU covering it; aiding epochs inside ``[t_kf[0], t_kf[-1]]``).
+        t_kf : (K,) float
+            Keyframe times [s], increasing.
+        node_of : (K-1,) int
+            Global bias node of each interval.
+        """
+        self = cls.__new__(cls)
+        self.skipped = {}  #: block name -> why it could not be built on this stretch
+        if blocks is None:
+            blocks = []
+            unknown = set(options.without) - set(BLOCKS)
+            if unknown:
+                raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(BLOCKS)}")
+            skip = set(options.without) | (set() if options.zupt.enabled else {"zupt"})
+            for name, (present, make) in BLOCKS.items():
+                if name in skip or not present(rec):
+                    continue
+                try:
+                    blocks.append(make(rec, options))
+                except (FgnavError, ValueError, KeyError, IndexError) as exc:  # too little data on a short stretch
+                    self.skipped[name] = str(exc)
+        self._setup(rec, options, blocks)
+        self.t_kf = np.asarray(t_kf, dtype=float)
+        self.K = len(self.t_kf)
+        self.node_of = np.asarray(node_of, dtype=int)
+        nodes, first = np.unique(self.node_of, return_index=True)
+        self.J = len(nodes)
+        self.node_kf = first
+        self.t_node = self.t_kf[first]
+        for b in list(self.blocks):
+            try:
+                b.attach(self)
+            except (FgnavError, ValueError, KeyError, IndexError, RuntimeError) as exc:
+                self.skipped[b.name] = str(exc)
+                self.blocks.remove(b)
+        return self
 
     # ------------------------------------------------------------------ blocks
     def block(self, name: str) -> SensorBlock | None:
@@ -200,29 +311,10 @@ class Problem:
     def _build_bias_factors(self) -> list:
         """Bias process factors between nodes and the turn-on priors (exactly linear; built once)."""
         bp = self.bias_proc
-        zero = gtsam.imuBias.ConstantBias()
-        lin = gtsam.Values()
-        for j in range(self.J):
-            lin.insert(B(j), zero)
-        if self.use_M:
-            lin.insert(M(0), zero)
-        gm = bp.is_gauss_markov.astype(float)
-        out = []
-        # prior on the first node: deviation from the turn-on mean (GM) or the bias itself (RW)
-        s_first = np.where(bp.is_gauss_markov, bp.sigma, bp.sigma0)
-        if self.use_M:
-            out.append((0, linear_container([B(0), M(0)], [np.diag(1 / s_first), np.diag(-gm / s_first)], np.zeros(6), lin)))
-            out.append((0, linear_container([M(0)], [np.diag(1 / bp.sigma0)], np.zeros(6), lin)))
-        else:
-            out.append((0, linear_container([B(0)], [np.diag(1 / s_first)], np.zeros(6), lin)))
+        out = [(0, f) for f in bias_prior_factors(bp, self.use_M, B(0))]
         for j in range(self.J - 1):
-            phi, sw = bp.transition(float(self.t_node[j + 1] - self.t_node[j]))
-            keys = [B(j + 1), B(j)]
-            blocks = [np.diag(1 / sw), np.diag(-phi / sw)]
-            if self.use_M:
-                keys.append(M(0))
-                blocks.append(np.diag(-(1 - phi) * gm / sw))
-            out.append((int(self.node_kf[j + 1]), linear_container(keys, blocks, np.zeros(6), lin)))
+            f = bias_process_factor(bp, self.use_M, float(self.t_node[j + 1] - self.t_node[j]), B(j), B(j + 1))
+            out.append((int(self.node_kf[j + 1]), f))
         return out
 
     def refresh_gravity(self, values: gtsam.Values, tol_mps2: float = 1e-7) -> float:

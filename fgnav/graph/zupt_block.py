@@ -35,6 +35,9 @@ class ZuptBlock(SensorBlock):
         self.detector = StationaryDetector(
             window_s=self.opt.window_s, max_speed_mps=self.opt.max_speed_mps, min_duration_s=self.opt.min_duration_s)
         self.rec = rec
+        #: a GNSS receiver is part of the set-up even when a stretch of the stream has no fix from it
+        #: (an online window inside an outage): then no speed evidence means "moving", not "IMU decides"
+        self._gnss_configured = rec.config.gnss is not None and "gnss" not in options.without
 
     def attach(self, problem) -> None:
         super().attach(problem)
@@ -46,6 +49,8 @@ class ZuptBlock(SensorBlock):
                 vs.append(v)
         t = np.concatenate(ts) if ts else np.empty(0)
         v = np.concatenate(vs) if vs else np.empty(0)
+        if len(t) == 0 and self._gnss_configured:
+            t, v = np.array([-np.inf]), np.zeros(1)  # a silent speed sensor: nothing counts as slow
         self.intervals = self.detector.intervals(problem.imu, self.rec.config.imu.noise, t, v)
         margin = self.opt.edge_margin_s
         tk = problem.t_kf
@@ -58,6 +63,18 @@ class ZuptBlock(SensorBlock):
         self._v_noise = gtsam.noiseModel.Isotropic.Sigma(3, self.opt.sigma_velocity_mps)
         self._hold_noise = gtsam.noiseModel.Diagonal.Sigmas(
             np.array([np.radians(self.opt.sigma_rotation_deg)] * 3 + [self.opt.sigma_translation_m] * 3))
+
+    def online_delay_s(self) -> float:
+        """When a keyframe's stop decision is final (online mode) [s].
+
+        A keyframe at ``t`` is constrained when the still windows around it reach ``edge_margin_s``
+        past it and the stop lasts ``min_duration_s``, i.e. up to ``t + max(margin, min_duration - margin)``;
+        the window covering that time is itself final once its successor window and the speed
+        measurements up to ``max_gap_s`` after it have arrived.
+        """
+        d = self.detector
+        reach = max(self.opt.edge_margin_s, self.opt.min_duration_s - self.opt.edge_margin_s)
+        return reach + d.window_s + max(d.window_s, d.max_gap_s)
 
     def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
         out = []

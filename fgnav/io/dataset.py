@@ -12,7 +12,7 @@ import pandas as pd
 
 from ..config import DatasetConfig, Origin, dump_dataset_config, load_dataset_config
 from ..earth import LocalFrame
-from ..errors import DataError
+from ..errors import ConfigError, DataError
 from ..recording import GnssStream, ImuStream, Recording, Truth
 from . import atomic
 from .streams import STREAM_READERS
@@ -178,12 +178,15 @@ def read_dataset(folder, with_truth: bool = True) -> Recording:
     if not folder.is_dir():
         raise DataError(folder, "dataset folder not found")
     cfg = load_dataset_config(folder / "dataset.yaml")
-    imu, notes = read_imu(folder / cfg.imu.file, cfg.imu)
+    if cfg.imu is None and cfg.ranges is None and cfg.wheels is None:  # no IMU: only a range / wheel vehicle (issue 8)
+        raise ConfigError(f"{folder / 'dataset.yaml'}: field 'imu': required key is missing "
+                          "(only a vehicle with ranges or wheels sections may go without an IMU)")
+    imu, notes = read_imu(folder / cfg.imu.file, cfg.imu) if cfg.imu is not None else (None, [])
     gnss = None
     if cfg.gnss is not None:
         gnss, n2 = read_gnss(folder / cfg.gnss.file, cfg.gnss)
         notes += n2
-        inside = (gnss.t_s >= imu.t_s[0]) & (gnss.t_s <= imu.t_s[-1])
+        inside = (gnss.t_s >= imu.t_s[0]) & (gnss.t_s <= imu.t_s[-1]) if imu is not None else np.ones(len(gnss), bool)
         if not inside.any():
             raise DataError(
                 folder / cfg.gnss.file,
@@ -272,13 +275,19 @@ def write_dataset(
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    atomic.write_csv(folder / cfg.imu.file, imu_table, float_format="%.12g")
+    if imu_table is not None:  # None for a vehicle without IMU (issue 8)
+        atomic.write_csv(folder / cfg.imu.file, imu_table, float_format="%.12g")
     if gnss is not None:
         atomic.write_csv(folder / cfg.gnss.file, gnss_frame(gnss))
     if truth is not None:
         atomic.write_csv(folder / cfg.truth.file, truth_frame(truth))
     for name, table in (extra_tables or {}).items():
-        atomic.write_csv(folder / name, table)
+        if isinstance(table, np.ndarray):  # point clouds of a simulated lidar, scans/NNNNNN.npy (issue 7)
+            with atomic.atomic_path(folder / name) as tmp:
+                with open(tmp, "wb") as fh:
+                    np.save(fh, table)
+        else:
+            atomic.write_csv(folder / name, table)
     if readme:
         atomic.write_text(folder / "README.md", readme)
     atomic.write_text(folder / "dataset.yaml", dump_dataset_config(cfg))

@@ -3,6 +3,7 @@
 ``trajectory.csv``   navigation solution at keyframes with 1-sigma and correlations (see docs)
 ``imu_bias.csv``     IMU bias nodes with 1-sigma
 ``<sensor tables>.csv`` e.g. ``gnss_residuals.csv`` (normalised residuals and robust weights per epoch)
+``residuals.csv``    every block's normalised residuals and robust weights in one table (:mod:`fgnav.residuals`)
 ``trajectory.tum``   TUM file (t x y z qx qy qz qw) in the working frame, for evo
 ``summary.json``     settings, alignment, iterations, timings, factor counts, diagnostics
 """
@@ -16,6 +17,7 @@ from evo.core.trajectory import PoseTrajectory3D
 from evo.tools import file_interface
 from scipy.spatial.transform import Rotation
 
+from ..residuals import collect_residuals
 from ..solution import Solution
 from . import atomic
 
@@ -49,6 +51,12 @@ def write_solution(sol: Solution, out_dir, summary: dict) -> Path:
     atomic.write_csv(out / "imu_bias.csv", sol.bias_table(), float_format="%.8g")
     for stem, table in sol.tables.items():
         atomic.write_csv(out / f"{stem}.csv", table, float_format="%.10g")
+    residuals = collect_residuals(sol.tables)  # every block's normalised residuals and weights (issue 8)
+    if residuals is not None:
+        atomic.write_csv(out / "residuals.csv", residuals, float_format="%.8g")
+    if "calibration" in sol.tables:  # calibration states with their estimability (issue 3)
+        from ..calibration import write_calibration_yaml
+        write_calibration_yaml(out / "calibration.yaml", sol.tables["calibration"])
     write_tum(out / "trajectory.tum", sol)
     write_json(out / "summary.json", summary)
     return out

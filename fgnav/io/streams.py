@@ -8,6 +8,21 @@ from __future__ import annotations
 
 from typing import Callable
 
+from .baseline import read_baseline
+from .odometer import read_odometer
+from .ranges import read_ranges
+from .depth import read_depth
+from .wheels import read_wheels
+from ..lidar.scans import read_scans
+from ..vision.features import read_features
+
 #: dataset.yaml key -> reader(path of the stream file, configuration section) -> (stream, notes)
 STREAM_READERS: dict[str, Callable] = {
+    "baseline": read_baseline,  # dual-antenna GNSS (issue 4)
+    "ranges": read_ranges,  # range beacons (issue 8)
+    "wheels": read_wheels,  # differential-drive wheel odometry (issue 8)
+    "depth": read_depth,  # pressure depth (issue 8)
+    "odometer": read_odometer,  # odometer: speed, distance, pulses, wheel speeds (issue 3)
+    "camera": read_features,  # camera features (issue 7)
+    "lidar": read_scans,  # lidar scans (issue 7)
 }

@@ -45,6 +45,9 @@ class TableSpec:
     optional_groups: tuple[tuple[str, ...], ...] = ()
     optional: tuple[str, ...] = ()
     integer_columns: tuple[str, ...] = field(default=())
+    #: False for streams with several rows per epoch (ranges to several beacons): times must then
+    #: only never decrease
+    strictly_increasing: bool = True
 
     @property
     def known(self) -> set[str]:
@@ -152,7 +155,7 @@ def read_table(path, spec: TableSpec, stream: str) -> dict[str, np.ndarray]:
             path, f"time goes backwards: {t[i]!r} after {t[i - 1]!r} (times must strictly increase)",
             line=i + 2, field=spec.required[0],
         )
-    same = np.flatnonzero(d == 0)
+    same = np.flatnonzero(d == 0) if spec.strictly_increasing else np.empty(0, int)
     if len(same):
         i = int(same[0]) + 1
         raise DataError(

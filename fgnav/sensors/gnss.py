@@ -48,6 +48,10 @@ class GnssPositionModel:
         J_bias = np.broadcast_to(np.eye(3), J_rot.shape)
         return J_rot, J_pos, J_bias
 
+    def jacobian_lever(self, R_wb, C_wn) -> np.ndarray:
+        """Jacobian of :meth:`residual` w.r.t. the lever arm ``l_b`` (when it is estimated), ``(N, 3, 3)``."""
+        return np.swapaxes(C_wn, 1, 2) @ R_wb
+
 
 @dataclass(frozen=True)
 class GnssVelocityModel:
@@ -78,3 +82,8 @@ class GnssVelocityModel:
         w_ie_b = np.einsum("nji,j->ni", R_wb, omega_ie_w)
         J_rot = C_nw @ R_wb @ (-skew(u_b) + skew(self.lever_b) @ skew(w_ie_b))
         return J_rot, C_nw
+
+    def jacobian_lever(self, R_wb, C_wn, omega_ib_b, omega_ie_w) -> np.ndarray:
+        """Jacobian of :meth:`residual` w.r.t. the lever arm ``l_b`` (when it is estimated), ``(N, 3, 3)``."""
+        w_eb = omega_ib_b - np.einsum("nji,j->ni", R_wb, omega_ie_w)
+        return np.swapaxes(C_wn, 1, 2) @ R_wb @ skew(w_eb)

@@ -13,6 +13,7 @@ from ..errors import ConfigError
 from .gnss import GnssEvent, GnssSpec
 from .imu_errors import ImuSpec
 from .motion import InitialMotion, MotionProfile, Segment
+from .odometer import OdometerSim
 from .trajectory import VehicleModel
 
 
@@ -303,7 +304,10 @@ class CarS1(Scenario):
     origin_h_m: float = 150.0
     duration_s: float = 3600.0
     truth_rate_hz: float = 10.0
-    vehicle: VehicleModel = field(default_factory=lambda: VehicleModel(roll_deg_per_mps2=0.4, slip_deg_per_mps2=0.0))
+    # a small lateral slip and an IMU mounted about 1 deg off the vehicle axis; the odometer (issue 3)
+    vehicle: VehicleModel = field(default_factory=lambda: VehicleModel(roll_deg_per_mps2=0.4, slip_deg_per_mps2=0.05,
+                                                                       mount_pitch_deg=0.8, mount_heading_deg=-1.2))
+    sensors: tuple = (OdometerSim(),)
     imu: ImuSpec = field(default_factory=ImuSpec)
     gnss: GnssSpec = field(default_factory=GnssSpec)
     gnss_events: tuple | None = None
@@ -386,7 +390,18 @@ class CarS1(Scenario):
         return Route(profile, tuple(sorted(events, key=lambda e: e.t0_s)), marks, scale)
 
 
+from .target_s3 import TargetS3  # noqa: E402  (issue 7; imported here: it builds on Scenario and Route)
+from .dual_antenna import DualAntennaS4  # noqa: E402  (issue 4; builds on Scenario and Route)
+from .static_align import StaticAlignS10  # noqa: E402  (issue 4)
+from .multilateration_s6 import MultilaterationS6  # noqa: E402  (issue 8; no IMU: writes its own dataset)
+from .auv_s5 import AuvTranspondersS5  # noqa: E402  (issue 8)
+
 #: registry: preset name -> scenario (a frozen dataclass; see :meth:`Scenario.with_overrides`)
 PRESETS: dict[str, Scenario] = {
     "car-s1": CarS1(),
+    "multilateration-s6": MultilaterationS6(),  # S6 TOA multilateration with outliers (issue 8)
+    "auv-transponders-s5": AuvTranspondersS5(),  # S5 AUV ranging to two transponders (issue 8)
+    "dual-antenna-s4": DualAntennaS4(),  # S4 dual-antenna baseline (issue 4)
+    "static-align-s10": StaticAlignS10(),  # S10 static alignment on a disturbed base (issue 4)
+    "target-s3": TargetS3(),  # S3 target tracking (issue 7)
 }

@@ -22,6 +22,13 @@ side down):
 - roll = ``roll_deg_per_mps2`` * a_left + road crossfall, with ``a_left = -v_h chi'`` the lateral
   (leftward) acceleration of the turn, so the right side goes down in a left turn.
 
+These are the angles of the *vehicle* (its longitudinal axis, along which the non-holonomic
+constraint holds); the body (IMU) frame is the vehicle frame turned by the constant mounting rotation
+``R_vb = Ry(mount_pitch) Rz(mount_heading)`` (the vehicle axis points ``mount_pitch`` above and
+``mount_heading`` to the right of the IMU's x axis; :func:`fgnav.sensors.odometer.R_vb`), exactly:
+``R_nb = R_nv R_vb`` and ``omega_nb_b = R_vb^T omega_nv_v``.  With zero mounting angles (the
+default) body and vehicle coincide.
+
 The channels are constant before the first and after the last segment, so the trajectory extends
 (straight, at constant speed) a little beyond the profile: IMU samples at ``t = 0`` integrate over
 ``(-dt, 0]``.
@@ -34,7 +41,7 @@ import numpy as np
 
 from ..earth import radii_of_curvature
 from ..recording import Truth
-from ..transform import euler_to_R_nb
+from ..transform import R_nb_to_euler, euler_to_R_nb
 from .motion import MotionProfile
 
 
@@ -51,10 +58,15 @@ class VehicleModel:
     slip_deg_per_mps2 : float
         Heading minus course per m/s^2 of leftward acceleration [deg/(m/s^2)]; 0 obeys the
         non-holonomic constraint exactly.
+    mount_pitch_deg, mount_heading_deg : float
+        Pitch (nose up) and heading (clockwise) of the vehicle's longitudinal axis relative to the
+        IMU's x axis [deg]: how the IMU is mounted in the vehicle (0: aligned).
     """
 
     roll_deg_per_mps2: float = 0.4
     slip_deg_per_mps2: float = 0.0
+    mount_pitch_deg: float = 0.0
+    mount_heading_deg: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -109,6 +121,27 @@ class Kinematics:
         dr, dp, dpsi = self.drph_radps[:, 0], self.drph_radps[:, 1], -self.drph_radps[:, 2]
         sr, cr, sp, cp = np.sin(r), np.cos(r), np.sin(p), np.cos(p)
         return np.stack([dr + dpsi * sp, dpsi * sr * cp - dp * cr, dpsi * cr * cp + dp * sr], axis=-1)
+
+
+def _mounted(rph_v, drph_v, pitch_m, heading_m):
+    """Euler angles and rates of the body (IMU) from those of the vehicle, exactly, for a constant mounting.
+
+    ``R_nb = R_nv R_vb`` with ``R_vb = Ry(pitch_m) Rz(heading_m)``; ``omega_nb_b = R_vb^T omega_nv_v``; the
+    body's Euler rates follow from ``omega_nb_b`` by inverting the kinematic relation of
+    :attr:`Kinematics.omega_nb_b`.  Heading stays unwrapped (continuous with the vehicle's).
+    """
+    veh = Kinematics(None, None, None, None, None, None, rph_v, drph_v)
+    ct, st, cp, sp = np.cos(pitch_m), np.sin(pitch_m), np.cos(heading_m), np.sin(heading_m)
+    R_vb = np.array([[ct, 0.0, st], [0.0, 1.0, 0.0], [-st, 0.0, ct]]) @ np.array([[cp, -sp, 0.0], [sp, cp, 0.0], [0.0, 0.0, 1.0]])
+    R_nb = veh.R_nb @ R_vb
+    roll, pitch, heading = (np.radians(x) for x in R_nb_to_euler(R_nb))
+    heading = rph_v[:, 2] + np.angle(np.exp(1j * (heading - rph_v[:, 2])))
+    w = veh.omega_nb_b @ R_vb  # rows: R_vb^T omega
+    sr, cr, spi, cpi = np.sin(roll), np.cos(roll), np.sin(pitch), np.cos(pitch)
+    dpsi = (w[:, 1] * sr + w[:, 2] * cr) / cpi
+    dp = -w[:, 1] * cr + w[:, 2] * sr
+    dr = w[:, 0] - dpsi * spi
+    return np.stack([roll, pitch, heading], axis=-1), np.stack([dr, dp, -dpsi], axis=-1)
 
 
 def _hermite(y, dy, h, idx, u):
@@ -239,6 +272,8 @@ class Trajectory:
         ks = np.radians(self.vehicle.slip_deg_per_mps2)
         rph = np.stack([kr * a_left + cf, gam, chi + ks * a_left], axis=-1)
         drph = np.stack([kr * da_left + dcf, dgam, dchi + ks * da_left], axis=-1)
+        if self.vehicle.mount_pitch_deg or self.vehicle.mount_heading_deg:
+            rph, drph = _mounted(rph, drph, np.radians(self.vehicle.mount_pitch_deg), np.radians(self.vehicle.mount_heading_deg))
         return Kinematics(t, lat, lon, hgt, v_n, dv_n, rph, drph)
 
     def truth(self, t) -> Truth:

@@ -15,6 +15,8 @@ import numpy as np
 from gtsam.symbol_shorthand import B, V, X
 from tqdm.auto import tqdm
 
+from ..alignment import alignment_diagnostics
+from ..calibration import report as calibration_report
 from ..errors import UnderconstrainedError
 from ..graph.initial import WindowedInitializer
 from ..graph.problem import Problem
@@ -41,7 +43,7 @@ def diagnose_indeterminant(problem: Problem, exc: Exception) -> Underconstrained
     if key is None:
         return UnderconstrainedError(f"the graph is under-constrained ({msg.strip()})")
     kind, idx, t = problem.key_info(key)
-    near = np.abs(problem.gnss.gd.t_s - t)
+    near = np.abs(problem.gnss.gd.t_s - t) if problem.gnss is not None else np.empty(0)  # no GNSS: issue 8
     n_gnss = int((near <= 10.0).sum())
     reasons = []
     if kind in ("pose", "velocity", "GNSS bias") and n_gnss == 0:
@@ -104,7 +106,8 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
     def window_progress(n, total):
         bar.update(n - bar.n)
 
-    init = WindowedInitializer(problem, progress=window_progress)
+    make_init = getattr(problem, "initializer", None)  # a backbone may bring its own (IMU-less: issue 8)
+    init = make_init(progress=window_progress) if make_init else WindowedInitializer(problem, progress=window_progress)
     values = init.run(lambda g, v: levenberg_marquardt(problem, g, v, opts)[0])
     bar.close()
     timings["initialisation_s"] = time.perf_counter() - t0
@@ -131,6 +134,10 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
     t2 = time.perf_counter()
     sol = extract_solution(problem, graph, values, marginals=opts.marginals, progress=progress)
     timings["marginals_s"] = time.perf_counter() - t2
+    # alignment check against the smoothed start, and the blocks' own messages (issue 4)
+    sol.diagnostics += alignment_diagnostics(init.alignment, sol, problem.opt)
+    for b in problem.blocks:
+        sol.diagnostics += b.diagnostics(sol) if hasattr(b, "diagnostics") else []
     sol.alignment = init.alignment.as_dict() if init.alignment else {}
     sol.stats.update(
         lm_iterations=iterations, outer_iterations=outer, final_error=float(final_error),
@@ -147,7 +154,7 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
     R_wb = np.array([p.rotation().matrix() for p in poses])
     p_w = np.array([p.translation() for p in poses])
     v_w = np.array([values.atVector(V(i)) for i in range(K)])
-    bias = np.array([values.atConstantBias(B(j)).vector() for j in range(J)])
+    bias = np.array([values.atConstantBias(B(j)).vector() for j in range(J)]).reshape(J, 6)  # J = 0 without IMU
     P_pose = P_vel = P_bias = None
     mg = None
     if marginals:
@@ -159,7 +166,7 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
             for i in it:
                 P_pose[i] = mg.covariance(X(i))
                 P_vel[i] = mg.covariance(V(i))
-            P_bias = np.array([mg.covariance(B(j)) for j in range(J)])
+            P_bias = np.array([mg.covariance(B(j)) for j in range(J)]).reshape(J, 6, 6)
             tables = {}
             for b in problem.blocks:
                 tables.update(b.tables(values, mg))
@@ -171,6 +178,7 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
         tables = {}
         for b in problem.blocks:
             tables.update(b.tables(values, None))
+    tables["calibration"] = calibration_report(problem, values, mg)  # calibration states, estimability (issue 3)
     sol = Solution(problem.frame, problem.t_kf.copy(), R_wb, p_w, v_w, P_pose, P_vel, problem.t_node.copy(), bias, P_bias)
     sol.tables = tables
     return sol

@@ -22,7 +22,7 @@ import numpy as np
 import pandas as pd
 from scipy.spatial.transform import Rotation
 
-from ...config import DatasetConfig, GnssBias, GnssConfig, ImuConfig, ImuNoise, TruthConfig
+from ...config import DatasetConfig, GnssBias, GnssConfig, ImuConfig, ImuNoise, OdometerConfig, TruthConfig
 from ...earth import LocalFrame, R_en, ecef_to_geodetic, normal_gravity
 from ...errors import DataError
 from ...recording import GnssStream, Truth
@@ -234,6 +234,81 @@ def read_comma_can_speeds(src_dir) -> pd.DataFrame:
         "t_s": ts, "speed_mps": s,
         "wheel_fl_mps": w[:, 0], "wheel_fr_mps": w[:, 1], "wheel_rl_mps": w[:, 2], "wheel_rr_mps": w[:, 3],
     })
+
+
+#: rear-axle centre of the RAV4 relative to the device behind the windshield, car frame FLU [m]:
+#: wheelbase 2.66 m, device about 1 m behind the front axle and 1.4 m above the road, wheel radius 0.35 m
+#: (assumed; the segment's yaw rates are too small to measure it, see the report)
+ASSUMED_REAR_AXLE_B_M = (-1.7, 0.0, -1.1)
+#: noise assumed for one CAN speed message [m/s] (the wheel speeds come in steps of 1/36 km/h), and its
+#: correlation time [s]: CAN minus the reference speed scatters by 0.045 m/s and its 1 s means still by
+#: 0.023 m/s (0.005 if independent): the ECU filters the speed
+ASSUMED_CAN_SPEED_SIGMA_MPS = 0.05
+ASSUMED_CAN_SPEED_CORR_TIME_S = 0.5
+
+
+def comma_odometer(can: pd.DataFrame, rep: ConversionReport, t_ref, v_ref_enu, R_nb_ref, imu_time_offset_s: float = 0.0):
+    """``odometer.csv`` (CAN speed and the four wheel speeds) and its ``dataset.yaml`` section (issue 3).
+
+    Compares the CAN speed with the reference speed (its scale error) and clock, and fits the lateral
+    velocity of the reference against its yaw rate (where the non-slipping point is); none of these is
+    applied: the scale factor is estimated by the smoother, the offsets are reported.
+    """
+    from .timing import estimate_time_offset
+
+    ok = np.isfinite(can.to_numpy()).all(axis=1)
+    can = can[ok]
+    keep = np.concatenate([[True], np.diff(can["t_s"].to_numpy()) > 0])
+    if (~keep).any():
+        rep.warnings.append(f"{int((~keep).sum())} CAN speed messages with repeated time stamps dropped")
+    can = can[keep].reset_index(drop=True)
+    t = can["t_s"].to_numpy() + imu_time_offset_s
+    table = pd.DataFrame({"t_s": t, "speed_mps": can["speed_mps"], "fl_mps": can["wheel_fl_mps"], "fr_mps": can["wheel_fr_mps"],
+                          "rl_mps": can["wheel_rl_mps"], "rr_mps": can["wheel_rr_mps"]})
+    st = sampling_stats(t)
+    sp_ref = np.interp(t, t_ref, np.linalg.norm(v_ref_enu, axis=1))
+    m = sp_ref > 5.0
+    ratio = {k: float(np.median(table[c][m] / sp_ref[m])) for k, c in (("CAN speed", "speed_mps"), ("front left", "fl_mps"),
+                                                                        ("front right", "fr_mps"), ("rear left", "rl_mps"), ("rear right", "rr_mps"))}
+    off = estimate_time_offset(t_ref, np.linalg.norm(v_ref_enu, axis=1), t, table["speed_mps"].to_numpy(), (-1.0, 1.0))
+    rep.figures["CAN / reference speed (median, above 5 m/s): speed, fl, fr, rl, rr"] = [round(v, 5) for v in ratio.values()]
+    rep.time_offsets_s["CAN speed vs reference speed (t_ref = t_can + offset), not applied"] = off.offset_s
+    d = table["speed_mps"].to_numpy() / ratio["CAN speed"] - np.interp(t + off.offset_s, t_ref, np.linalg.norm(v_ref_enu, axis=1))
+    d -= d.mean()
+    tg = np.arange(t[0], t[-1], 0.01)
+    dg = np.interp(tg, t, d)
+    means = dg[: len(dg) // 100 * 100].reshape(-1, 100).mean(axis=1)
+    rep.figures["CAN speed (scaled, shifted) - reference speed: std, std of 1 s means [m/s]"] = [
+        round(float(d.std()), 4), round(float(means.std()), 4)]
+    # where the car does not slip: lateral velocity of the reference (camera) = d * yaw rate, d ahead of that point
+    v_b = np.einsum("nji,nj->ni", R_nb_ref, v_ref_enu)
+    wz = -np.gradient(np.unwrap(np.radians(R_nb_to_euler(R_nb_ref)[2])), t_ref)
+    A = np.column_stack([wz, np.ones_like(wz)])
+    coef, *_ = np.linalg.lstsq(A, v_b[:, 1], rcond=None)
+    res = v_b[:, 1] - A @ coef
+    sd = float(res.std() / max(wz.std() * np.sqrt(len(wz)), 1e-12))
+    rep.figures["reference lateral velocity = d x yaw rate: d [m] (sigma, ignoring correlation), yaw-rate std [rad/s]"] = [
+        round(float(coef[0]), 2), round(sd, 2), round(float(wz.std()), 4)]
+    rep.findings.append(
+        f"odometer.csv: CAN vehicle speed and the four wheel speeds, {len(table)} messages at {st.mean_rate_hz:.1f} Hz "
+        f"(irregular: intervals {st.min_dt_s * 1e3:.1f} to {st.max_dt_s * 1e3:.1f} ms); against the reference the CAN speed "
+        f"reads {100 * (ratio['CAN speed'] - 1):+.2f} % (scale factor k = {1 / ratio['CAN speed'] - 1:+.4f} in fgnav's "
+        f"convention, left to the smoother), rear wheels {100 * (0.5 * (ratio['rear left'] + ratio['rear right']) - 1):+.2f} %, "
+        f"and lags it by {off.offset_s * 1e3:.0f} ms (correlation {off.correlation:.4f}; not applied)"
+    )
+    rep.assumptions.append(
+        f"odometer measurement point and non-slipping point: the rear-axle centre, assumed at {list(ASSUMED_REAR_AXLE_B_M)} m "
+        f"from the device (car frame FLU; RAV4 wheelbase 2.66 m); the reference's lateral velocity against its yaw rate puts "
+        f"the device {coef[0]:.2f} m ahead of the non-slipping point, but the highway's yaw rates ({wz.std():.4f} rad/s rms) "
+        f"are too small for that to mean much (formal sigma {sd:.2f} m ignores the reference's correlated errors and the "
+        f"roll between camera and car): not used; CAN speed noise {ASSUMED_CAN_SPEED_SIGMA_MPS} m/s per "
+        f"message, correlated over {ASSUMED_CAN_SPEED_CORR_TIME_S} s (figures below); the car frame's x axis is the mean "
+        "direction of travel, so the nominal mounting angles are 0 (+- 2 deg)"
+    )
+    cfg = OdometerConfig(file="odometer.csv", rate_hz=float(np.round(1.0 / st.median_dt_s)), use="speed", wheels="rear",
+                         lever_arm_b_m=ASSUMED_REAR_AXLE_B_M, nhc_point_b_m=ASSUMED_REAR_AXLE_B_M,
+                         speed_sigma_mps=ASSUMED_CAN_SPEED_SIGMA_MPS, speed_corr_time_s=ASSUMED_CAN_SPEED_CORR_TIME_S)
+    return cfg, table
 
 
 def car_frame_from_velocity(R_bnom_f, vel_f) -> tuple[np.ndarray, dict]:
@@ -647,18 +722,19 @@ def convert_comma2k19(
     # ---- write ------------------------------------------------------------------------------------
     rep.counts.update(imu=len(t_imu), gnss=len(t_g), truth=len(tt))
     rep.rates_hz.update(imu=imu_rate_hz, gnss=gnss_rate)
-    can = read_comma_can_speeds(src)
-    rep.findings.append(
-        f"CAN speed and wheel speeds ({len(can)} rows, {sampling_stats(can['t_s']).mean_rate_hz:.1f} Hz) are not "
-        "written (the dataset schema has no odometer yet); read_comma_can_speeds() extracts them"
-    )
+    odo_cfg, odo_table = comma_odometer(read_comma_can_speeds(src), rep, tt, v_enu, R_nb, imu_time_offset_s)
     cfg = DatasetConfig(
         name=name,
         description="comma2k19 segment: phone-grade IMU and u-blox fixes of a Toyota RAV4 on California highway 280",
         imu=ImuConfig(rate_hz=imu_rate_hz, axes=axes_yaml, noise=noise),
         gnss=GnssConfig(rate_hz=gnss_rate, position_bias=GnssBias(**gnss_bias) if gnss_bias is not None else None),
         truth=TruthConfig(description="comma's offline-optimised pose of the road-facing camera (not independent truth)"),
+        odometer=odo_cfg,
     )
+    from ..atomic import write_csv
+
+    out.mkdir(parents=True, exist_ok=True)
+    write_csv(out / odo_cfg.file, odo_table, float_format="%.10g")  # before write_converted reads the dataset back
     intro = (
         "One 60 s segment of comma2k19 (comma.ai, MIT licence): "
         f"`{rep.source}`. truth.csv is **the road-facing camera's pose from comma's offline tightly-coupled "
