@@ -195,8 +195,7 @@ def _run_online(args, rec, opt) -> int:
         print(f"  note: {msg}")
     if any(on["late_dropped"].values()):
         print(f"  late measurements not used: {on['late_dropped']}")
-    print(f"  outputs in {out}/: trajectory.csv (causal, lag {on['lag_s']:g} s), trajectory_filtered.csv, "
-          "imu_bias.csv, latency.csv, gnss_residuals.csv, trajectory.tum, summary.json")
+    print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(out)}")
     return 0
 
 
@@ -232,7 +231,14 @@ def _print_run(summary, sol, out: Path) -> None:
         print(f"  GNSS outages: {len(summary['gnss_outages'])} (longest {max(b - a for a, b in summary['gnss_outages']):.1f} s)")
     for dmsg in summary["diagnostics"]:
         print(f"  note: {dmsg}")
-    print(f"  outputs in {out}/: trajectory.csv, imu_bias.csv, gnss_residuals.csv, trajectory.tum, summary.json")
+    print(f"  outputs in {out}/: {_listing(out)}")
+
+
+def _listing(out: Path) -> str:
+    """The files a run wrote, trajectory and summary first (what a user opens first)."""
+    first = ("trajectory.csv", "trajectory_filtered.csv", "calibration.yaml", "summary.json")
+    names = sorted(p.name for p in Path(out).iterdir() if p.is_file() and not p.name.startswith("."))
+    return ", ".join([n for n in first if n in names] + [n for n in names if n not in first])
 
 
 def cmd_evaluate(args) -> int:

@@ -33,3 +33,27 @@ gnss:
 truth:
   file: truth.csv
   description: exact simulated trajectory of the IMU (body origin)
+odometer:
+  file: odometer.csv
+  rate_hz: 10.0
+  use: auto
+  wheels: rear
+  metres_per_pulse: 0.02
+  lever_arm_b_m:
+  - -1.1
+  - 0.0
+  - -0.4
+  nhc_point_b_m:
+  - 0.0
+  - 0.0
+  - 0.0
+  mounting_pitch_deg: 0.0
+  mounting_heading_deg: 0.0
+  mounting_sigma_deg: 2.0
+  speed_sigma_mps: 0.02
+  distance_sigma_m: 0.0
+  speed_corr_time_s: 0.0
+  time_offset_s: 0.0
+  scale_factor:
+    initial_sigma: 0.02
+    rw_per_sqrt_h: 0.002
