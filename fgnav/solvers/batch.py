@@ -88,6 +88,38 @@ def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None 
         raise
 
 
+def gauss_newton_polish(graph, values, max_steps: int = 3, min_decrease: float = 1e-4):
+    """Undamped Gauss-Newton steps, QR-factorised, after LM: ``(values, steps taken)``.
+
+    LM stops when a *damped* step no longer lowers the cost by ``relative_error_tol``; along a
+    weakly observed direction (a GNSS receiver bias against the position with minutes of data) the
+    damped step is tiny while the solution is still measurably off (0.34 m of position on a 240 s,
+    10 Hz GNSS run, measured).  One GN step solves the linearised problem exactly; QR because the
+    normal equations of short keyframe intervals are too poorly conditioned for Cholesky (the same
+    reason as :class:`~fgnav.solvers.marginals.QrMarginals`).  A step is kept only if it lowers the
+    cost; a system GN cannot solve leaves LM's answer as it is.
+    """
+    params = gtsam.GaussNewtonParams()
+    params.setLinearSolverType("MULTIFRONTAL_QR")
+    params.setMaxIterations(1)
+    err = graph.error(values)
+    for k in range(max_steps):
+        try:
+            opt = gtsam.GaussNewtonOptimizer(graph, values, params)
+            opt.iterate()
+        except RuntimeError as exc:  # indeterminate along some direction: LM's damping was needed
+            log.debug("Gauss-Newton polish skipped: %s", str(exc).strip().splitlines()[0])
+            return values, k
+        new = opt.values()
+        new_err = graph.error(new)
+        if not new_err < err:
+            return values, k
+        values, decrease, err = new, err - new_err, new_err
+        if decrease < min_decrease:
+            return values, k + 1
+    return values, max_steps
+
+
 def _linearization_change(old: list, new: list) -> float:
     """Largest move of any block's linearisation point, in measurement sigmas."""
     d = [float(np.max(np.linalg.norm(b - a, axis=-1))) for a, b in zip(old, new, strict=True)
@@ -128,6 +160,7 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
         if d_lin < opts.outer_tol_sigma and d_w < 1e-3 and d_grav < 1e-6:
             break
     graph = problem.graph(values)
+    values, gn_steps = gauss_newton_polish(graph, values)
     final_error = graph.error(values)
     timings["optimisation_s"] = time.perf_counter() - t1
 
@@ -140,7 +173,7 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
         sol.diagnostics += b.diagnostics(sol) if hasattr(b, "diagnostics") else []
     sol.alignment = init.alignment.as_dict() if init.alignment else {}
     sol.stats.update(
-        lm_iterations=iterations, outer_iterations=outer, final_error=float(final_error),
+        lm_iterations=iterations, outer_iterations=outer, gauss_newton_steps=gn_steps, final_error=float(final_error),
         keyframes=problem.K, bias_nodes=problem.J, factors=problem.factor_counts(),
         timings_s=timings, variables=int(values.size()),
     )
