@@ -28,6 +28,16 @@ def chain_attitude(problem, R_wb0, gyro_bias, i_end: int) -> np.ndarray:
     return np.array(R)
 
 
+def first_fix(blocks, i: int, R_wb):
+    """Body position and velocity in ``w`` at keyframe ``i``: the first each offered by any block (None if none)."""
+    p = v = None
+    for b in blocks:
+        pb, vb = b.fix(i, R_wb)
+        p = pb if p is None else p
+        v = vb if v is None else v
+    return p, v
+
+
 class WindowedInitializer:
     """Builds initial values for a :class:`~fgnav.graph.problem.Problem` window by window."""
 
@@ -39,15 +49,13 @@ class WindowedInitializer:
         self.alignment: Alignment | None = None
 
     def _fix(self, i: int, R_wb):
-        """First position/velocity fix any block offers at keyframe ``i``."""
-        p = v = None
-        for b in self.p.blocks:
-            pb, vb = b.fix(i, R_wb)
-            p = pb if p is None else p
-            v = vb if v is None else v
-        return p, v
+        return first_fix(self.p.blocks, i, R_wb)
 
-    def _first_state(self):
+    def first_state(self):
+        """Alignment and the state at the first GNSS keyframe: ``(R_wb, p_w, v_w, bias)``.
+
+        Also what the Kalman baselines start from, so that filter and smoother share one initialisation.
+        """
         p = self.p
         self.alignment = al = align(p, lambda R, bg, i: chain_attitude(p, R, bg, i))
         gd = p.gnss.gd
@@ -81,7 +89,7 @@ class WindowedInitializer:
         ``solve_window(graph, values) -> values`` optimises one window (the batch solver's LM).
         """
         p = self.p
-        R0, p0, v0, bias0 = self._first_state()
+        R0, p0, v0, bias0 = self.first_state()
         p.set_prior_means(gtsam.Pose3(gtsam.Rot3(R0), p0), v0)
         values = gtsam.Values()
         values.insert(X(0), gtsam.Pose3(gtsam.Rot3(R0), p0))

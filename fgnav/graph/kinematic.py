@@ -49,7 +49,9 @@ from ..multilateration import least_squares_fix
 from ..options import RunOptions
 from ..recording import Recording
 from .blocks import SensorBlock
+from .initial import first_fix
 from .keyframes import choose_keyframes
+from .problem import BlockHost
 
 log = logging.getLogger("fgnav")
 
@@ -83,7 +85,7 @@ def build_kinematic_blocks(rec: Recording, options: RunOptions) -> list[SensorBl
     return [make(rec, options) for name, (present, make) in BLOCKS.items() if name not in skip and present(rec)]
 
 
-class KinematicProblem:
+class KinematicProblem(BlockHost):
     """An IMU-less recording turned into GTSAM variables and factors.
 
     Parameters
@@ -138,40 +140,12 @@ class KinematicProblem:
         self._prior_pose0 = gtsam.Pose3()
         self._prior_vel0 = np.zeros(3)
 
-    # ------------------------------------------------------------------ blocks and keys
-    def block(self, name: str) -> SensorBlock | None:
-        return next((b for b in self.blocks if b.name == name), None)
+    # ------------------------------------------------------------------ keys
+    BACKBONE_KINDS = _KINDS
+    BACKBONE_GETTERS = _GETTERS
 
-    @property
-    def gnss(self):
-        return self.block("gnss")
-
-    def key_info(self, key: int) -> tuple[str, int, float]:
-        s = gtsam.Symbol(key)
-        c, i = chr(s.chr()), int(s.index())
-        if c in _KINDS:
-            return _KINDS[c], i, float(self.t_kf[min(i, self.K - 1)])
-        for b in self.blocks:
-            if c in b.key_kinds():
-                t = b.key_time(c, i)
-                return b.key_kinds()[c], i, float(self.t_kf[0] if t is None else t)
-        return c, i, float(self.t_kf[0])
-
-    def getter(self, key: int) -> str:
-        c = chr(gtsam.Symbol(key).chr())
-        if c in _GETTERS:
-            return _GETTERS[c]
-        for b in self.blocks:
-            g = getattr(b, "key_getters", lambda: {})()
-            if c in g:
-                return g[c]
-        raise KeyError(f"no accessor known for variable {c}{gtsam.Symbol(key).index()}")
-
-    def subset(self, values: gtsam.Values, keys) -> gtsam.Values:
-        out = gtsam.Values()
-        for k in keys:
-            out.insert(k, getattr(values, self.getter(k))(k))
-        return out
+    def backbone_time(self, c: str, i: int) -> float:
+        return self.t_kf[min(i, self.K - 1)]
 
     def gyro_at(self, values: gtsam.Values, t_s: np.ndarray, kf: np.ndarray) -> np.ndarray:
         """Angular rate w.r.t. inertial space at keyframes ``kf`` [rad/s], body axes: the rotation between
@@ -355,12 +329,7 @@ class KinematicInitializer:
 
     # ------------------------------------------------------------------ helpers
     def _fix(self, i: int, R_wb):
-        p = v = None
-        for b in self.p.blocks:
-            pb, vb = b.fix(i, R_wb)
-            p = pb if p is None else p
-            v = vb if v is None else v
-        return p, v
+        return first_fix(self.p.blocks, i, R_wb)
 
     def _fixes(self) -> list[tuple[int, np.ndarray]]:
         I = np.eye(3)

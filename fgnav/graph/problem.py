@@ -119,7 +119,62 @@ def bias_process_factor(bias_proc, use_M: bool, dt_s: float, key_prev: int, key_
     return linear_container(keys, blocks, np.zeros(6), _zero_bias_values(keys))
 
 
-class Problem:
+class BlockHost:
+    """What every backbone (inertial :class:`Problem`, IMU-less :class:`~fgnav.graph.kinematic.KinematicProblem`)
+    offers about its variables: the blocks by name, and for any key its kind, time and accessor.
+
+    A subclass sets ``blocks``, ``t_kf`` and the class attributes ``BACKBONE_KINDS`` /
+    ``BACKBONE_GETTERS`` (symbol character -> kind / ``gtsam.Values`` accessor) and implements
+    :meth:`backbone_time` for its own symbols; the blocks' variables are answered by the blocks.
+    """
+
+    BACKBONE_KINDS: dict[str, str] = {}
+    BACKBONE_GETTERS: dict[str, str] = {}
+
+    def block(self, name: str) -> SensorBlock | None:
+        """The sensor block called ``name``, or None."""
+        return next((b for b in self.blocks if b.name == name), None)
+
+    @property
+    def gnss(self) -> GnssBlock | None:
+        return self.block("gnss")
+
+    def backbone_time(self, c: str, i: int) -> float:
+        """Time [s] of the backbone variable ``c i``."""
+        raise NotImplementedError
+
+    def key_info(self, key: int) -> tuple[str, int, float]:
+        """``(kind, index, t_s)`` of a variable key, for diagnostics."""
+        s = gtsam.Symbol(key)
+        c, i = chr(s.chr()), int(s.index())
+        if c in self.BACKBONE_KINDS:
+            return self.BACKBONE_KINDS[c], i, float(self.backbone_time(c, i))
+        for b in self.blocks:
+            if c in b.key_kinds():
+                t = b.key_time(c, i)
+                return b.key_kinds()[c], i, float(self.t_kf[0] if t is None else t)
+        return c, i, float(self.t_kf[0])
+
+    def getter(self, key: int) -> str:
+        """Name of the ``gtsam.Values`` accessor for a key (``atPose3``, ``atVector``, ...)."""
+        c = chr(gtsam.Symbol(key).chr())
+        if c in self.BACKBONE_GETTERS:
+            return self.BACKBONE_GETTERS[c]
+        for b in self.blocks:
+            g = getattr(b, "key_getters", lambda: {})()
+            if c in g:
+                return g[c]
+        raise KeyError(f"no accessor known for variable {c}{gtsam.Symbol(key).index()}")
+
+    def subset(self, values: gtsam.Values, keys) -> gtsam.Values:
+        """Values restricted to ``keys``."""
+        out = gtsam.Values()
+        for k in keys:
+            out.insert(k, getattr(values, self.getter(k))(k))
+        return out
+
+
+class Problem(BlockHost):
     """A recording turned into GTSAM variables and factors.
 
     Parameters
@@ -229,15 +284,6 @@ class Problem:
                 self.blocks.remove(b)
         return self
 
-    # ------------------------------------------------------------------ blocks
-    def block(self, name: str) -> SensorBlock | None:
-        """The sensor block called ``name``, or None."""
-        return next((b for b in self.blocks if b.name == name), None)
-
-    @property
-    def gnss(self) -> GnssBlock:
-        return self.block("gnss")
-
     # ------------------------------------------------------------------ checks
     def _check_imu_coverage(self):
         imu = self.imu
@@ -260,39 +306,11 @@ class Problem:
             )
 
     # ------------------------------------------------------------------ keys and times
-    def key_info(self, key: int) -> tuple[str, int, float]:
-        """``(kind, index, t_s)`` of a variable key, for diagnostics."""
-        s = gtsam.Symbol(key)
-        c, i = chr(s.chr()), int(s.index())
-        if c in "xv":
-            return _BACKBONE_KINDS[c], i, float(self.t_kf[i])
-        if c == "b":
-            return _BACKBONE_KINDS[c], i, float(self.t_node[i])
-        if c == "m":
-            return _BACKBONE_KINDS[c], i, float(self.t_kf[0])
-        for b in self.blocks:
-            if c in b.key_kinds():
-                t = b.key_time(c, i)
-                return b.key_kinds()[c], i, float(self.t_kf[0] if t is None else t)
-        return c, i, float(self.t_kf[0])
+    BACKBONE_KINDS = _BACKBONE_KINDS
+    BACKBONE_GETTERS = _BACKBONE_GETTERS
 
-    def getter(self, key: int) -> str:
-        """Name of the ``gtsam.Values`` accessor for a key (``atPose3``, ``atVector``, ...)."""
-        c = chr(gtsam.Symbol(key).chr())
-        if c in _BACKBONE_GETTERS:
-            return _BACKBONE_GETTERS[c]
-        for b in self.blocks:
-            g = getattr(b, "key_getters", lambda: {})()
-            if c in g:
-                return g[c]
-        raise KeyError(f"no accessor known for variable {c}{gtsam.Symbol(key).index()}")
-
-    def subset(self, values: gtsam.Values, keys) -> gtsam.Values:
-        """Values restricted to ``keys``."""
-        out = gtsam.Values()
-        for k in keys:
-            out.insert(k, getattr(values, self.getter(k))(k))
-        return out
+    def backbone_time(self, c: str, i: int) -> float:
+        return self.t_node[i] if c == "b" else self.t_kf[0] if c == "m" else self.t_kf[i]
 
     def bias_key_of_kf(self, i: int) -> int:
         """Bias node key used by the interval starting at keyframe ``i``."""
