@@ -79,3 +79,15 @@ def _needs(path: Path, what: str):
 
 needs_rtk = _needs(RTK_DIR / "gnss_1934_sf.pos", "rtklibexplorer-drive-0708")
 needs_comma = _needs(COMMA_DIR / "global_pose", "comma2k19-segment")
+
+
+def numjac(f, x0, eps=1e-6):
+    """Central-difference Jacobian of ``f`` (any output shape) at ``x0``: shape ``f(x0).shape + (len(x0),)``."""
+    x0 = np.asarray(x0, float)
+    y0 = np.asarray(f(x0))
+    J = np.zeros(y0.shape + (len(x0),))
+    for i in range(len(x0)):
+        d = np.zeros(len(x0))
+        d[i] = eps
+        J[..., i] = (np.asarray(f(x0 + d)) - np.asarray(f(x0 - d))) / (2 * eps)
+    return J

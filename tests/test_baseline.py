@@ -5,6 +5,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from gtsam.symbol_shorthand import X
+from helpers import numjac
 
 from fgnav.config import BaselineConfig
 from fgnav.errors import DataError
@@ -22,16 +23,6 @@ from fgnav.sensors.baseline import (
 from fgnav.transform import euler_to_R_nb, exp_so3
 
 rng = np.random.default_rng(11)
-
-
-def _numjac(f, x0, eps=1e-6):
-    y0 = f(x0)
-    J = np.zeros(y0.shape + (len(x0),))
-    for i in range(len(x0)):
-        d = np.zeros(len(x0))
-        d[i] = eps
-        J[..., i] = (f(x0 + d) - f(x0 - d)) / (2 * eps)
-    return J
 
 
 def _rand_rot(n):
@@ -71,7 +62,7 @@ def test_direction_jacobian_numerical():
     R, C = _rand_rot(n), _rand_rot(n)
     meas, *_ = _measurements(n, R, b, C)
     J = model.jacobian(R, meas)
-    Jn = _numjac(lambda x: model.residual(R @ exp_so3(x), meas), np.zeros(3))
+    Jn = numjac(lambda x: model.residual(R @ exp_so3(x), meas), np.zeros(3))
     assert np.allclose(J, Jn, atol=1e-5 * np.abs(J).max())
     # the null space is the rotation about the baseline itself
     assert np.abs(J @ (b / np.linalg.norm(b))).max() < 1e-9 * np.abs(J).max()
@@ -130,7 +121,7 @@ def test_phase_model_wrap_and_jacobian():
     assert np.all((r >= -0.5) & (r < 0.5))
     assert np.allclose(r, wrap_cycles(model.predicted_cycles(R, los) - z))
     J = model.jacobian(R, los)
-    Jn = _numjac(lambda x: model.residual(R @ exp_so3(x), los, z), np.zeros(3))
+    Jn = numjac(lambda x: model.residual(R @ exp_so3(x), los, z), np.zeros(3))
     assert np.allclose(J, Jn, atol=1e-6 * np.abs(J).max())
 
 

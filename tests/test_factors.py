@@ -3,6 +3,7 @@ import gtsam
 import numpy as np
 import pytest
 from gtsam.symbol_shorthand import B, G, M, V, X
+from helpers import numjac, straight_drive
 
 from fgnav.config import GnssBias
 from fgnav.graph.problem import Problem
@@ -11,23 +12,11 @@ from fgnav.options import RunOptions
 from fgnav.sensors.gnss import GnssPositionModel, GnssVelocityModel
 from fgnav.transform import euler_to_R_nb, exp_so3
 
-from helpers import straight_drive
-
 rng = np.random.default_rng(7)
 
 
 def _rand_rot(n):
     return euler_to_R_nb(rng.uniform(-20, 20, n), rng.uniform(-20, 20, n), rng.uniform(0, 360, n))
-
-
-def _numjac(f, x0, eps=1e-6):
-    y0 = f(x0)
-    J = np.zeros(y0.shape + (len(x0),))
-    for i in range(len(x0)):
-        d = np.zeros(len(x0))
-        d[i] = eps
-        J[..., i] = (f(x0 + d) - f(x0 - d)) / (2 * eps)
-    return J
 
 
 def test_gnss_position_jacobians():
@@ -40,7 +29,7 @@ def test_gnss_position_jacobians():
     def f(x):
         return model.residual(R @ exp_so3(x[:3]), p + np.einsum("nij,j->ni", R, x[3:6]), z, C, b + x[6:9])
 
-    J = _numjac(f, np.zeros(9))
+    J = numjac(f, np.zeros(9))
     assert np.allclose(J[..., 0:3], Jr, atol=1e-7)
     assert np.allclose(J[..., 3:6], Jp, atol=1e-7)
     assert np.allclose(J[..., 6:9], Jb, atol=1e-7)
@@ -57,7 +46,7 @@ def test_gnss_velocity_jacobians():
     def f(x):
         return model.residual(R @ exp_so3(x[:3]), v + x[3:6], z, C, w, w_ie)
 
-    J = _numjac(f, np.zeros(6))
+    J = numjac(f, np.zeros(6))
     assert np.allclose(J[..., 0:3], Jr, atol=1e-7)
     assert np.allclose(J[..., 3:6], Jv, atol=1e-7)
     # the lever-arm term is what makes the attitude observable through velocity in turns
@@ -111,7 +100,7 @@ def test_linearised_gnss_factors_match_numerical_derivatives(problem):
     for f, which, k2 in ((pos_f, "pos", kg), (vel_f, "vel", kv)):
         jf = f.linearize(values)
         A, b = jf.jacobian()
-        Jnum = _numjac(lambda d: resid(d, which), np.zeros(9))
+        Jnum = numjac(lambda d: resid(d, which), np.zeros(9))
         keys = list(jf.keys())
         cols = {kx: slice(0, 6), k2: slice(6, 9)}
         order = np.concatenate([np.arange(9)[cols[k]] for k in keys])

@@ -6,6 +6,8 @@ import pandas as pd
 import pytest
 import yaml
 from gtsam.symbol_shorthand import L
+from helpers import numjac
+from odometer_helpers import short_car_s1
 
 from fgnav.graph.gnss_qc import window_scatter
 from fgnav.graph.problem import Problem
@@ -15,19 +17,7 @@ from fgnav.pipeline import run
 from fgnav.sensors.gnss import GnssPositionModel, GnssVelocityModel
 from fgnav.transform import euler_to_R_nb
 
-from odometer_helpers import short_car_s1
-
 rng = np.random.default_rng(5)
-
-
-def _numjac(f, x0, eps=1e-6):
-    y0 = f(x0)
-    J = np.zeros(y0.shape + (len(x0),))
-    for i in range(len(x0)):
-        d = np.zeros(len(x0))
-        d[i] = eps
-        J[..., i] = (f(x0 + d) - f(x0 - d)) / (2 * eps)
-    return J
 
 
 def test_lever_arm_jacobians():
@@ -37,10 +27,10 @@ def test_lever_arm_jacobians():
     v, w, w_ie = rng.normal(0, 10, (n, 3)), rng.normal(0, 0.5, (n, 3)), np.array([0.0, 4e-5, 6e-5])
     l0 = np.array([0.5, -0.3, 1.2])
     Jp = GnssPositionModel(l0).jacobian_lever(R, C)
-    Jn = _numjac(lambda x: GnssPositionModel(l0 + x).residual(R, p, z, C), np.zeros(3))
+    Jn = numjac(lambda x: GnssPositionModel(l0 + x).residual(R, p, z, C), np.zeros(3))
     assert np.allclose(Jn, Jp, atol=1e-7)
     Jv = GnssVelocityModel(l0).jacobian_lever(R, C, w, w_ie)
-    Jn = _numjac(lambda x: GnssVelocityModel(l0 + x).residual(R, v, z, C, w, w_ie), np.zeros(3))
+    Jn = numjac(lambda x: GnssVelocityModel(l0 + x).residual(R, v, z, C, w, w_ie), np.zeros(3))
     assert np.allclose(Jn, Jv, atol=1e-7)
 
 

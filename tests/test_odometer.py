@@ -6,6 +6,8 @@ import pandas as pd
 import pytest
 import yaml
 from gtsam.symbol_shorthand import D, E, O, X
+from helpers import COMMA_DIR, needs_comma, numjac
+from odometer_helpers import short_car_s1
 
 from fgnav.calibration import estimability, format_calibration, read_calibration_yaml
 from fgnav.config import OdometerConfig
@@ -16,25 +18,19 @@ from fgnav.io.dataset import read_dataset
 from fgnav.io.odometer import read_odometer
 from fgnav.options import RunOptions
 from fgnav.pipeline import run
-from fgnav.sensors.odometer import (DistanceModel, NonHolonomicModel, OdometerSpeedModel, OdometerStream, R_vb,
-                                    keyframe_speeds, vehicle_axis_b)
+from fgnav.sensors.odometer import (
+    DistanceModel,
+    NonHolonomicModel,
+    OdometerSpeedModel,
+    OdometerStream,
+    R_vb,
+    keyframe_speeds,
+    vehicle_axis_b,
+)
 from fgnav.sim.trajectory import Kinematics, _mounted
 from fgnav.transform import euler_to_R_nb, exp_so3
 
-from helpers import COMMA_DIR, needs_comma
-from odometer_helpers import short_car_s1
-
 rng = np.random.default_rng(11)
-
-
-def _numjac(f, x0, eps=1e-6):
-    y0 = f(x0)
-    J = np.zeros(y0.shape + (len(x0),))
-    for i in range(len(x0)):
-        d = np.zeros(len(x0))
-        d[i] = eps
-        J[..., i] = (f(x0 + d) - f(x0 - d)) / (2 * eps)
-    return J
 
 
 def _states(n):
@@ -65,7 +61,7 @@ def test_speed_model_jacobians():
     s = rng.uniform(5, 20, n)
     m = OdometerSpeedModel(LEVER)
     Jr, Jv, Jc = m.jacobians(R, v, w, W_IE, c, s)
-    J = _numjac(lambda x: m.residual(R @ exp_so3(x[:3]), v + x[3:6], w, W_IE, c + x[6:9], s), np.zeros(9))
+    J = numjac(lambda x: m.residual(R @ exp_so3(x[:3]), v + x[3:6], w, W_IE, c + x[6:9], s), np.zeros(9))
     # central differences of a smooth function: error ~ eps^2 * |f'''| (1e-12 here), well under 1e-7
     assert np.allclose(J[:, 0:3], Jr, atol=1e-7)
     assert np.allclose(J[:, 3:6], Jv, atol=1e-7)
@@ -77,7 +73,7 @@ def test_nhc_model_jacobians():
     R, v, w, c = _states(n)
     m = NonHolonomicModel(LEVER)
     Jr, Jv, Jm = m.jacobians(R, v, w, W_IE, c[:, 1:])
-    J = _numjac(lambda x: m.residual(R @ exp_so3(x[:3]), v + x[3:6], w, W_IE, c[:, 1:] + x[6:8]), np.zeros(8))
+    J = numjac(lambda x: m.residual(R @ exp_so3(x[:3]), v + x[3:6], w, W_IE, c[:, 1:] + x[6:8]), np.zeros(8))
     assert np.allclose(J[..., 0:3], Jr, atol=1e-7)
     assert np.allclose(J[..., 3:6], Jv, atol=1e-7)
     assert np.allclose(J[..., 6:8], Jm, atol=1e-7)
@@ -101,7 +97,7 @@ def test_distance_model_jacobians_and_arc():
         Xd = x.reshape(N, 6)
         return np.array([dm.residual(R @ exp_so3(Xd[:, :3]), p + np.einsum("nij,nj->ni", R, Xd[:, 3:]), al, 0.01, 100.0)])
 
-    assert np.allclose(_numjac(f, np.zeros(6 * N))[0].reshape(N, 6), Jx, atol=1e-6)
+    assert np.allclose(numjac(f, np.zeros(6 * N))[0].reshape(N, 6), Jx, atol=1e-6)
     assert Jk == -100.0
     # arc / chord of a circular arc turning by alpha: (alpha/2) / sin(alpha/2)
     r, a = 50.0, 0.4
@@ -216,7 +212,8 @@ def test_mounted_attitude_is_exact():
 
 
 def test_odometer_does_not_change_imu_or_gnss_random_numbers():
-    from fgnav.sim import PRESETS, run as sim_run
+    from fgnav.sim import PRESETS
+    from fgnav.sim import run as sim_run
     from fgnav.sim.odometer import OdometerSim
 
     base = PRESETS["car-s1"].with_overrides(duration_s=300.0, imu_rate_hz=20.0)
