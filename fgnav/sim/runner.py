@@ -1,6 +1,7 @@
 """Run a scenario: truth, ideal IMU, sensor errors, GNSS; write the dataset folder."""
 from __future__ import annotations
 
+import logging
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -17,6 +18,8 @@ from .imu_errors import ImuErrors, measure, realise_errors
 from .readme import render_readme
 from .scenarios import PRESETS, Route, Scenario
 from .trajectory import Trajectory
+
+log = logging.getLogger("fgnav")
 
 #: extra files written next to the dataset
 IMU_BIAS_FILE = "truth_imu_bias.csv"
@@ -89,6 +92,16 @@ def sample_times(rate_hz: float, duration_s: float) -> np.ndarray:
 def run(scenario: Scenario, seed: int = 0) -> Simulation:
     """Simulate a scenario in memory (see :func:`simulate` to write it)."""
     route = scenario.route()
+    k_fix = float(getattr(route, "scale", {}).get("manoeuvre_factor", 1.0))
+    if k_fix < 1.0:
+        # measured on car-s1 with an error-free 100 Hz IMU: at 240 s (factor 0.067: 90 deg junction turns
+        # in 0.7 s, 2 g) the mechanisation's integration error held pitch 0.04 deg off, 3 times the
+        # smoother's sigma; at 400 s (0.11) and 600 s (1.0) errors stayed within sigma
+        log.warning("%s: %g s is too short for the route's manoeuvres, which run %.1f times faster than "
+                    "nominal (turns and speed changes beyond a real vehicle's); %s", scenario.name,
+                    float(scenario.duration_s), 1.0 / k_fix,
+                    "consistency figures of such runs are not representative" if k_fix < 0.1 else
+                    "use it for quick checks, not for accuracy figures")
     D = float(scenario.duration_s)
     imu = scenario.imu
     make_trajectory = getattr(scenario, "make_trajectory", None)  # a scenario may bring its own truth (issue 4)
