@@ -25,6 +25,10 @@ examples:
   fgnav run sim/car-s1 --out out/car-s1              # offline smoothing
   fgnav evaluate out/car-s1 --truth sim/car-s1/truth.csv
   fgnav run data/rtk --out out/rtk --outage-every 120 --outage-duration 30
+  fgnav run sim/car-s1 --out out/no-odo --without odometer,nhc   # ablation
+  fgnav run sim/car-s1 --out out/online --mode online --lag 10   # causal fixed-lag replay
+  fgnav compare sim/car-s1 --methods batch,ekf,rts --out out/cmp # against the Kalman baselines
+  fgnav montecarlo car-s1 --runs 50 --duration 300 --methods batch,ekf --out out/mc
 """
 
 
@@ -366,7 +370,8 @@ def _add_aiding_flags(r) -> None:
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="fgnav",
-        description="Factor-graph smoothing of IMU + GNSS recordings: the best trajectory, biases and their covariances.",
+        description=("Factor-graph smoothing for integrated navigation (IMU, GNSS, odometer, dual-antenna baseline, "
+                     "ranges, camera, lidar): the best trajectory, biases, calibration and their covariances."),
         epilog=EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter,
     )
     p.add_argument("--version", action="version", version=f"fgnav {__version__}")

@@ -70,6 +70,10 @@ class NhcBlock(SensorBlock):
         self.weights = np.ones(len(self.kf))
         self._prior_noise = gtsam.noiseModel.Diagonal.Sigmas(np.full(2, self.sigma_mount))
 
+    def online_delay_s(self) -> float:
+        """The odometer's when its speed rows are stacked into these factors, else 0 (final at once)."""
+        return self.odometer.online_delay_s() if self.odometer is not None else 0.0
+
     # ------------------------------------------------------------------ mounting angles
     def _mount_key(self, i: int) -> int:
         return self.odometer.calibration_key(i) if self.odometer is not None else N(0)

@@ -71,14 +71,22 @@ class CalibrationNodes:
         Node spacing; node ``j`` holds the keyframes with ``floor((t - t0) / interval_s) == j``.
     symbol : callable
         Key of node ``j`` (e.g. ``gtsam.symbol_shorthand.O``).
+    t_origin : float, optional
+        Start of the node grid.  None (a whole problem): the first keyframe, and a node's time is its
+        first keyframe's.  A window of a stream (online mode) passes the stream's origin: the nodes
+        are then those of the whole stream and a node's time is its start on the grid, which the
+        window's keyframes cannot tell (the window may begin inside the node).
     """
 
-    def __init__(self, t_kf: np.ndarray, interval_s: float, symbol):
-        raw = np.floor((t_kf - t_kf[0]) / interval_s + 1e-9).astype(int)
-        _, self.node_of_kf = np.unique(raw, return_inverse=True)
+    def __init__(self, t_kf: np.ndarray, interval_s: float, symbol, t_origin: float | None = None):
+        origin = float(t_kf[0]) if t_origin is None else float(t_origin)
+        raw = np.floor((t_kf - origin) / interval_s + 1e-9).astype(int)
+        u, self.node_of_kf = np.unique(raw, return_inverse=True)
         self.J = int(self.node_of_kf.max()) + 1
         self.node_kf = np.array([int(np.flatnonzero(self.node_of_kf == j)[0]) for j in range(self.J)])
-        self.t_node = t_kf[self.node_kf]
+        #: start of each node on the grid: the same node has the same time in every window of a stream
+        self.t_grid = origin + u * float(interval_s)
+        self.t_node = t_kf[self.node_kf] if t_origin is None else self.t_grid
         self.symbol = symbol
 
     def key(self, j: int) -> int:
@@ -179,7 +187,8 @@ class OdometerBlock(SensorBlock):
 
     def attach(self, problem) -> None:
         super().attach(problem)
-        self.nodes = CalibrationNodes(problem.t_kf, self.opt.calibration_interval_s, O)
+        # a window of a stream (online mode) has the stream's time origin: nodes on the stream's grid
+        self.nodes = CalibrationNodes(problem.t_kf, self.opt.calibration_interval_s, O, getattr(problem, "t_origin", None))
         self.meas = keyframe_speeds(self.stream, problem.t_kf, self.opt.keyframe_speed, self.opt.min_samples)
         self.weights = np.ones(len(self.meas.kf))
         self._process = self.nodes.process_factors(self._phi_sigma)
@@ -255,8 +264,8 @@ class OdometerBlock(SensorBlock):
         return {"o": "atVector", "d": "atVector", "e": "atVector"}
 
     def key_time(self, char: str, index: int) -> float | None:
-        if char == "o":
-            return float(self.nodes.t_node[index])
+        if char == "o":  # the node's start on its grid: the same in every window (online mode)
+            return float(self.nodes.t_grid[index])
         return float(self.problem.t_kf[index]) if char in "de" else None
 
     def calibration_key(self, i: int) -> int:
@@ -451,6 +460,15 @@ class OdometerBlock(SensorBlock):
         k = int(np.clip(np.searchsorted(p.imu.t_s, p.t_kf[i]), 0, len(p.imu.t_s) - 1))
         w_b = p.imu.gyro_radps[k]
         return None, R_wb @ (u_b - np.cross(w_b, self.lever_b))
+
+    def online_delay_s(self) -> float:
+        """A keyframe's speed is fitted to the samples up to the midpoint to the next keyframe (or, with
+        ``keyframe_speed: interpolate``, the first sample after it): final once the next keyframe exists
+        (at most ``max_interval_s + min_interval_s`` later) and one more sample has arrived."""
+        k = self.problem.opt.keyframes
+        rate = getattr(self.cfg, "rate_hz", None)
+        period = 1.0 / rate if rate else float(np.median(np.diff(self.stream.t_s)))
+        return float(k.max_interval_s + k.min_interval_s + period)
 
     def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
         t, v = self.stream.speeds()
