@@ -793,6 +793,11 @@ class OnlineNavigator:
                 self._lin_records[sig] = (idx, f)
         self.estimate = self.smoother.estimate()
         if win is not None:
+            prev, start = self._last_window, float(win.p.t_kf[0])
+            if prev is not None and self._tables_to < start:
+                # the window's start jumped (an aiding stream's previous epoch moved on after an outage):
+                # the rows it leaves behind are written from the previous window
+                self._emit_tables(prev, start - 1e-9, refresh=True, force=True)
             self._last_window = win
         self._fresh_window = win is not None
         t_update = time.perf_counter()
@@ -943,7 +948,8 @@ class OnlineNavigator:
     def _irls(self, win: BlockWindow, t_new: float) -> int:
         """Post-fit IRLS over the recent linearised factors (the batch outer loop's semantics): the
         blocks recompute their robust weights at the new estimate and rebuild their factors; a factor
-        whose whitened Jacobian or residual moved by more than ``relinearize_tol_sigma`` is replaced."""
+        is replaced when the rebuilt one differs from it by more than ``relinearize_tol_sigma``
+        (:func:`linearization_moved`)."""
         oo = self.oo
         tol = oo.relinearize_tol_sigma
         i_h = int(np.searchsorted(win.p.t_kf, t_new - oo.relinearize_horizon_s, side="left"))
@@ -952,6 +958,7 @@ class OnlineNavigator:
             win.refresh(self.estimate)
             for b in win.blocks:
                 win.call(b.update_weights)
+            win.weighted = True
             remove, add, sigs = [], [], []
             for _, sig, f in win.linearized(i_h):
                 rec = self._lin_records.get(sig)
@@ -960,7 +967,7 @@ class OnlineNavigator:
                 idx, old = rec
                 A0, b0 = gtsam.JacobianFactor(old.linearize(self.estimate)).jacobian()
                 A1, b1 = gtsam.JacobianFactor(f.linearize(win.local)).jacobian()
-                if A0.shape != A1.shape or np.max(np.abs(A1 - A0)) > tol or np.max(np.abs(b1 - b0)) > tol:
+                if linearization_moved(A0, b0, A1, b1, tol):
                     remove.append(idx)
                     add.append(win.to_global(f, win.local))
                     sigs.append(sig)
@@ -1032,13 +1039,21 @@ class OnlineNavigator:
         cov = self.smoother.covariance if self.oo.covariances else (lambda k: None)
         est = self.estimate
         newest = self._newest[0] if self._newest is not None else None
-        # older keyframes are written a second's worth at a time, on an update that added no aiding
-        # factors: their covariances share one walk up the Bayes tree (each lag L to L + output_batch_s)
+        # older keyframes are written a batch at a time, on the update of the cycle of ten that has no
+        # other chore: their covariances share one walk up the Bayes tree (each lag L to L + 2
+        # output_batch_s).  With 1 s keyframes a second's worth on such an update that added no aiding
+        # factors; with 10 Hz keyframes (ten a cycle) what has passed the lag, whatever the update
+        # added: with a vehicle constraint at every keyframe no update is without aiding factors, and
+        # the batch then waited for its deadline and fell on any update, also with the periodic
+        # re-weighting (measured)
         deep = self._pending_lag and newest is not None and self._pending_lag[0].t < newest.t_s
         batch = self.oo.output_batch_s
         oldest = self._pending_lag[0].t if self._pending_lag else np.inf
-        quiet = not self._busy and self._phase() == 6
-        if deep and not everything and not (oldest <= t_lim - batch and quiet) and oldest > t_lim - 2 * batch:
+        if self.policy.max_interval_s < batch:  # several keyframes a batch: what has passed the lag, once a cycle
+            ready = self._phase() == 6
+        else:
+            ready = self._phase() == 6 and not self._busy and oldest <= t_lim - batch
+        if deep and not everything and not ready and oldest > t_lim - 2 * batch:
             t_lim = -np.inf  # not yet: wait for a quiet update (at most another batch)
         while self._pending_lag and self._pending_lag[0].t <= t_lim:
             k = self._pending_lag.popleft()
@@ -1063,17 +1078,37 @@ class OnlineNavigator:
             self._last_window.refresh(self.estimate)
             self._emit_tables(self._last_window, np.inf, refresh=False)
 
-    def _emit_tables(self, win: BlockWindow, t_lim: float, refresh: bool = False) -> None:
+    def _emit_tables(self, win: BlockWindow, t_lim: float, refresh: bool = False, force: bool = False) -> None:
         """Rows of the blocks' tables (``gnss_residuals``, ...) once their time has passed the lag, or
         when they are about to leave the blocks' window (at the estimate before the current update);
-        tables without a ``t_s`` column are not written online."""
-        # rows leave with the window's start, which moves up to window_every_s before the next window
-        leaving = float(win.p.t_kf[0]) + self.oo.window_every_s + 1.0
-        lim = min(max(t_lim, leaving), float(win.p.t_kf[-1]))
+        tables without a ``t_s`` column are not written online.
+
+        Computing the tables costs about as much for one row as for the whole window (5 ms with 10 Hz
+        keyframes, measured), so with 10 Hz keyframes the rows are written a batch at a time, on one
+        update of the cycle of ten, and on any other only when rows would otherwise leave the window
+        before the next one (with 1 s keyframes: at every update, as before).  ``force``: the rows up to
+        ``t_lim`` now (they are leaving the window)."""
+        kf = self.opt.keyframes
+        # the window's start moves by at most this before the next window is built (unless an aiding
+        # stream's previous epoch moves on: the caller then forces the rows left behind out)
+        step = self.oo.window_every_s + kf.max_interval_s + kf.min_interval_s
+        start = float(win.p.t_kf[0])
+        if force:
+            lim = min(t_lim, float(win.p.t_kf[-1]))
+        elif np.isfinite(t_lim) and self._phase() != 5 and self._tables_to >= start + step:
+            return
+        else:
+            lim = min(max(t_lim, start + step + self.oo.output_batch_s), float(win.p.t_kf[-1]))
         if lim <= self._tables_to or not any(len(b.times_in(self._tables_to, lim)) for b in self.aiding.values()):
             return
         if refresh:
             win.refresh(self.estimate)
+        if not win.weighted:
+            # a window's blocks start with weight 1; the factors in the smoother carry the weights of the
+            # last re-weighting: the tables show those (the weights at the current estimate), not 1
+            for b in win.blocks:
+                win.call(b.update_weights)
+            win.weighted = True
         for stem, tab in win.tables().items():
             if "t_s" not in tab:
                 continue
@@ -1416,6 +1451,31 @@ class LatencyHistogram:
 
 class _NewKind(Exception):
     """A block brought a kind of variable the smoother's relinearisation settings do not name."""
+
+
+def linearization_moved(A0: np.ndarray, b0: np.ndarray, A1: np.ndarray, b1: np.ndarray, tol: float) -> bool:
+    """Whether a rebuilt linearised factor ``(A1, b1)`` (whitened, at the current estimate) differs
+    materially from the one in the smoother, ``(A0, b0)`` (the same factor carried to the current
+    estimate: its Jacobian, and its residual moved along it).
+
+    Both are measured in the factor's own whitened units, row by row:
+
+    - the residual: ``|b1 - b0| > tol`` sigmas (the old linearisation mispredicts the residual at the
+      current estimate by that much);
+    - the Jacobian: ``|A1 - A0| > tol * max(1, |A0|)`` for a row's 2-norm, i.e. the change of the
+      residual the row predicts for a step that moves it by one sigma (``|A0 dx| = 1``) is more than
+      ``tol`` sigmas.  A robust weight that changed by ``w1 / w0`` moves the row by
+      ``|sqrt(w1 / w0) - 1|``.  Relative, this does not scale with the Jacobian's own size: the
+      constraint's rows on the attitude are ``speed / sigma`` per radian, and an absolute threshold
+      replaced all of them after any attitude change of ``tol * sigma / speed`` (5e-5 rad at 20 m/s).
+      Rows weaker than one sigma per unit step keep the absolute threshold.
+    """
+    if A0.shape != A1.shape or b0.shape != b1.shape:
+        return True
+    if np.max(np.abs(b1 - b0), initial=0.0) > tol:
+        return True
+    scale = np.maximum(np.linalg.norm(A0, axis=1), 1.0)
+    return bool(np.any(np.linalg.norm(A1 - A0, axis=1) > tol * scale))
 
 
 def _tangent_dim(values: gtsam.Values, key: int, getter: str) -> int:

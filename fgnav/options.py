@@ -328,7 +328,8 @@ class OnlineOptions(_Strict):
     window_every_s: float = Field(default=0.5, ge=0)
     #: older keyframes are written in batches this long (lag L to L + this) [s]
     output_batch_s: float = Field(default=1.0, ge=0)
-    #: a linearised factor is replaced when its whitened Jacobian or residual moved by more than this [sigma]
+    #: a linearised factor is replaced when its whitened residual moved by more than this [sigma], or a whitened
+    #: Jacobian row by more than this relative to the row's own norm (fgnav.online.linearization_moved)
     relinearize_tol_sigma: float = Field(default=0.01, gt=0)
     #: data before the oldest decision the blocks' windows see (stop detection) [s]
     context_s: float = Field(default=5.0, ge=0)

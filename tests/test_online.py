@@ -571,3 +571,63 @@ def test_marginalisation_is_exact_on_a_linear_chain(engine):
     for i in alive:
         assert np.allclose(est.atVector(Y(i)), batch.atVector(Y(i)), atol=1e-8)
         assert np.allclose(sm.covariance(Y(i)), mg.marginalCovariance(Y(i)), atol=1e-10)
+
+
+# ------------------------------------------------------------------ re-weighting
+def _nhc_like_rows(yaw, speed, sigma=0.1):
+    """Lateral and vertical body velocity [sigma] of a vehicle moving east at ``speed`` with heading
+    ``yaw``, and their Jacobian on a body-frame rotation (numerical): rows that scale with speed / sigma."""
+    v_w = np.array([speed, 0.0, 0.0])
+
+    def r(d):
+        R = gtsam.Rot3.Yaw(yaw).compose(gtsam.Rot3.Expmap(d))
+        return np.asarray(R.unrotate(v_w))[1:] / sigma
+
+    h = 1e-7
+    J = np.column_stack([(r(h * e) - r(-h * e)) / (2 * h) for e in np.eye(3)])
+    return J, r(np.zeros(3))
+
+
+def test_replacement_criterion_does_not_scale_with_the_jacobian():
+    """A linearised factor is replaced when its rebuilt version differs from the one in the smoother at
+    its own whitened scale: the same attitude change gives the same decision at 1 m/s and at 30 m/s
+    (an absolute threshold on rows of speed / sigma per radian replaced every factor at speed), and a
+    changed robust weight is a change."""
+    from fgnav.online import linearization_moved
+
+    tol = RunOptions().online.relinearize_tol_sigma
+    yaw0 = 0.3
+    for speed in (1.0, 30.0):
+        A0, r0 = _nhc_like_rows(yaw0, speed)
+        for dyaw, moved in ((0.1 * tol, False), (3.0 * tol, True)):
+            A1, r1 = _nhc_like_rows(yaw0 + dyaw, speed)
+            # the factor in the smoother carried to the new attitude: same Jacobian, residual moved along it
+            # (b = -residual); rebuilt: the Jacobian and residual at the new attitude
+            d = np.array([0.0, 0.0, dyaw])
+            assert linearization_moved(A0, -(r0 + A0 @ d), A1, -r1, tol) is moved
+        assert not linearization_moved(A0, -r0, A0.copy(), -r0.copy(), tol)  # rebuilt where it was
+        w = (1.0 + 3.0 * tol) ** 2  # a robust weight that changed by this factor scales the rows by sqrt(w)
+        assert linearization_moved(A0, -r0, np.sqrt(w) * A0, -np.sqrt(w) * r0, tol)
+    # rows weaker than one sigma per unit step keep the absolute threshold
+    A0 = np.full((1, 3), 1e-3)
+    assert not linearization_moved(A0, np.zeros(1), 0.5 * A0, np.zeros(1), tol)
+    assert linearization_moved(A0, np.zeros(1), A0, np.full(1, 2.0 * tol), tol)
+
+
+def test_reweighting_at_a_converged_estimate_replaces_no_factor(demo):
+    """Repeated at the estimate it leads to, with the weights it computed, a re-weighting pass replaces
+    no factor (car with odometer and non-holonomic constraint, whose rows on the attitude scale with
+    speed: before, any attitude change of 5e-5 rad at 20 m/s replaced all of them)."""
+    rec = cut(demo, 100.0)
+    nav = replay(rec, online_options(lag_s=10.0), MemorySink(rec.frame))
+    assert not nav.summary()["recoveries"]
+    win, t = nav._last_window, nav.kfs[-1].t
+    assert any(b.name == "nhc" for b in win.blocks)
+    for _ in range(5):  # converges: each pass replaces only what moved by more than the tolerance
+        if nav._irls(win, t) == 0:
+            break
+    else:
+        raise AssertionError("re-weighting kept replacing factors at a fixed stream")
+    n_before = nav.stats.irls_replacements
+    assert nav._irls(win, t) == 0
+    assert nav.stats.irls_replacements == n_before

@@ -389,6 +389,8 @@ class BlockWindow:
         self.g_of = g if len(g) == problem.K else g[0] + np.arange(problem.K)
         self.keys = keys
         self.blocks = problem.blocks
+        #: whether the blocks' robust weights have been computed on this window (they start at 1)
+        self.weighted = False
         self._map: dict[int, int] = {}
         self._time: dict[int, float | None] = {}
         self._kinds = {}
