@@ -28,6 +28,14 @@ def chain_attitude(problem, R_wb0, gyro_bias, i_end: int) -> np.ndarray:
     return np.array(R)
 
 
+def next_window(t: np.ndarray, i0: int, i1: int, length_s: float, overlap_s: float, window_s: float) -> tuple[int, float]:
+    """Start keyframe and length [s] of the next initialisation window after ``[i0, i1]``: it overlaps the
+    last one by ``overlap_s`` (at most half its length) and is twice as long, up to ``window_s``."""
+    overlap = min(overlap_s, 0.5 * length_s)
+    nxt = int(np.searchsorted(t, t[i1] - overlap, side="left"))
+    return max(nxt, i0 + 1), min(2.0 * length_s, window_s)
+
+
 def first_fix(blocks, i: int, R_wb):
     """Body position and velocity in ``w`` at keyframe ``i``: the first each offered by any block (None if none)."""
     p = v = None
@@ -130,8 +138,5 @@ class WindowedInitializer:
                 self.progress(i1 + 1, p.K)
             if i1 >= p.K - 1:
                 break
-            overlap = min(self.overlap_s, 0.5 * length)
-            nxt = int(np.searchsorted(t, t[i1] - overlap, side="left"))
-            i0 = max(nxt, i0 + 1)
-            length = min(2.0 * length, self.window_s)
+            i0, length = next_window(t, i0, i1, length, self.overlap_s, self.window_s)
         return values

@@ -49,7 +49,7 @@ from ..multilateration import least_squares_fix
 from ..options import RunOptions
 from ..recording import Recording
 from .blocks import SensorBlock
-from .initial import first_fix
+from .initial import first_fix, next_window
 from .keyframes import choose_keyframes
 from .problem import BlockHost
 
@@ -532,8 +532,5 @@ class KinematicInitializer:
                 self.progress(i1 + 1, p.K)
             if i1 >= p.K - 1:
                 break
-            overlap = min(self.overlap_s, 0.5 * length)
-            nxt = int(np.searchsorted(t, t[i1] - overlap, side="left"))
-            i0 = max(nxt, i0 + 1)
-            length = min(2.0 * length, self.window_s)
+            i0, length = next_window(t, i0, i1, length, self.overlap_s, self.window_s)
         return values
