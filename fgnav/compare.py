@@ -69,11 +69,18 @@ def run_rts(rec: Recording, opt: RunOptions, kopt: KalmanOptions) -> Solution:
     return rts_smooth(ErrorStateEkf(_problem(rec, opt), kopt).run(for_smoother=True)).solution()
 
 
-#: method name -> ``fn(recording, run_options, kalman_options) -> Solution``
-METHODS: dict[str, Callable] = {"batch": run_batch, "ekf": run_ekf, "rts": run_rts}
+def run_online(rec: Recording, opt: RunOptions, kopt: KalmanOptions) -> Solution:
+    """Fixed-lag smoother replaying the recording as a stream (causal: each keyframe ``opt.online.lag_s`` after it)."""
+    from .online import run_method  # the online mode pulls in the streaming machinery: import when asked for
 
-#: methods that land with later issues: name -> (module, function); used as soon as the module has it
-PLANNED_METHODS: dict[str, tuple[str, str]] = {"online": ("fgnav.solvers.online", "run_method")}
+    return run_method(rec, opt, kopt)
+
+
+#: method name -> ``fn(recording, run_options, kalman_options) -> Solution``
+METHODS: dict[str, Callable] = {"batch": run_batch, "online": run_online, "ekf": run_ekf, "rts": run_rts}
+
+#: methods provided by optional modules: name -> (module, function); used as soon as the module has it
+PLANNED_METHODS: dict[str, tuple[str, str]] = {}
 
 
 def register_method(name: str, fn: Callable) -> None:
@@ -97,8 +104,8 @@ def method_function(name: str) -> Callable:
             f = getattr(importlib.import_module(mod), fn)
         except (ImportError, AttributeError):
             raise FgnavError(
-                f"method {name!r} is not available yet (it needs {mod}.{fn}, which lands with the "
-                f"sliding-window issue); available: {', '.join(available_methods())}"
+                f"method {name!r} is not available (it needs {mod}.{fn}); "
+                f"available: {', '.join(available_methods())}"
             ) from None
         METHODS[name] = f
         return f

@@ -56,19 +56,38 @@ def test_compare_writes_every_method_metrics(small, tmp_path):
     assert summary["methods"]["rts"]["outage_horiz_drift_rms_m"] <= summary["methods"]["ekf"]["outage_horiz_drift_rms_m"]
 
 
-def test_methods_registry_and_online_placeholder(small, tmp_path):
+def test_methods_registry(small, tmp_path):
     assert parse_methods("batch, ekf,ekf,rts") == ["batch", "ekf", "rts"]
-    with pytest.raises(FgnavError, match="not available yet"):
-        method_function("online")
+    assert method_function("online") is METHODS["online"]
     with pytest.raises(FgnavError, match="unknown method"):
         parse_methods("kalman")
-    assert main(["compare", str(small), "--methods", "batch,online", "--out", str(tmp_path / "x")]) == 2
+    assert main(["compare", str(small), "--methods", "batch,kalman", "--out", str(tmp_path / "x")]) == 2
     # a registered function is accepted like the built-in ones
-    METHODS["online"] = METHODS["ekf"]
+    METHODS["mine"] = METHODS["ekf"]
     try:
-        assert parse_methods("online") == ["online"]
+        assert parse_methods("mine") == ["mine"]
     finally:
-        del METHODS["online"]
+        del METHODS["mine"]
+
+
+def test_compare_runs_the_online_mode_on_the_same_keyframes(small, tmp_path):
+    """``online`` in the harness: the causal fixed-lag solution, on the batch smoother's keyframes, close to it."""
+    opt = CompareOptions(run=RunOptions(progress=False, online={"lag_s": 10.0}))
+    out = tmp_path / "cmp-online"
+    summary = compare(small, "batch,online", out, opt)
+    m = summary["methods"]
+    assert "error" not in m["online"], m["online"]
+    for k in METRICS:
+        assert m["online"][k] is not None, k
+    a = pd.read_csv(out / "batch" / "trajectory.csv")
+    b = pd.read_csv(out / "online" / "trajectory.csv")
+    common = np.intersect1d(a["t_s"].to_numpy(), b["t_s"].to_numpy())
+    assert len(common) > 0.9 * len(a)  # online keyframes start once the heading is known
+    ea = a.set_index("t_s").loc[common, ["e_m", "n_m"]].to_numpy()
+    eb = b.set_index("t_s").loc[common, ["e_m", "n_m"]].to_numpy()
+    sig = np.hypot(a.set_index("t_s").loc[common, "sigma_e_m"], a.set_index("t_s").loc[common, "sigma_n_m"]).to_numpy()
+    # the causal estimate (10 s of future data) and the full smoother differ by less than the smoother's sigma
+    assert np.median(np.linalg.norm(ea - eb, axis=1) / sig) < 1.0
 
 
 def test_compare_cli_in_process(small, tmp_path, capsys):
