@@ -46,18 +46,28 @@ def first_fix(blocks, i: int, R_wb):
     return p, v
 
 
-class WindowedInitializer:
-    """Builds initial values for a :class:`~fgnav.graph.problem.Problem` window by window."""
+class GrowingWindows:
+    """What every initialiser shares: a problem solved over windows growing to ``window_s`` [s] that
+    overlap by ``overlap_s`` (class defaults per initialiser), a progress callback, the alignment found."""
 
-    def __init__(self, problem, window_s: float = 60.0, overlap_s: float = 10.0, progress=None):
+    window_s: float = 60.0
+    overlap_s: float = 10.0
+
+    def __init__(self, problem, window_s: float | None = None, overlap_s: float | None = None, progress=None):
         self.p = problem
-        self.window_s = window_s
-        self.overlap_s = overlap_s
+        self.window_s = type(self).window_s if window_s is None else window_s
+        self.overlap_s = type(self).overlap_s if overlap_s is None else overlap_s
         self.progress = progress
-        self.alignment: Alignment | None = None
+        self.alignment = None
 
     def _fix(self, i: int, R_wb):
         return first_fix(self.p.blocks, i, R_wb)
+
+
+class WindowedInitializer(GrowingWindows):
+    """Builds initial values for a :class:`~fgnav.graph.problem.Problem` window by window."""
+
+    alignment: Alignment | None
 
     def first_state(self):
         """Alignment and the state at the first GNSS keyframe: ``(R_wb, p_w, v_w, bias)``.

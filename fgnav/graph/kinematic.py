@@ -49,7 +49,7 @@ from ..multilateration import least_squares_fix
 from ..options import RunOptions
 from ..recording import Recording
 from .blocks import SensorBlock
-from .initial import first_fix, next_window
+from .initial import GrowingWindows, next_window
 from .keyframes import choose_keyframes
 from .problem import BlockHost
 
@@ -244,27 +244,13 @@ class KinematicProblem(BlockHost):
                 if R is None:
                     R = self.held_rotation[i] = values.atPose3(X(i)).rotation()
                 g.add(gtsam.PoseRotationPrior3D(X(i), gtsam.Pose3(R, np.zeros(3)), _HOLD_NOISE))
-        for b in self.blocks:
-            for f in b.static_factors(i0, i1, first):
-                g.add(f)
-            for f in b.linearized_factors(values, i0, i1):
-                g.add(f)
+        for f in self.block_factors(values, i0, i1, first):
+            g.add(f)
         return g
-
-    def insert_block_initial(self, values, i0: int, i1: int) -> None:
-        for b in self.blocks:
-            b.insert_initial(values, i0, i1)
-
-    def update_weights(self, values) -> float:
-        return max((b.update_weights(values) for b in self.blocks), default=0.0)
 
     def init_weights(self, values, i0: int, i1: int) -> float:
         """Convex (Huber) weights for the blocks that offer them, over an initialisation window."""
         return max((b.init_weights(values, i0, i1) for b in self.blocks if hasattr(b, "init_weights")), default=0.0)
-
-    def linearization_point(self, values) -> list:
-        """Per block (the backbone's factors are exact C++ factors)."""
-        return [b.linearization_point(values) for b in self.blocks]
 
     def factor_counts(self) -> dict[str, int]:
         counts = {"motion_prior": self.K - 1,
@@ -308,7 +294,7 @@ def _yaw_rot(psi: float) -> gtsam.Rot3:
     return gtsam.Rot3.Yaw(float(psi))
 
 
-class KinematicInitializer:
+class KinematicInitializer(GrowingWindows):
     """Initial values for a :class:`KinematicProblem`: first state, then windows solved in turn.
 
     First state, in order of preference: position fixes offered by the blocks (GNSS, snapshot
@@ -320,17 +306,11 @@ class KinematicInitializer:
     with the full graph, relinearised until they settle.
     """
 
-    def __init__(self, problem: KinematicProblem, window_s: float = 30.0, overlap_s: float = 5.0, progress=None):
-        self.p = problem
-        self.window_s = window_s
-        self.overlap_s = overlap_s
-        self.progress = progress
-        self.alignment: KinematicAlignment | None = None
+    window_s = 30.0
+    overlap_s = 5.0
+    alignment: KinematicAlignment | None
 
     # ------------------------------------------------------------------ helpers
-    def _fix(self, i: int, R_wb):
-        return first_fix(self.p.blocks, i, R_wb)
-
     def _fixes(self) -> list[tuple[int, np.ndarray]]:
         I = np.eye(3)
         out = []

@@ -143,6 +143,25 @@ class BlockHost:
         """Time [s] of the backbone variable ``c i``."""
         raise NotImplementedError
 
+    def block_factors(self, values: gtsam.Values, i0: int, i1: int, first: bool):
+        """Every block's factors over keyframes ``i0..i1``: static ones, then those linearised at ``values``."""
+        for b in self.blocks:
+            yield from b.static_factors(i0, i1, first)
+            yield from b.linearized_factors(values, i0, i1)
+
+    def insert_block_initial(self, values: gtsam.Values, i0: int, i1: int) -> None:
+        """Let every block insert initial values of its variables touched by keyframes ``i0..i1``."""
+        for b in self.blocks:
+            b.insert_initial(values, i0, i1)
+
+    def update_weights(self, values: gtsam.Values) -> float:
+        """Recompute every block's robust weights; return the largest change."""
+        return max((b.update_weights(values) for b in self.blocks), default=0.0)
+
+    def linearization_point(self, values: gtsam.Values) -> list:
+        """What the linearised factors depend on, per block (in measurement sigmas)."""
+        return [b.linearization_point(values) for b in self.blocks]
+
     def key_info(self, key: int) -> tuple[str, int, float]:
         """``(kind, index, t_s)`` of a variable key, for diagnostics."""
         s = gtsam.Symbol(key)
@@ -384,17 +403,9 @@ class Problem(BlockHost):
         for kf, f in self._bias_factors:
             if (first and kf == 0) or (i0 < kf <= i1):
                 g.add(f)
-        for b in self.blocks:
-            for f in b.static_factors(i0, i1, first):
-                g.add(f)
-            for f in b.linearized_factors(values, i0, i1):
-                g.add(f)
+        for f in self.block_factors(values, i0, i1, first):
+            g.add(f)
         return g
-
-    def insert_block_initial(self, values: gtsam.Values, i0: int, i1: int) -> None:
-        """Let every block insert initial values of its variables touched by keyframes ``i0..i1``."""
-        for b in self.blocks:
-            b.insert_initial(values, i0, i1)
 
     def window_priors(self, values: gtsam.Values, i0: int, i1: int) -> list:
         """Priors holding a later window's first states near the current estimate (initialisation only)."""
@@ -412,14 +423,6 @@ class Problem(BlockHost):
         for b in self.blocks:
             out += b.window_priors(values, i0, i1)
         return out
-
-    def update_weights(self, values: gtsam.Values) -> float:
-        """Recompute every block's robust weights; return the largest change."""
-        return max((b.update_weights(values) for b in self.blocks), default=0.0)
-
-    def linearization_point(self, values: gtsam.Values) -> list:
-        """What the linearised factors depend on, per block (in measurement sigmas)."""
-        return [b.linearization_point(values) for b in self.blocks]
 
     def factor_counts(self) -> dict[str, int]:
         """Number of factors by type in the full graph."""
