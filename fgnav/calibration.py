@@ -72,9 +72,7 @@ def collect(problem, values, marginals) -> list[dict]:
     """Every calibration entry of a solved problem: IMU biases, then each block's ``calibration_entries``."""
     out = imu_bias_entries(problem, values, marginals) if problem.J > 0 else []  # J = 0: no IMU (issue 8)
     for b in problem.blocks:
-        fn = getattr(b, "calibration_entries", None)
-        if fn is not None:
-            out += fn(values, marginals)
+        out += b.calibration_entries(values, marginals)
     return out
 
 

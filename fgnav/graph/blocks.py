@@ -102,3 +102,22 @@ class SensorBlock:
     def key_time(self, char: str, index: int) -> float | None:
         """Time of one of the block's variables, for diagnostics."""
         return None
+
+    def key_getters(self) -> dict[str, str]:
+        """Symbol characters of the block's variables -> ``gtsam.Values`` accessor (``atVector``, ...)."""
+        return {}
+
+    #: the block measures the vehicle's rotation (the kinematic backbone then needs no attitude random walk)
+    constrains_rotation: bool = False
+
+    def init_weights(self, values, i0: int, i1: int) -> float:
+        """Convex (Huber) weights over an initialisation window; return the largest change (none by default)."""
+        return 0.0
+
+    def calibration_entries(self, values, marginals) -> list[dict]:
+        """The block's calibration states for ``calibration.yaml`` (see :mod:`fgnav.calibration`)."""
+        return []
+
+    def diagnostics(self, sol) -> list[str]:
+        """Messages about the solved block for ``summary.json`` (e.g. what was unobservable)."""
+        return []

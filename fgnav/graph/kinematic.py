@@ -118,7 +118,7 @@ class KinematicProblem(BlockHost):
         self.use_M = False
         for b in self.blocks:
             b.attach(self)
-        self.rotation_measured = any(getattr(b, "constrains_rotation", False) for b in self.blocks)
+        self.rotation_measured = any(b.constrains_rotation for b in self.blocks)
         # nothing measures the attitude and nothing depends on it (ranges from the body origin, no GNSS):
         # it is held at its initial guess (heading along the course), so that the linearised factors'
         # Pose3 chart (translation in body axes) cannot turn under them while it drifts freely
@@ -250,7 +250,7 @@ class KinematicProblem(BlockHost):
 
     def init_weights(self, values, i0: int, i1: int) -> float:
         """Convex (Huber) weights for the blocks that offer them, over an initialisation window."""
-        return max((b.init_weights(values, i0, i1) for b in self.blocks if hasattr(b, "init_weights")), default=0.0)
+        return max((b.init_weights(values, i0, i1) for b in self.blocks), default=0.0)
 
     def factor_counts(self) -> dict[str, int]:
         counts = {"motion_prior": self.K - 1,

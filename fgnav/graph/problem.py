@@ -180,7 +180,7 @@ class BlockHost:
         if c in self.BACKBONE_GETTERS:
             return self.BACKBONE_GETTERS[c]
         for b in self.blocks:
-            g = getattr(b, "key_getters", lambda: {})()
+            g = b.key_getters()
             if c in g:
                 return g[c]
         raise KeyError(f"no accessor known for variable {c}{gtsam.Symbol(key).index()}")

@@ -318,7 +318,7 @@ def getter_of(char: str, blocks) -> str:
     if char in _GETTERS:
         return _GETTERS[char]
     for b in blocks:
-        g = getattr(b, "key_getters", dict)()
+        g = b.key_getters()
         if char in g:
             return g[char]
     raise FgnavError(f"no accessor known for variable {char!r}: the block must list it in key_getters()")

@@ -89,7 +89,7 @@ def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None 
 
 
 def gauss_newton_polish(graph, values, max_steps: int = 3, min_decrease: float = 1e-4):
-    """Undamped Gauss-Newton steps, QR-factorised, after LM: ``(values, steps taken)``.
+    """Undamped Gauss-Newton steps, QR-factorised, after LM: ``(values, steps taken, cost of values)``.
 
     LM stops when a *damped* step no longer lowers the cost by ``relative_error_tol``; along a
     weakly observed direction (a GNSS receiver bias against the position with minutes of data) the
@@ -109,15 +109,15 @@ def gauss_newton_polish(graph, values, max_steps: int = 3, min_decrease: float =
             opt.iterate()
         except RuntimeError as exc:  # indeterminate along some direction: LM's damping was needed
             log.debug("Gauss-Newton polish skipped: %s", str(exc).strip().splitlines()[0])
-            return values, k
+            return values, k, err
         new = opt.values()
         new_err = graph.error(new)
         if not new_err < err:
-            return values, k
+            return values, k, err
         values, decrease, err = new, err - new_err, new_err
         if decrease < min_decrease:
-            return values, k + 1
-    return values, max_steps
+            return values, k + 1, err
+    return values, max_steps, err
 
 
 def _linearization_change(old: list, new: list) -> float:
@@ -160,8 +160,7 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
         if d_lin < opts.outer_tol_sigma and d_w < 1e-3 and d_grav < 1e-6:
             break
     graph = problem.graph(values)
-    values, gn_steps = gauss_newton_polish(graph, values)
-    final_error = graph.error(values)
+    values, gn_steps, final_error = gauss_newton_polish(graph, values)
     timings["optimisation_s"] = time.perf_counter() - t1
 
     t2 = time.perf_counter()
@@ -170,7 +169,7 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
     # alignment check against the smoothed start, and the blocks' own messages (issue 4)
     sol.diagnostics += alignment_diagnostics(init.alignment, sol, problem.opt)
     for b in problem.blocks:
-        sol.diagnostics += b.diagnostics(sol) if hasattr(b, "diagnostics") else []
+        sol.diagnostics += b.diagnostics(sol)
     sol.alignment = init.alignment.as_dict() if init.alignment else {}
     sol.stats.update(
         lm_iterations=iterations, outer_iterations=outer, gauss_newton_steps=gn_steps, final_error=float(final_error),
