@@ -27,7 +27,7 @@ import pandas as pd
 
 from ..errors import DataError
 from ..sensors.baseline import azimuth_elevation, tangent_basis_enu
-from .tables import TableSpec, check_rate, read_table
+from .tables import TableSpec, check_positive, check_rate, read_table
 
 log = logging.getLogger("fgnav")
 
@@ -41,6 +41,7 @@ VECTOR_SPEC = TableSpec(
 )
 PHASE_COLUMNS = ("t_s", "sat", "az_deg", "el_deg", "phase_cycles")
 PHASE_OPTIONAL = ("sigma_cycles",)
+PHASE_SPEC = TableSpec(PHASE_COLUMNS, optional=PHASE_OPTIONAL, integer_columns=("sat",), strictly_increasing=False)
 
 
 @dataclass(frozen=True)
@@ -126,15 +127,6 @@ def _header(path: Path) -> list[str]:
         return []
 
 
-def _positive(path, tab, cols):
-    for c in cols:
-        if c in tab:
-            bad = np.flatnonzero(tab[c] <= 0)
-            if len(bad):
-                i = int(bad[0])
-                raise DataError(path, f"sigma must be positive, got {tab[c][i]}", line=i + 2, field=c)
-
-
 def _in_range(path, tab, col, lo, hi):
     a = tab[col]
     bad = np.flatnonzero((a < lo) | (a > hi))
@@ -163,7 +155,7 @@ def read_baseline(path, cfg) -> tuple[BaselineStream, list[str]]:
     sig_rule = np.radians(cfg.default_sigma_deg_m / L)
     n = len(tab["t_s"])
     if vector:
-        _positive(path, tab, ("sigma_de_m", "sigma_dn_m", "sigma_du_m"))
+        check_positive(path, tab, ("sigma_de_m", "sigma_dn_m", "sigma_du_m"))
         d = np.column_stack([tab["de_m"], tab["dn_m"], tab["du_m"]])
         length = np.linalg.norm(d, axis=1)
         bad = np.flatnonzero(length < 1e-3)
@@ -199,7 +191,7 @@ def read_baseline(path, cfg) -> tuple[BaselineStream, list[str]]:
             log.warning(msg)
             notes.append(msg)
     else:
-        _positive(path, tab, ("sigma_az_deg", "sigma_el_deg"))
+        check_positive(path, tab, ("sigma_az_deg", "sigma_el_deg"))
         _in_range(path, tab, "azimuth_deg", -360.0, 360.0)
         _in_range(path, tab, "elevation_deg", -90.0, 90.0)
         az = np.mod(np.radians(tab["azimuth_deg"]), 2 * np.pi)
@@ -224,58 +216,21 @@ def read_baseline(path, cfg) -> tuple[BaselineStream, list[str]]:
 def read_phases(path) -> tuple[PhaseStream, list[str]]:
     """Read ``baseline_phase.csv`` (long layout: rows of one epoch share ``t_s``)."""
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, "baseline phase file not found")
-    try:
-        df = pd.read_csv(path, skipinitialspace=True)
-    except pd.errors.EmptyDataError:
-        raise DataError(path, f"baseline phase file is empty (expected a header row with {', '.join(PHASE_COLUMNS)})") from None
-    except pd.errors.ParserError as exc:
-        raise DataError(path, f"not a valid CSV file: {exc}") from None
-    df.columns = [str(c).strip() for c in df.columns]
-    cols = list(df.columns)
-    missing = [c for c in PHASE_COLUMNS if c not in cols]
-    unknown = [c for c in cols if c not in PHASE_COLUMNS + PHASE_OPTIONAL]
-    if missing or unknown:
-        parts = []
-        if missing:
-            parts.append(f"missing required column(s) {missing}; expected {list(PHASE_COLUMNS)}")
-        if unknown:
-            parts.append(f"unknown column(s) {unknown}; allowed columns are {sorted(PHASE_COLUMNS + PHASE_OPTIONAL)}")
-        raise DataError(path, "; ".join(parts), line=1)
-    if len(df) == 0:
-        raise DataError(path, "baseline phase file has a header but no data rows")
-    tab = {}
-    for c in cols:
-        num = pd.to_numeric(df[c], errors="coerce").to_numpy(float)
-        bad = np.flatnonzero(~np.isfinite(num))
-        if len(bad):
-            i = int(bad[0])
-            raise DataError(path, f"value {df[c].iloc[i]!r} is not a finite number", line=i + 2, field=c)
-        tab[c] = num
-    t = tab["t_s"]
-    back = np.flatnonzero(np.diff(t) < 0)
-    if len(back):
-        i = int(back[0]) + 1
-        raise DataError(path, f"time goes backwards: {t[i]!r} after {t[i - 1]!r} (rows of an epoch share t_s; epochs increase)",
-                        line=i + 2, field="t_s")
-    sat = tab["sat"]
-    if np.any(sat != np.round(sat)):
-        i = int(np.flatnonzero(sat != np.round(sat))[0])
-        raise DataError(path, f"value {sat[i]} must be an integer satellite number", line=i + 2, field="sat")
-    sat = sat.astype(np.int64)
+    # rows of one epoch share t_s (several satellites): times only never decrease
+    tab = read_table(path, PHASE_SPEC, "baseline phase")
+    t, sat = tab["t_s"], tab["sat"]
     t_ep, epoch = np.unique(t, return_inverse=True)
     key = epoch.astype(np.int64) * 100000 + sat
     _, first, counts = np.unique(key, return_index=True, return_counts=True)
     if np.any(counts > 1):
         k = int(np.flatnonzero(counts > 1)[0])
         i = int(np.flatnonzero(key == key[first[k]])[1])
-        raise DataError(path, f"satellite {sat[i]} appears twice at t = {t[i]!r}", line=i + 2, field="sat")
+        raise DataError(path, f"satellite {sat[i]} appears twice at t = {t[i]:g} s", line=i + 2, field="sat")
     _in_range(path, tab, "az_deg", -360.0, 360.0)
     _in_range(path, tab, "el_deg", -90.0, 90.0)
     sig = tab.get("sigma_cycles")
     if sig is not None:
-        _positive(path, tab, ("sigma_cycles",))
+        check_positive(path, tab, ("sigma_cycles",))
     return PhaseStream(t_ep, epoch.astype(np.int64), sat, np.radians(tab["az_deg"]), np.radians(tab["el_deg"]),
                        tab["phase_cycles"], sig), []
 

@@ -16,7 +16,7 @@ from ..errors import ConfigError, DataError
 from ..recording import GnssStream, ImuStream, Recording, Truth
 from . import atomic
 from .streams import STREAM_READERS
-from .tables import TableSpec, check_rate, read_table
+from .tables import TableSpec, check_positive, check_rate, read_table
 
 log = logging.getLogger("fgnav")
 
@@ -122,12 +122,8 @@ def read_gnss(path, cfg=None) -> tuple[GnssStream, list[str]]:
     _check_range(path, tab, "lat_deg", -90, 90)
     _check_range(path, tab, "lon_deg", -180, 180)
     _check_range(path, tab, "h_m", -1000, 100000)
-    for c in ("sigma_e_m", "sigma_n_m", "sigma_u_m", "sigma_v_mps", "sigma_vu_mps"):
-        if c in tab:
-            bad = np.flatnonzero(tab[c] <= 0)
-            if len(bad):
-                i = int(bad[0])
-                raise DataError(path, f"sigma must be positive, got {tab[c][i]} (a zero sigma claims a perfect fix)", line=i + 2, field=c)
+    check_positive(path, tab, ("sigma_e_m", "sigma_n_m", "sigma_u_m", "sigma_v_mps", "sigma_vu_mps"),
+                   hint=" (a zero sigma claims a perfect fix)")
     if cfg is not None and cfg.rate_hz is not None:
         notes += check_rate(path, tab["t_s"], cfg.rate_hz, "gnss", tolerance=0.25)
     sig = np.column_stack([tab["sigma_e_m"], tab["sigma_n_m"], tab["sigma_u_m"]])

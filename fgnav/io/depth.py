@@ -8,7 +8,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError
-from .tables import TableSpec, check_rate, read_table
+from .tables import TableSpec, check_positive, check_rate, read_table
 
 DEPTH_SPEC = TableSpec(required=("t_s", "depth_m"), optional=("sigma_m",))
 
@@ -39,11 +39,8 @@ def read_depth(path, cfg) -> tuple[DepthStream, list[str]]:
         raise DataError(path, f"depth {tab['depth_m'][i]:.6g} m is deeper than any ocean: the data look like a pressure; "
                               "give metres below the datum", line=i + 2, field="depth_m")
     if "sigma_m" in tab:
+        check_positive(path, tab, ("sigma_m",))
         s = tab["sigma_m"]
-        bad = np.flatnonzero(s <= 0)
-        if len(bad):
-            i = int(bad[0])
-            raise DataError(path, f"sigma must be positive, got {s[i]}", line=i + 2, field="sigma_m")
     elif cfg.sigma_m is not None:
         s = np.full(n, cfg.sigma_m)
     else:

@@ -31,7 +31,7 @@ from pydantic import ValidationError
 
 from ..config import BeaconsFile, RangesConfig, _format_validation_error
 from ..errors import ConfigError, DataError
-from .tables import TableSpec, read_table
+from .tables import TableSpec, check_positive, read_table
 
 log = logging.getLogger("fgnav")
 
@@ -200,11 +200,8 @@ def read_ranges(path, cfg: RangesConfig) -> tuple[RangeStream, list[str]]:
     beacon = index_of("beacon_id")
     z = tab["range_m"]
     if "sigma_m" in tab:
+        check_positive(path, tab, ("sigma_m",))
         sigma = tab["sigma_m"]
-        bad = np.flatnonzero(sigma <= 0)
-        if len(bad):
-            i = int(bad[0])
-            raise DataError(path, f"sigma must be positive, got {sigma[i]}", line=i + 2, field="sigma_m")
     elif cfg.sigma_m is not None:
         sigma = np.full(n, cfg.sigma_m)
     else:

@@ -152,17 +152,28 @@ def read_table(path, spec: TableSpec, stream: str) -> dict[str, np.ndarray]:
     if len(back):
         i = int(back[0]) + 1
         raise DataError(
-            path, f"time goes backwards: {t[i]!r} after {t[i - 1]!r} (times must strictly increase)",
+            path, f"time goes backwards: {float(t[i])!r} after {float(t[i - 1])!r} (times must {'strictly increase' if spec.strictly_increasing else 'not decrease'})",
             line=i + 2, field=spec.required[0],
         )
     same = np.flatnonzero(d == 0) if spec.strictly_increasing else np.empty(0, int)
     if len(same):
         i = int(same[0]) + 1
         raise DataError(
-            path, f"duplicated time stamp {t[i]!r} (also on line {i + 1}; {len(same)} duplicate(s) in all)",
+            path, f"duplicated time stamp {float(t[i])!r} (also on line {i + 1}; {len(same)} duplicate(s) in all)",
             line=i + 2, field=spec.required[0],
         )
     return out
+
+
+def check_positive(path, tab: dict, cols, hint: str = "") -> None:
+    """Raise a :class:`DataError` naming the line and field of the first value <= 0 in any of ``cols``
+    present in ``tab`` (sigmas: a zero sigma claims a perfect measurement)."""
+    for c in cols:
+        if c in tab:
+            bad = np.flatnonzero(tab[c] <= 0)
+            if len(bad):
+                i = int(bad[0])
+                raise DataError(path, f"sigma must be positive, got {tab[c][i]}{hint}", line=i + 2, field=c)
 
 
 def check_rate(path, t_s: np.ndarray, rate_hz: float, stream: str, tolerance: float = 0.1) -> list[str]:

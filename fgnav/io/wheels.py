@@ -21,7 +21,7 @@ import pandas as pd
 
 from ..config import WheelOdometryConfig
 from ..errors import DataError
-from .tables import TableSpec, check_rate, read_table
+from .tables import TableSpec, check_positive, check_rate, read_table
 
 WHEEL_SPEC = TableSpec(
     required=("t_s", "v_left_mps", "v_right_mps"),
@@ -86,11 +86,7 @@ def read_wheels(path, cfg: WheelOdometryConfig) -> tuple[WheelStream, list[str]]
             raise DataError(path, f"wheel speed {tab[c][i]:.6g} m/s is implausible: the data look like mm/s or rpm; "
                                   "give m/s", line=i + 2, field=c)
     if "sigma_v_left_mps" in tab:
-        for c in ("sigma_v_left_mps", "sigma_v_right_mps"):
-            bad = np.flatnonzero(tab[c] <= 0)
-            if len(bad):
-                i = int(bad[0])
-                raise DataError(path, f"sigma must be positive, got {tab[c][i]}", line=i + 2, field=c)
+        check_positive(path, tab, ("sigma_v_left_mps", "sigma_v_right_mps"))
         sl, sr = tab["sigma_v_left_mps"], tab["sigma_v_right_mps"]
     elif cfg.sigma_wheel_mps is not None:
         sl = sr = np.full(n, cfg.sigma_wheel_mps)

@@ -13,9 +13,11 @@ import numpy as np
 from pydantic import ValidationError
 
 from ..errors import ConfigError, DataError
+from ..io.tables import TableSpec, read_table
 from .camera import CameraConfig, CameraModel, load_camera_config
 
 FEATURE_COLUMNS = ("t_s", "track_id", "u_px", "v_px")
+FEATURE_SPEC = TableSpec(FEATURE_COLUMNS, integer_columns=("track_id",), strictly_increasing=False)
 
 
 @dataclass(frozen=True)
@@ -64,48 +66,17 @@ def read_features(path, section=None, camera: CameraModel | None = None) -> tupl
     Checks: columns, numbers, time not decreasing, no track seen twice in one frame, pixels inside the
     image (a pixel outside by more than 1 px means the wrong calibration or unit), at least two frames.
     """
-    import pandas as pd
-
     path = Path(path)
     if camera is None:
         camera = camera_from_section(path.parent, section)
-    if not path.is_file():
-        raise DataError(path, "camera features file not found")
-    try:
-        df = pd.read_csv(path, skipinitialspace=True)
-    except pd.errors.EmptyDataError:
-        raise DataError(path, f"features file is empty (expected a header row with {', '.join(FEATURE_COLUMNS)})") from None
-    df.columns = [str(c).strip() for c in df.columns]
-    cols = list(df.columns)
-    missing = [c for c in FEATURE_COLUMNS if c not in cols]
-    unknown = [c for c in cols if c not in FEATURE_COLUMNS]
-    if missing or unknown:
-        raise DataError(path, f"missing column(s) {missing}, unknown column(s) {unknown}; expected {list(FEATURE_COLUMNS)}", line=1)
-    if len(df) == 0:
-        raise DataError(path, "features file has a header but no data rows")
-    a = {}
-    for c in FEATURE_COLUMNS:
-        num = pd.to_numeric(df[c], errors="coerce").to_numpy(float)
-        bad = np.flatnonzero(~np.isfinite(num))
-        if len(bad):
-            i = int(bad[0])
-            raise DataError(path, f"value {df[c].iloc[i]!r} is not a finite number", line=i + 2, field=c)
-        a[c] = num
-    t = a["t_s"]
-    back = np.flatnonzero(np.diff(t) < 0)
-    if len(back):
-        i = int(back[0]) + 1
-        raise DataError(path, f"time goes backwards: {t[i]!r} after {t[i - 1]!r} (rows must be sorted by frame)", line=i + 2, field="t_s")
-    tid = a["track_id"]
-    if np.any(tid != np.round(tid)):
-        i = int(np.flatnonzero(tid != np.round(tid))[0])
-        raise DataError(path, f"track_id {tid[i]} must be an integer", line=i + 2, field="track_id")
-    tid = tid.astype(np.int64)
+    # rows of one frame share t_s (several tracks): times only never decrease
+    a = read_table(path, FEATURE_SPEC, "camera features")
+    t, tid = a["t_s"], a["track_id"]
     order = np.lexsort((tid, t))
     dup = np.flatnonzero((np.diff(t[order]) == 0) & (np.diff(tid[order]) == 0))
     if len(dup):
         i = int(order[dup[0] + 1])
-        raise DataError(path, f"track {tid[i]} appears twice in the frame at t = {t[i]!r}", line=i + 2, field="track_id")
+        raise DataError(path, f"track {tid[i]} appears twice in the frame at t = {t[i]:g} s", line=i + 2, field="track_id")
     uv = np.column_stack([a["u_px"], a["v_px"]])
     w, h = camera.size_px
     for j, (c, lim) in enumerate((("u_px", w), ("v_px", h))):
