@@ -51,7 +51,7 @@ def street_mesh(R_wb, p_w, v_w, dt, rng, width_m=8.0, ground_z_m=-1.0):
 
     mesh = o3d.geometry.TriangleMesh()
     idx = _route_samples(R_wb, p_w, v_w, dt, 6.0)
-    for n, i in enumerate(idx):
+    for i in idx:
         fwd, left = R_wb[i][:, 0].copy(), R_wb[i][:, 1].copy()
         fwd[2] = left[2] = 0.0
         fwd /= np.linalg.norm(fwd)

@@ -63,7 +63,7 @@ def convert_librsf_uwb(src_dir, out_dir, name: str = "librsf-indoor-uwb") -> Con
         if not f.is_file():
             raise DataError(f, "libRSF indoor UWB file not found")
     ranges, odo, gt = [], [], []
-    for path, store in ((fin, None), (fgt, None)):
+    for path in (fin, fgt):
         for ln, line in enumerate(path.read_text().splitlines(), 1):
             parts = line.split()
             if not parts:
