@@ -104,12 +104,7 @@ def run(scenario: Scenario, seed: int = 0) -> Simulation:
                     "use it for quick checks, not for accuracy figures")
     D = float(scenario.duration_s)
     imu = scenario.imu
-    make_trajectory = getattr(scenario, "make_trajectory", None)  # a scenario may bring its own truth (issue 4)
-    if make_trajectory is not None:
-        traj = make_trajectory(route, D, max(1.0, 2.0 / imu.rate_hz), seed)
-    else:
-        traj = Trajectory(route.profile, scenario.origin_lat_deg, scenario.origin_lon_deg, scenario.origin_h_m,
-                          scenario.vehicle, t_end_s=D, margin_s=max(1.0, 2.0 / imu.rate_hz))
+    traj = scenario.make_trajectory(route, D, max(1.0, 2.0 / imu.rate_hz), seed)
     t = sample_times(imu.rate_hz, D)
     gyro_b, accel_b = ideal_imu(traj, t, 1.0 / imu.rate_hz)
     errors = realise_errors(imu, t, seed) if imu.errors else None
@@ -195,7 +190,4 @@ def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = Non
         ``truth_imu_bias.csv`` and ``truth_gnss_errors.csv``.
     """
     scenario = resolve(preset, duration_s=duration_s, imu_rate_hz=imu_rate_hz, **overrides)
-    own = getattr(scenario, "simulate_dataset", None)  # a vehicle without IMU writes its own dataset (issue 8)
-    if own is not None:
-        return own(out_dir, seed)
-    return write(run(scenario, seed), out_dir)
+    return scenario.simulate_dataset(out_dir, seed)

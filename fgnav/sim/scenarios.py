@@ -6,6 +6,7 @@ field overrides.  New vehicles or sensors subclass :class:`Scenario` (a new ``ro
 from __future__ import annotations
 
 from dataclasses import dataclass, field, fields, is_dataclass, replace
+from pathlib import Path
 
 import numpy as np
 
@@ -14,7 +15,7 @@ from .gnss import GnssEvent, GnssSpec
 from .imu_errors import ImuSpec
 from .motion import InitialMotion, MotionProfile, Segment
 from .odometer import OdometerSim
-from .trajectory import VehicleModel
+from .trajectory import Trajectory, VehicleModel
 
 
 @dataclass(frozen=True)
@@ -79,6 +80,17 @@ class Scenario:
     def assumptions(self) -> list[str]:
         """Modelling choices not dictated by the source experiment (for the README)."""
         return []
+
+    def make_trajectory(self, route: Route, t_end_s: float, margin_s: float, seed: int):
+        """The true motion of the body (a vehicle following ``route.profile``; a scenario may bring its own)."""
+        return Trajectory(route.profile, self.origin_lat_deg, self.origin_lon_deg, self.origin_h_m, self.vehicle,
+                          t_end_s=t_end_s, margin_s=margin_s)
+
+    def simulate_dataset(self, out_dir, seed: int = 0) -> Path:
+        """Simulate and write the dataset folder (IMU, GNSS, further sensors; a vehicle without IMU writes its own)."""
+        from .runner import run, write  # the runner drives scenarios: imported when used
+
+        return write(run(self, seed), out_dir)
 
     def with_overrides(self, **overrides) -> "Scenario":
         """A copy with fields replaced.
