@@ -1,8 +1,8 @@
 """The one place where the Kalman baselines read a :class:`~fgnav.graph.problem.Problem`'s GNSS part.
 
 The Problem holds GNSS in a sensor block (``problem.gnss``: prepared epochs ``gd``, the shared
-models, the configured receiver bias); older Problems held the same attributes directly.  Everything
-else the filter needs (keyframes, IMU, bias process, priors, frame) is the Problem's backbone.
+models, the configured receiver bias).  Everything else the filter needs (keyframes, IMU, bias
+process, priors, frame) is the Problem's backbone.
 """
 from __future__ import annotations
 
@@ -37,16 +37,25 @@ class GnssView:
 
 
 def gnss_view(problem) -> GnssView:
-    """The GNSS part of ``problem``."""
-    blk = problem.block("gnss") if hasattr(problem, "block") else None
-    if blk is not None:
-        return GnssView(blk.gd, blk.pos_model, blk.vel_model, bool(blk.use_velocity), blk.bias)
-    return GnssView(problem.gd, problem.pos_model, problem.vel_model, bool(problem.use_velocity), problem.gnss_bias)
+    """The GNSS part of ``problem``.
+
+    Raises
+    ------
+    fgnav.errors.ConfigError
+        The problem has no GNSS (the filter is initialised and anchored by it).
+    """
+    from ..errors import ConfigError
+
+    blk = problem.block("gnss")
+    if blk is None:
+        raise ConfigError("the Kalman baselines need GNSS (their initial state and anchor); this recording has none "
+                          "or it was left out with RunOptions.without")
+    return GnssView(blk.gd, blk.pos_model, blk.vel_model, bool(blk.use_velocity), blk.bias)
 
 
 def zupt_view(problem):
     """The Problem's stationary-constraint block (``kf_still``, ``pairs``, ``opt`` sigmas), or None."""
-    return problem.block("zupt") if hasattr(problem, "block") else None
+    return problem.block("zupt")
 
 
 #: sensor blocks the Kalman baselines have measurement updates for (:mod:`fgnav.kalman.aiding`); some
@@ -67,7 +76,7 @@ def check_supported(problem) -> None:
     from ..errors import ConfigError
     from .aiding import unsupported_mode
 
-    blocks = list(getattr(problem, "blocks", []))
+    blocks = list(problem.blocks)
     others = sorted(b.name for b in blocks if b.name not in SUPPORTED_BLOCKS)
     if others:
         raise ConfigError(
@@ -85,7 +94,7 @@ def unsupported_mode_of(name: str, rec, options) -> str | None:
     """Why a supported sensor of ``rec`` would still be refused as configured (see
     :func:`fgnav.kalman.aiding.unsupported_mode`), judged from the recording and the options alone."""
     if name == "odometer":
-        st = rec.streams.get("odometer") if hasattr(rec, "streams") else None
+        st = rec.streams.get("odometer")
         if st is not None and st.kind == "distance" and options.aiding.odometer.distance_window_m > 0:
             return "odometer distance windows"
     if name == "ranges":
@@ -100,10 +109,8 @@ def unsupported_mode_of(name: str, rec, options) -> str | None:
 def unsupported_sensors(rec, options) -> list[str]:
     """Aiding sensors a Problem would build for ``rec`` that the Kalman baselines cannot use (no
     update, or a mode of it the filter refuses)."""
-    try:
-        from ..graph.problem import BLOCKS
-    except ImportError:  # a Problem without a sensor registry holds GNSS only
-        return []
+    from ..graph.problem import BLOCKS  # the registry imports every block: only when asked
+
     skip = set(options.without)
     out = []
     for name, (present, _) in BLOCKS.items():
