@@ -258,6 +258,7 @@ class OnlineNavigator:
         self._disabled: set = self.__dict__.get("_disabled", set())
         self._busy = False  # this update added aiding factors
         self._fresh_window = False
+        self._full_due = True
         self._window_t = -np.inf  # keyframe time of the last block window
         self._gravity = None  # (p0, g0, J) of the gravity model around the last exact evaluation
         self._last_window: BlockWindow | None = None
@@ -588,6 +589,7 @@ class OnlineNavigator:
         return mg.covariance
 
     def _new_smoother(self) -> FixedLagSmoother:
+        self._full_due = True  # its first block window is looked at whole (BlockWindow.due)
         oo = self.oo
         thr = {"x": [oo.relinearize_rotation_rad] * 3 + [oo.relinearize_position_m] * 3,
                "v": [oo.relinearize_velocity_mps] * 3, "b": [oo.relinearize_other] * 6, "m": [oo.relinearize_other] * 6}
@@ -765,8 +767,14 @@ class OnlineNavigator:
                 t_due[b.name] = (self._due.get(b.name, t_new - d), t_new - d)
                 if self._excluded(b.name, t_new):  # its factors in this stretch are skipped
                     t_due[b.name] = (t_new - d, t_new - d)
+            # the blocks are asked for the factors of the time just released only, except in the first
+            # window of a new smoother (a factor between block variables may then link a new one from
+            # before that time)
+            ranges = None if self._full_due else win.due_ranges(t_due)
+            self._prepare(win, new_values, ranges)
             alive_chars = {chr(gtsam.Symbol(k).chr()) for k in self.key_time}
-            due = win.due(t_due, self.key_time.__contains__, alive_chars)
+            due = win.due(t_due, self.key_time.__contains__, alive_chars, ranges)
+            self._full_due = False
             self.stats.dropped_factors += due.dropped
             for gk in due.values.keys():
                 c = chr(gtsam.Symbol(gk).chr())
@@ -808,6 +816,10 @@ class OnlineNavigator:
         if win is not None:  # table rows with this update's weights, before any of the window is marginalised
             self._emit_tables(win, t_new - self.oo.lag_s, refresh=True)
         if marg:  # after re-weighting, which needs the window's oldest states
+            if self._last_window is not None:
+                # its table rows may still be written (its start jumped, or the end of the stream):
+                # its local values keep the states about to leave the smoother
+                self._last_window.widen(0)
             self.smoother.update([], gtsam.Values(), marginalize=marg)
             self._forget(marg)
             self.estimate = self.smoother.estimate()
@@ -851,10 +863,17 @@ class OnlineNavigator:
             self.stats.window_skips[name] = n
             if n == 1:
                 log.info("online: block %s left out of the window ending at t = %.3f s: %s (not logged again)", name, t_new, why)
-        win = BlockWindow(prob, [k.g for k in sel], self.block_keys)
-        epochs = [b.times_in(float(t_kf[0]) - 1e-9, float(t_kf[-1])) for b in self.aiding.values()]
+        return BlockWindow(prob, [k.g for k in sel], self.block_keys)
+
+    def _prepare(self, win: BlockWindow, new_values: gtsam.Values, ranges: dict | None) -> None:
+        """The window's local values: at the keyframes of the blocks' due ranges, or (``ranges`` None:
+        the whole window is looked at) at the aiding epochs."""
+        if ranges is not None:
+            win.prepare(self.estimate, new_values, ranges=ranges)
+            return
+        t0, t1 = float(win.p.t_kf[0]), float(win.p.t_kf[-1])
+        epochs = [b.times_in(t0 - 1e-9, t1) for b in self.aiding.values()]
         win.prepare(self.estimate, new_values, np.concatenate(epochs + [np.empty(0)]))
-        return win
 
     def _phase(self) -> int:
         """Position of this update in a cycle of ten: the periodic chores (marginalisation, batched
@@ -956,6 +975,7 @@ class OnlineNavigator:
         replaced = 0
         for _ in range(oo.irls_iterations):
             win.refresh(self.estimate)
+            win.widen(0)  # every block re-weights over the whole window
             for b in win.blocks:
                 win.call(b.update_weights)
             win.weighted = True
@@ -1103,6 +1123,7 @@ class OnlineNavigator:
             return
         if refresh:
             win.refresh(self.estimate)
+        win.widen(0)  # the tables cover the whole window
         if not win.weighted:
             # a window's blocks start with weight 1; the factors in the smoother carry the weights of the
             # last re-weighting: the tables show those (the weights at the current estimate), not 1

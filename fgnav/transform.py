@@ -86,16 +86,15 @@ def wrap_deg(angle_deg) -> np.ndarray:
 
 def skew(v) -> np.ndarray:
     """Cross-product matrix ``[v]x`` so that ``skew(a) @ b == cross(a, b)``; works on ``(..., 3)``."""
+    # filled in place: nested np.stack costs ~30 us a call, and the online mode calls this at every
+    # keyframe through the vehicle models (measured hot path)
     v = np.asarray(v, dtype=float)
-    z = np.zeros(v.shape[:-1])
-    return np.stack(
-        [
-            np.stack([z, -v[..., 2], v[..., 1]], axis=-1),
-            np.stack([v[..., 2], z, -v[..., 0]], axis=-1),
-            np.stack([-v[..., 1], v[..., 0], z], axis=-1),
-        ],
-        axis=-2,
-    )
+    out = np.zeros(v.shape[:-1] + (3, 3))
+    x, y, z = v[..., 0], v[..., 1], v[..., 2]
+    out[..., 0, 1], out[..., 0, 2] = -z, y
+    out[..., 1, 0], out[..., 1, 2] = z, -x
+    out[..., 2, 0], out[..., 2, 1] = -y, x
+    return out
 
 
 def exp_so3(phi) -> np.ndarray:

@@ -631,3 +631,36 @@ def test_reweighting_at_a_converged_estimate_replaces_no_factor(demo):
     n_before = nav.stats.irls_replacements
     assert nav._irls(win, t) == 0
     assert nav.stats.irls_replacements == n_before
+
+
+def test_due_factors_over_the_blocks_due_ranges_are_those_of_the_whole_window(demo, monkeypatch):
+    """At every keyframe each block is asked for its factors over its ``due_range`` only; they must
+    be exactly those the whole window gives (same blocks, kinds, keys, new variables and uses), through
+    a GNSS outage, odometer calibration nodes and 10 Hz keyframes (NHC at every keyframe)."""
+    rec = cut(demo, 200.0)
+    rec = replace(rec, gnss=rec.gnss.select((rec.gnss.t_s < 100.0) | (rec.gnss.t_s > 130.0)))
+    original = BlockWindow.due
+    seen = {"windows": 0, "factors": 0, "kinds": set()}
+
+    def checked(self, t_due, alive, alive_chars, ranges=None):
+        out = original(self, t_due, alive, alive_chars, ranges)
+        if ranges is not None:
+            whole = original(self, t_due, alive, alive_chars, None)
+
+            def sig(d):
+                return sorted((name, kind, tuple(f.keys())) for name, f, kind, _ in d.factors)
+
+            assert sig(out) == sig(whole), f"window ending at {self.p.t_kf[-1]:.3f} s"
+            assert set(out.values.keys()) == set(whole.values.keys()) and out.used == whole.used
+            seen["windows"] += 1
+            seen["factors"] += len(out.factors)
+            seen["kinds"].update(name for name, _, _, _ in out.factors)
+        return out
+
+    monkeypatch.setattr(BlockWindow, "due", checked)
+    o = online_options(lag_s=5.0)
+    o.keyframes.max_interval_s = 0.1
+    nav = replay(rec, o, MemorySink(rec.frame))
+    assert not nav.summary()["recoveries"]
+    assert seen["windows"] > 500 and seen["factors"] > seen["windows"]
+    assert {"gnss", "odometer", "nhc"} <= seen["kinds"]

@@ -83,6 +83,29 @@ class SensorBlock:
         """
         return 0.0
 
+    def due_range(self, t0_s: float, t1_s: float) -> tuple[int, int] | None:
+        """Keyframes ``i0..i1`` over which :meth:`static_factors` and :meth:`linearized_factors` give
+        every factor whose newest variable lies in ``(t0_s, t1_s]``, or None when there is none
+        (online mode).
+
+        The streaming builder asks a block for its factors over this range only, at every new keyframe:
+        a block whose factors tie to one or two neighbouring keyframes says so and is not linearised
+        over its whole window to keep one factor.  Default: every keyframe (always correct).
+        """
+        return 0, self.problem.K - 1
+
+    def keyframe_span(self, t0_s: float, t1_s: float, back: int = 1, ahead: int = 0) -> tuple[int, int] | None:
+        """The keyframes in ``(t0_s, t1_s]`` widened by ``back`` before and ``ahead`` after (clipped), or
+        None when none lies there: a :meth:`due_range` for factors on at most ``back + 1``
+        consecutive keyframes (``ahead``: a block variable's factor placed at the first keyframe after
+        the variable's time)."""
+        t = self.problem.t_kf
+        a = int(np.searchsorted(t, t0_s, side="right"))
+        b = int(np.searchsorted(t, t1_s, side="right")) - 1
+        if b < a and not ahead:
+            return None
+        return max(0, a - back), min(len(t) - 1, max(b, a - 1) + ahead)
+
     def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
         """Times [s] and measured ground speeds [m/s] (for stationary detection); none by default."""
         return np.empty(0), np.empty(0)

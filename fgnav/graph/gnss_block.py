@@ -109,6 +109,16 @@ class GnssBlock(SensorBlock):
         """GNSS epoch indices whose keyframe lies in ``[i0, i1]``."""
         return np.flatnonzero((self.gd.kf >= i0) & (self.gd.kf <= i1))
 
+    def due_range(self, t0_s: float, t1_s: float) -> tuple[int, int] | None:
+        """Position and velocity at an epoch's keyframe; the receiver bias's process factor reaches
+        back to the previous epoch's."""
+        t = self.gd.t_s
+        m0 = int(np.searchsorted(t, t0_s, side="right"))  # first epoch later than t0
+        m1 = int(np.searchsorted(t, t1_s, side="right")) - 1
+        if m1 < m0:
+            return None
+        return int(self.gd.kf[max(m0 - 1, 0)]), int(self.gd.kf[m1])
+
     def key_kinds(self) -> dict[str, str]:
         return {"g": "GNSS bias", "l": "GNSS antenna lever arm"}
 

@@ -74,6 +74,10 @@ class NhcBlock(SensorBlock):
         """The odometer's when its speed rows are stacked into these factors, else 0 (final at once)."""
         return self.odometer.online_delay_s() if self.odometer is not None else 0.0
 
+    def due_range(self, t0_s: float, t1_s: float) -> tuple[int, int] | None:
+        """One factor per keyframe."""
+        return self.keyframe_span(t0_s, t1_s, back=0)
+
     # ------------------------------------------------------------------ mounting angles
     def _mount_key(self, i: int) -> int:
         return self.odometer.calibration_key(i) if self.odometer is not None else N(0)

@@ -310,6 +310,13 @@ class OdometerBlock(SensorBlock):
             out.append(gtsam.PriorFactorVector(D(self.chain[0]), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, 1.0)))
         return out
 
+    def due_range(self, t0_s: float, t1_s: float) -> tuple[int, int] | None:
+        """Speed at one keyframe; a node's process factor at the node's first keyframe (at or after
+        the node's start on its grid, hence ``ahead=1``); the distance chain spans the whole window."""
+        if self.chain is not None:
+            return 0, self.problem.K - 1
+        return self.keyframe_span(t0_s, t1_s, back=1, ahead=1)
+
     def window_priors(self, values, i0: int, i1: int) -> list:
         k = self.calibration_key(i0)
         return [gtsam.PriorFactorVector(k, values.atVector(k), self._prior_noise)]

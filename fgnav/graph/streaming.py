@@ -178,10 +178,16 @@ class AidingBuffer:
         self._chunks: list = []
         self.t_last = -np.inf  #: newest epoch pushed [s]
 
+    #: chunks kept before they are joined into one: a 10 Hz stream pushed epoch by epoch would
+    #: otherwise make every window join ~100 one-epoch chunks (0.4 ms a window, measured)
+    MAX_CHUNKS = 16
+
     def append(self, chunk) -> None:
         if stream_length(chunk):
             self._chunks.append(chunk)
             self.t_last = float(chunk.t_s[-1])
+            if len(self._chunks) > self.MAX_CHUNKS:
+                self._chunks = [concat_epochs(self._chunks)]
 
     def times(self) -> np.ndarray:
         """All buffered epoch times."""
@@ -433,23 +439,35 @@ class BlockWindow:
             b.insert_initial(v, 0, self.p.K - 1)
         return v
 
-    def prepare(self, estimate: gtsam.Values, new_values: gtsam.Values, epoch_times=()) -> None:
+    def prepare(self, estimate: gtsam.Values, new_values: gtsam.Values, epoch_times=(), ranges: dict | None = None) -> None:
         """Window-local values for the blocks: the smoother's estimate where it has a variable, else the
         new (backbone) or initial (block) value.
 
-        Inserting into ``gtsam.Values`` from Python costs about 10 us a value, so only the keyframes
-        at ``epoch_times`` (the aiding epochs in the window) and the newest two get their pose and
-        velocity; a block that asks for another one makes the window fall back to all keyframes
-        (:meth:`call`).
+        Inserting into ``gtsam.Values`` from Python costs about 10 us a value, so only some keyframes
+        get their pose and velocity: with ``ranges`` (:meth:`due_ranges`: the blocks are asked for
+        their due factors over those keyframes only) the keyframes in them, else those at
+        ``epoch_times`` (the aiding epochs in the window); always the newest two.  A block that asks
+        for another one makes the window fall back to all keyframes (:meth:`call`).
         """
         self._estimate, self._new = estimate, new_values
         self.block_init = self.block_variables()
-        t = self.p.t_kf
-        idx = np.searchsorted(t, np.asarray(epoch_times, float))
-        near = {int(i) for i in np.clip(np.concatenate([idx - 1, idx]), 0, self.p.K - 1)}
-        self._subset = sorted(near | {self.p.K - 1, max(0, self.p.K - 2)})
+        K = self.p.K
+        if ranges is not None:
+            near = {i for r in ranges.values() if r is not None for i in range(r[0], r[1] + 1)}
+        else:
+            idx = np.searchsorted(self.p.t_kf, np.asarray(epoch_times, float))
+            near = {int(i) for i in np.clip(np.concatenate([idx - 1, idx]), 0, K - 1)}
+        self._subset = sorted(near | {K - 1, max(0, K - 2)})
         self.full = False
         self.local = self._local_values()
+
+    def widen(self, i_from: int) -> None:
+        """Give the local values every keyframe from ``i_from`` on (before asking the blocks for
+        factors over that stretch: cheaper than the fall-back of :meth:`call`)."""
+        if self.full or (self._subset and self._subset[0] <= i_from and len(self._subset) == self.p.K - self._subset[0]):
+            return
+        self._subset = sorted(set(self._subset) | set(range(max(0, int(i_from)), self.p.K)))
+        self.local = self._local_values(previous=self.local)
 
     def refresh(self, estimate: gtsam.Values) -> None:
         """Rebuild the local values at a new estimate (after a smoother update).  A keyframe or bias
@@ -536,13 +554,23 @@ class BlockWindow:
             col += d
         return gtsam.LinearContainerFactor(jacobian_factor(new, blocks, b), lin)
 
-    def due(self, t_due: dict, alive, alive_chars: set) -> DueFactors:
+    def due_ranges(self, t_due: dict) -> dict:
+        """Each block's :meth:`~fgnav.graph.blocks.SensorBlock.due_range` for its ``(t_prev, t_now]``
+        (None: nothing due)."""
+        return {b.name: (b.due_range(*t_due[b.name]) if t_due[b.name][1] > t_due[b.name][0] else None) for b in self.blocks}
+
+    def due(self, t_due: dict, alive, alive_chars: set, ranges: dict | None = None) -> DueFactors:
         """Factors due in ``(t_prev, t_now]`` per block, with smoother keys (call :meth:`prepare` first).
 
         Parameters
         ----------
         t_due : dict block name -> (t_prev, t_now)
             The time just released for each block (the keyframe time less the block's delay).
+        ranges : dict block name -> (i0, i1) or None, optional
+            The keyframes over which each block is asked for its factors (:meth:`due_ranges`; None for
+            a block: nothing due); None:
+            all of the window (after a start-up or a re-anchor, when a factor between block variables
+            only may link a variable new to the smoother from before the time released).
         alive : callable(global key) -> bool
             Whether the smoother holds a variable.
         alive_chars : set of str
@@ -559,9 +587,13 @@ class BlockWindow:
             t0, t1 = t_due[b.name]
             if t1 <= t0:
                 continue
-            cand = [(f, "static", None) for f in b.static_factors(0, K - 1, False)]
+            r = (0, K - 1) if ranges is None else ranges[b.name]
+            if r is None:
+                continue
+            i0, i1 = r
+            cand = [(f, "static", None) for f in b.static_factors(i0, i1, False)]
             counter: dict = {}
-            for f in self.call(b.linearized_factors, 0, K - 1):
+            for f in self.call(b.linearized_factors, i0, i1):
                 keys = tuple(self.global_key(k) for k in f.keys())
                 n = counter.get(keys, 0)
                 counter[keys] = n + 1

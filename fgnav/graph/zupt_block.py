@@ -76,6 +76,10 @@ class ZuptBlock(SensorBlock):
         reach = max(self.opt.edge_margin_s, self.opt.min_duration_s - self.opt.edge_margin_s)
         return reach + d.window_s + max(d.window_s, d.max_gap_s)
 
+    def due_range(self, t0_s: float, t1_s: float) -> tuple[int, int] | None:
+        """Zero velocity at one keyframe, heading hold between two consecutive ones."""
+        return self.keyframe_span(t0_s, t1_s, back=1)
+
     def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
         out = []
         zero = np.zeros(3)

@@ -44,10 +44,13 @@ def R_vb(theta_rad, psi_rad) -> np.ndarray:
     """
     th, ps = np.broadcast_arrays(np.asarray(theta_rad, float), np.asarray(psi_rad, float))
     ct, st, cp, sp = np.cos(th), np.sin(th), np.cos(ps), np.sin(ps)
-    z, o = np.zeros_like(th), np.ones_like(th)
-    Ry = np.stack([np.stack([ct, z, st], -1), np.stack([z, o, z], -1), np.stack([-st, z, ct], -1)], -2)
-    Rz = np.stack([np.stack([cp, -sp, z], -1), np.stack([sp, cp, z], -1), np.stack([z, z, o], -1)], -2)
-    return Ry @ Rz
+    # the product written out and filled in place (nested np.stack costs ~50 us a call; the online
+    # mode evaluates the vehicle models at every keyframe: measured hot path)
+    out = np.empty(th.shape + (3, 3))
+    out[..., 0, 0], out[..., 0, 1], out[..., 0, 2] = ct * cp, -ct * sp, st
+    out[..., 1, 0], out[..., 1, 1], out[..., 1, 2] = sp, cp, 0.0
+    out[..., 2, 0], out[..., 2, 1], out[..., 2, 2] = -st * cp, st * sp, ct
+    return out
 
 
 def vehicle_axis_b(theta_rad: float, psi_rad: float) -> np.ndarray:
