@@ -190,9 +190,12 @@ class OdometerOptions(_Strict):
     """How the odometer enters the graph (see :mod:`fgnav.graph.odometer_block`)."""
 
     #: odometer samples -> speed at each keyframe: "window" (least-squares polynomial over the samples
-    #: nearest the keyframe, evaluated at its time) or "interpolate" (the two samples around it)
+    #: nearest the keyframe, evaluated at its time; when keyframes come more often than every
+    #: ``min_samples`` samples -- 10 Hz keyframes, 10 Hz odometer -- over groups of ``min_samples``
+    #: samples on a fixed time grid, at the keyframe nearest each group's middle) or "interpolate"
+    #: (the two samples around it)
     keyframe_speed: Literal["window", "interpolate"] = "window"
-    #: fewest samples in a keyframe's window for a speed measurement there
+    #: fewest samples in a keyframe's window (or sample group) for a speed measurement there
     min_samples: int = Field(default=3, ge=2)
     #: robust kernel on the whitened speed residual (wheel slip, skids) and its threshold in sigmas
     robust: Literal["none", "huber", "cauchy"] = "huber"

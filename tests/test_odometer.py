@@ -134,6 +134,40 @@ def test_keyframe_speed_sigma_matches_scatter():
     assert np.allclose(one.sigma_mps, sig)
 
 
+def test_keyframe_speed_groups_when_keyframes_are_denser_than_the_samples():
+    """10 Hz keyframes, 10 Hz odometer: a keyframe's own window holds one sample, so the samples are
+    grouped on a fixed time grid; each group's fit is exact for a constant acceleration, the errors
+    are independent (normalised scatter 1), each sample is used once, and a window cut out of the
+    stream anywhere gives the same measurements away from its edges (online windows)."""
+    t = np.arange(0, 600, 0.1) + 0.004
+    t_kf = np.arange(0.05, 599.9, 0.1) + rng.uniform(-0.02, 0.02, 5999)
+    a0, v0 = 0.4, 8.0
+    speed = v0 + a0 * t
+    dist = v0 * t + 0.5 * a0 * t**2
+    group = 3.5 * 0.1
+    for st in (OdometerStream(t, "speed", speed, None, 0.01), OdometerStream(t, "distance", None, dist, 0.001)):
+        assert len(keyframe_speeds(st, t_kf).kf) == 0  # no keyframe window holds min_samples samples
+        ks = keyframe_speeds(st, t_kf, group_s=group)
+        assert len(ks.kf) > 0.9 * 600 / group and np.all(np.diff(ks.kf) > 0)
+        assert np.allclose(ks.speed_mps, v0 + a0 * t_kf[ks.kf], atol=1e-8)
+        assert ks.n_samples.sum() <= len(t) + (len(ks.kf) if st.kind == "distance" else 0)
+    sig = 0.05
+    st = OdometerStream(t, "speed", 10.0 + rng.normal(0, sig, len(t)), None, sig)
+    ks = keyframe_speeds(st, t_kf, group_s=group)
+    z = (ks.speed_mps - 10.0) / ks.sigma_mps
+    assert abs(z.std() - 1.0) < 4 / np.sqrt(2 * len(z))
+    assert np.all(ks.n_samples >= 3) and np.median(ks.sigma_mps) < sig
+    # a window of the stream (as online): the same measurement at every keyframe a second from its edges
+    for lo, hi in ((100.03, 131.7), (250.0, 262.2)):
+        mk, ms = (t_kf >= lo) & (t_kf <= hi), (t >= lo - 0.2) & (t <= hi + 0.2)
+        sub = keyframe_speeds(st.select(ms), t_kf[mk], group_s=group)
+        i0 = int(np.flatnonzero(mk)[0])
+        inner = (t_kf[mk][sub.kf] > lo + 1.0) & (t_kf[mk][sub.kf] < hi - 1.0)
+        whole = dict(zip(ks.kf, ks.speed_mps, strict=True))
+        assert inner.sum() > 0.9 * (hi - lo - 2.0) / group
+        assert all(np.isclose(whole[k + i0], v) for k, v in zip(sub.kf[inner], sub.speed_mps[inner], strict=True))
+
+
 # --- readers ------------------------------------------------------------------------------------------
 
 def _write(tmp_path, text, name="odometer.csv"):

@@ -189,7 +189,8 @@ class OdometerBlock(SensorBlock):
         super().attach(problem)
         # a window of a stream (online mode) has the stream's time origin: nodes on the stream's grid
         self.nodes = CalibrationNodes(problem.t_kf, self.opt.calibration_interval_s, O, getattr(problem, "t_origin", None))
-        self.meas = keyframe_speeds(self.stream, problem.t_kf, self.opt.keyframe_speed, self.opt.min_samples)
+        self.meas = keyframe_speeds(self.stream, problem.t_kf, self.opt.keyframe_speed, self.opt.min_samples,
+                                    group_s=self._group_s(problem))
         self.weights = np.ones(len(self.meas.kf))
         self._process = self.nodes.process_factors(self._phi_sigma)
         self._prior_noise = gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
@@ -206,6 +207,23 @@ class OdometerBlock(SensorBlock):
             self.window_weights = np.ones(len(self.windows))
         else:
             self.chain = None
+
+    def _period_s(self) -> float:
+        rate = getattr(self.cfg, "rate_hz", None)
+        if rate:
+            return 1.0 / float(rate)
+        return float(np.median(np.diff(self.stream.t_s))) if len(self.stream.t_s) > 1 else np.inf
+
+    def _group_s(self, problem) -> float | None:
+        """Span of the sample groups when keyframes are too dense for a speed per keyframe (the regular
+        keyframe interval holds fewer than ``min_samples`` samples: 10 Hz keyframes, 10 Hz odometer),
+        else None (:func:`~fgnav.sensors.odometer.keyframe_speeds`).  Half a sample more than
+        ``min_samples`` periods, so that every group holds at least ``min_samples`` samples."""
+        period = self._period_s()
+        k = problem.opt.keyframes
+        if self.opt.keyframe_speed != "window" or not np.isfinite(period) or k.max_interval_s >= self.opt.min_samples * period:
+            return None
+        return (self.opt.min_samples + 0.5) * period
 
     def _distance_windows(self, problem) -> list[dict]:
         """Consecutive keyframe windows of about ``distance_window_m`` measured distance."""
@@ -471,11 +489,13 @@ class OdometerBlock(SensorBlock):
     def online_delay_s(self) -> float:
         """A keyframe's speed is fitted to the samples up to the midpoint to the next keyframe (or, with
         ``keyframe_speed: interpolate``, the first sample after it): final once the next keyframe exists
-        (at most ``max_interval_s + min_interval_s`` later) and one more sample has arrived."""
+        (at most ``max_interval_s + min_interval_s`` later) and one more sample has arrived.  With
+        sample groups (dense keyframes) the group containing the keyframe must be complete as well: up
+        to ``group_s`` later."""
         k = self.problem.opt.keyframes
-        rate = getattr(self.cfg, "rate_hz", None)
-        period = 1.0 / rate if rate else float(np.median(np.diff(self.stream.t_s)))
-        return float(k.max_interval_s + k.min_interval_s + period)
+        period = self._period_s()
+        group = self._group_s(self.problem) or 0.0
+        return float(k.max_interval_s + k.min_interval_s + period + group)
 
     def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
         t, v = self.stream.speeds()

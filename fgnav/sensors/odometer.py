@@ -315,7 +315,8 @@ def _poly_value_and_variance(tau, y, deg: int, which: int):
     return float(coef[which]), float(inv[which, which])
 
 
-def keyframe_speeds(stream: OdometerStream, t_kf: np.ndarray, method: str = "window", min_samples: int = 3) -> KeyframeSpeeds:
+def keyframe_speeds(stream: OdometerStream, t_kf: np.ndarray, method: str = "window", min_samples: int = 3,
+                    group_s: float | None = None) -> KeyframeSpeeds:
     """Odometer speed at each keyframe time, with the 1-sigma that implies.
 
     ``"window"`` (default): every sample belongs to its nearest keyframe; the samples of a keyframe's
@@ -328,6 +329,13 @@ def keyframe_speeds(stream: OdometerStream, t_kf: np.ndarray, method: str = "win
     over ``stream.corr_time_s = tau`` (a filtered CAN speed) the variance is inflated by the
     effective sample size, ``n / n_eff`` with ``n_eff = clip(W / tau, 1, n)`` over a window of length
     ``W``, and by ``max(1, tau / W)`` for the correlation between neighbouring windows.
+
+    ``group_s`` (keyframes denser than the samples, e.g. 10 Hz keyframes and a 10 Hz odometer: a
+    keyframe's own window would hold fewer than ``min_samples``): the samples are grouped on a fixed
+    grid of absolute time, ``floor(t / group_s)`` -- the same groups in every window of a stream --
+    and each group's fit is evaluated at the keyframe nearest its samples' mean time (inside them), so
+    only some keyframes get a speed, every sample is still used once and the measurements stay
+    independent.
 
     ``"interpolate"``: the speed linearly interpolated between the two samples around the keyframe
     (distance data: the increment straddling it), sigma of one sample; ignores the other samples.
@@ -355,23 +363,20 @@ def keyframe_speeds(stream: OdometerStream, t_kf: np.ndarray, method: str = "win
         return KeyframeSpeeds(kf[keep], v[keep], sig[keep], np.full(int(keep.sum()), 2))
     if method != "window":
         raise ValueError(f"unknown keyframe speed method {method!r}; use 'window' or 'interpolate'")
-    bounds = _windows(t_kf)
-    i0 = np.searchsorted(t, bounds[:, 0], side="right")
-    i1 = np.searchsorted(t, bounds[:, 1], side="right")
-    kf, v, s, n = [], [], [], []
     y_all = stream.speed_mps if stream.kind == "speed" else stream.distance_m
-    for i in range(K):
-        a, b = int(i0[i]), int(i1[i])
+    need = min_samples + (1 if stream.kind == "distance" else 0)
+
+    def fit(a: int, b: int, t_eval: float):
+        """Value and 1-sigma of the fit over samples ``a..b-1`` at ``t_eval`` (None: not usable)."""
         if stream.kind == "distance":
             a = max(a - 1, 0)  # the cumulative value at the start of the window's first increment
         m = b - a
-        need = min_samples + (1 if stream.kind == "distance" else 0)
         if m < need:
-            continue
-        tau = t[a:b] - t_kf[i]
+            return None
+        tau = t[a:b] - t_eval
         span = float(tau[-1] - tau[0])
         if span <= 0 or tau[0] > 0 or tau[-1] < 0:
-            continue  # the keyframe must lie inside its samples (no extrapolation)
+            return None  # the keyframe must lie inside its samples (no extrapolation)
         scale = max(span, 1e-6)
         x = tau / scale
         if stream.kind == "speed":
@@ -387,9 +392,39 @@ def keyframe_speeds(stream: OdometerStream, t_kf: np.ndarray, method: str = "win
             n_eff = float(np.clip(span / stream.corr_time_s, 1.0, m))
             sig *= np.sqrt(m / n_eff * max(1.0, stream.corr_time_s / max(span, 1e-9)))
         if not np.isfinite(val) or not np.isfinite(sig):
-            continue
-        kf.append(i)
-        v.append(val)
-        s.append(sig)
-        n.append(m)
-    return KeyframeSpeeds(np.array(kf, int), np.array(v, float), np.array(s, float), np.array(n, int))
+            return None
+        return val, sig, m
+
+    kf, v, sg, n = [], [], [], []
+    if group_s is not None and len(t) and K:
+        g = np.floor(t / float(group_s)).astype(np.int64)
+        _, first = np.unique(g, return_index=True)
+        last = np.concatenate([first[1:], [len(t)]])
+        used = set()
+        for a, b in zip(first, last, strict=True):
+            lo, hi = int(np.searchsorted(t_kf, t[a], side="left")), int(np.searchsorted(t_kf, t[b - 1], side="right"))
+            if hi <= lo:
+                continue  # no keyframe inside the group's samples
+            c = float(np.mean(t[a:b]))
+            i = lo + int(np.argmin(np.abs(t_kf[lo:hi] - c)))
+            r = None if i in used else fit(int(a), int(b), float(t_kf[i]))
+            if r is not None:
+                used.add(i)
+                kf.append(i)
+                v.append(r[0])
+                sg.append(r[1])
+                n.append(r[2])
+        order = np.argsort(kf, kind="stable")
+        return KeyframeSpeeds(np.array(kf, int)[order], np.array(v, float)[order], np.array(sg, float)[order],
+                              np.array(n, int)[order])
+    bounds = _windows(t_kf)
+    i0 = np.searchsorted(t, bounds[:, 0], side="right")
+    i1 = np.searchsorted(t, bounds[:, 1], side="right")
+    for i in range(K):
+        r = fit(int(i0[i]), int(i1[i]), float(t_kf[i]))
+        if r is not None:
+            kf.append(i)
+            v.append(r[0])
+            sg.append(r[1])
+            n.append(r[2])
+    return KeyframeSpeeds(np.array(kf, int), np.array(v, float), np.array(sg, float), np.array(n, int))
