@@ -188,8 +188,10 @@ def _run_online(args, rec, opt) -> int:
         print(f"  start-up at t = {on['startup']['startups'][0]['t_s']:.1f} s: roll {al['roll_deg']:.2f}, "
               f"pitch {al['pitch_deg']:.2f}, heading {al['heading_deg']:.2f} deg")
     if lat.get("p50") is not None:
-        print(f"  {on['updates']} keyframe updates: latency p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, "
-              f"max {lat['max']:.1f} ms")
+        work = on.get("work_ms", {})
+        print(f"  {on['updates']} keyframe updates: latency to the estimate p50 {lat['p50']:.2f} ms, p99 {lat['p99']:.2f} ms, "
+              f"max {lat['max']:.1f} ms; whole update p50 {work.get('p50', float('nan')):.2f} ms, "
+              f"p99 {work.get('p99', float('nan')):.2f} ms")
     print(f"  processing {summary['timings_s']['processing_s']:.1f} s ({summary['real_time_factor']:.1f}x real time), "
           f"peak memory {summary['peak_memory_mb']:.0f} MB")
     med = traj.median(numeric_only=True)

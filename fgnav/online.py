@@ -194,6 +194,17 @@ class OnlineNavigator:
         self.cfg = config
         self.frame = frame
         self.opt = check_online_options(options)
+        #: what the online mode does differently from the offline one with these options
+        self.notes: list[str] = []
+        if self.opt.aiding.odometer.distance_window_m > 0 and config.odometer is not None:
+            # a distance window ties two states a kilometre apart (a minute or more): the online
+            # smoother has long marginalised the first when the second arrives
+            self.notes.append(
+                f"odometer.distance_window_m = {self.opt.aiding.odometer.distance_window_m:g} m is not used online (a window's "
+                "ends are further apart than the smoother keeps states); the odometer enters as speed at keyframes")
+            log.warning("online: %s", self.notes[-1])
+            self.opt = self.opt.model_copy(deep=True)
+            self.opt.aiding.odometer.distance_window_m = 0.0
         self.oo = self.opt.online
         self.sink = sink if sink is not None else MemorySink(frame)
         self.imu_model = ImuModel(config.imu.noise, frame)
@@ -217,7 +228,8 @@ class OnlineNavigator:
         self._block_dims: dict[str, int] = {}  # block variable symbol -> tangent dimension
         self._t_released = -np.inf
         self.alignment: dict = {}
-        self.latency = LatencyHistogram()
+        self.latency = LatencyHistogram()  # until the estimate is published
+        self.work = LatencyHistogram()  # the whole update
         self._n_prop = 0
         self._closed = False
         self._reset_solver_state()
@@ -257,6 +269,7 @@ class OnlineNavigator:
         self._offences: set = self.__dict__.get("_offences", set())
         self._disabled: set = self.__dict__.get("_disabled", set())
         self._busy = False  # this update added aiding factors
+        self._chores = None  # what the update does after its estimate is published (_do_chores)
         self._fresh_window = False
         self._full_due = True
         self._window_t = -np.inf  # keyframe time of the last block window
@@ -715,6 +728,7 @@ class OnlineNavigator:
 
     def _add_keyframe(self, kf_last: _Kf, t_new: float) -> dict:
         tic = time.perf_counter()
+        self._chores = None
         self._due_backup = dict(self._due)
         self._contributors = []
         est = self.estimate
@@ -810,12 +824,34 @@ class OnlineNavigator:
         self._fresh_window = win is not None
         t_update = time.perf_counter()
         irls = 0
-        if win is not None and self._irls_needed(factors, sigs):
+        triggered = win is not None and self._irls_triggered(factors, sigs)
+        if triggered:  # an outlier or a jump: re-weighted before the estimate is published
             irls = self._irls(win, t_new)
+        # what can wait until the estimate is out (_after_update): the periodic re-weighting, the
+        # table rows, the marginalisation
+        self._chores = (win, marg, win is not None and not triggered and self._irls_periodic())
+        return {"relinearized": res.relinearized, "marginalized": len(marg), "irls_replaced": irls,
+                "factors_added": len(factors), "window_keyframes": 0 if win is None else win.p.K,
+                "alive_keyframes": len(self.kfs),
+                "backbone_ms": 1e3 * (t_backbone - tic), "window_ms": 1e3 * (t_window - t_backbone),
+                "due_ms": 1e3 * (t_due_done - t_window), "update_ms": 1e3 * (t_update - t_due_done),
+                "irls_ms": 1e3 * (time.perf_counter() - t_update)}
+
+    def _do_chores(self, t_new: float) -> dict:
+        """The update's work after its estimate is published: the periodic re-weighting, the blocks'
+        table rows (with this update's weights, before any of the window is marginalised), the
+        marginalisation (after both: they need the window's oldest states)."""
+        chores, self._chores = self._chores, None
+        if chores is None:
+            return {}
+        win, marg, periodic = chores
+        tic = time.perf_counter()
+        irls = self._irls(win, t_new) if periodic else 0
         t_irls = time.perf_counter()
-        if win is not None:  # table rows with this update's weights, before any of the window is marginalised
+        if win is not None:
             self._emit_tables(win, t_new - self.oo.lag_s, refresh=True)
-        if marg:  # after re-weighting, which needs the window's oldest states
+        t_tables = time.perf_counter()
+        if marg:
             if self._last_window is not None:
                 # its table rows may still be written (its start jumped, or the end of the stream):
                 # its local values keep the states about to leave the smoother
@@ -823,12 +859,11 @@ class OnlineNavigator:
             self.smoother.update([], gtsam.Values(), marginalize=marg)
             self._forget(marg)
             self.estimate = self.smoother.estimate()
-        return {"relinearized": res.relinearized, "marginalized": len(marg), "irls_replaced": irls,
-                "factors_added": len(factors), "window_keyframes": 0 if win is None else win.p.K,
-                "alive_keyframes": len(self.kfs),
-                "backbone_ms": 1e3 * (t_backbone - tic), "window_ms": 1e3 * (t_window - t_backbone),
-                "due_ms": 1e3 * (t_due_done - t_window), "update_ms": 1e3 * (t_update - t_due_done),
-                "irls_ms": 1e3 * (t_irls - t_update), "marginalize_ms": 1e3 * (time.perf_counter() - t_irls)}
+        out = {"irls_periodic_ms": 1e3 * (t_irls - tic), "tables_ms": 1e3 * (t_tables - t_irls),
+               "marginalize_ms": 1e3 * (time.perf_counter() - t_tables)}
+        if periodic:
+            out["irls_replaced_periodic"] = irls
+        return out
 
     def _gravity_at(self, p_start: np.ndarray, p_mid: np.ndarray) -> np.ndarray:
         """:meth:`ImuModel.gtsam_gravity` for one interval, from a first-order model refreshed every
@@ -953,12 +988,11 @@ class OnlineNavigator:
     def _irls_periodic(self) -> bool:
         return (self.stats.updates + 1) % self.oo.irls_every == 0
 
-    def _irls_needed(self, factors, sigs) -> bool:
-        """Re-weighting is due every ``irls_every`` updates (relinearisation of lever arms, weights of
-        the older factors), and at once when a new linearised factor ends up more than
-        ``irls_trigger_sigma`` from the new estimate (an outlier, or a jump after an outage)."""
-        if self._irls_periodic():
-            return True
+    def _irls_triggered(self, factors, sigs) -> bool:
+        """Re-weighting is due at once when a new linearised factor ends up more than
+        ``irls_trigger_sigma`` from the new estimate (an outlier, or a jump after an outage); it is also
+        done every ``irls_every`` updates (relinearisation of lever arms, weights of the older
+        factors), after the estimate is published (:meth:`_do_chores`)."""
         for f, sig in zip(factors, sigs, strict=True):
             if sig is not None and np.sqrt(2.0 * f.error(self.estimate)) > self.oo.irls_trigger_sigma:
                 return True
@@ -1017,13 +1051,19 @@ class OnlineNavigator:
         return j
 
     def _after_update(self, t_new: float, wall=None, info=None) -> None:
-        """Read the newest estimate, write what is due, restart the IMU tail."""
+        """Publish the newest estimate (the filtered row, the IMU-rate tail), then do the update's
+        remaining work (:meth:`_do_chores`), keep the anchor, write what has passed the lag.
+
+        The update's *latency* (``latency_ms``, ``latency_cpu_ms`` in ``latency.csv``) ends when the
+        estimate is published; its *work* (``compute_ms``, ``cpu_ms``) includes everything."""
         est = self.estimate
         kf = self.kfs[-1]
         jb = self._current_node()
         tic = time.perf_counter()
-        keys = self._anchor_keys(kf, jb)
-        joint = self.smoother.joint_covariance(keys[:3])  # also what a re-anchored smoother starts from
+        # the newest keyframe's covariance before the chores: it is then at the root of the Bayes tree
+        # (the keys of new factors are eliminated last); after a marginalisation or a re-weighting it
+        # may not be, and the read-out cost 12 ms (measured)
+        joint = self.smoother.joint_covariance([X(kf.g), V(kf.g), B(jb)])  # also what a re-anchor starts from
         pose = est.atPose3(X(kf.g))
         P9 = joint[:9, :9] if self.oo.covariances else None
         rec = KeyframeRecord(kf.t, pose.rotation().matrix(), pose.translation(), est.atVector(V(kf.g)),
@@ -1031,25 +1071,41 @@ class OnlineNavigator:
                              est.atConstantBias(B(jb)).vector())
         self._newest = (rec, P9)
         self._newest_joint = joint
-        self._store_anchor(kf, jb, keys, joint)
         if wall is not None:
             self.sink.keyframe(rec, "filtered")
             self._pending_lag.append(_Kf(kf.g, kf.t))
+        self._reset_tail()
+        t_pub = time.perf_counter()
+        cpu_pub = time.thread_time()
+        try:
+            chores = self._do_chores(t_new) if wall is not None else {}
+        except (RuntimeError, MarginalisationError, ValueError) as exc:
+            if isinstance(exc, FgnavError):
+                raise
+            # the estimate is out and good: the smoother starts again from it
+            self._store_anchor(kf, jb, self._anchor_keys(kf, jb), joint, query=False)
+            self._log_recovery(t_new, self._diagnose(exc, t_new), "re-anchored on the newest estimate")
+            self._reanchor()
+            return
+        t_chores = time.perf_counter()
+        self._store_anchor(kf, jb, self._anchor_keys(kf, jb), joint)
         t_cov = time.perf_counter()
         self._emit_due(t_new)
-        self._reset_tail()
         t_emit = time.perf_counter()
         if wall is not None:
             self.stats.updates += 1
             row = {"t_s": kf.t, "stream_t_s": self.imu.t_last, "compute_ms": 1e3 * (time.perf_counter() - wall[0]),
-                   "cpu_ms": 1e3 * (time.thread_time() - wall[1]), "data_delay_s": self.imu.t_last - kf.t}
+                   "cpu_ms": 1e3 * (time.thread_time() - wall[1]), "data_delay_s": self.imu.t_last - kf.t,
+                   "latency_ms": 1e3 * (t_pub - wall[0]), "latency_cpu_ms": 1e3 * (cpu_pub - wall[1])}
             row.update(info or {})
-            row.update(newest_ms=1e3 * (t_cov - tic), emit_ms=1e3 * (t_emit - t_cov))
+            row.update(chores)
+            row.update(newest_ms=1e3 * (t_pub - tic), anchor_ms=1e3 * (t_cov - t_chores), emit_ms=1e3 * (t_emit - t_cov))
             if self.stats.updates % self.oo.memory_every == 0:
                 row["rss_mb"] = psutil.Process().memory_info().rss / 2**20
                 row["variables"] = len(self.key_time)
             self.sink.update(row)
-            self.latency.add(row["compute_ms"])
+            self.latency.add(row["latency_ms"])
+            self.work.add(row["compute_ms"])
         self._trim()
 
     def _emit_due(self, t_new: float, everything: bool = False) -> None:
@@ -1200,8 +1256,9 @@ class OnlineNavigator:
         keys += [k for _, k in newest.values()]
         return keys
 
-    def _store_anchor(self, kf: _Kf, jb: int, keys: list, joint) -> None:
-        """Keep the newest state and its marginal sigmas (what a re-anchored smoother starts from)."""
+    def _store_anchor(self, kf: _Kf, jb: int, keys: list, joint, query: bool = True) -> None:
+        """Keep the newest state and its marginal sigmas (what a re-anchored smoother starts from);
+        ``query`` False: do not ask the smoother (it failed), the other variables keep their last sigmas."""
         est = self.estimate
         blocks = (self._last_window.blocks if self._last_window is not None else []) + self._startup_blocks
         getters = {k: getter_of(chr(gtsam.Symbol(k).chr()), blocks) for k in keys}
@@ -1214,7 +1271,7 @@ class OnlineNavigator:
             d = 6 if getters[k] in ("atPose3", "atConstantBias") else len(np.atleast_1d(v))
             if joint is not None and n < 3:
                 sig[k] = np.sqrt(np.maximum(np.diag(joint[col:col + d, col:col + d]), 1e-18))
-            elif joint is not None and (self._phase() == 8 or k not in self._anchor_sig):
+            elif query and joint is not None and (self._phase() == 8 or k not in self._anchor_sig):
                 sig[k] = np.sqrt(np.maximum(np.diag(self.smoother.covariance(k)), 1e-18))  # slow-moving: now and then
             elif k in self._anchor_sig:
                 sig[k] = self._anchor_sig[k]
@@ -1437,11 +1494,11 @@ class OnlineNavigator:
         return {
             "lag_s": self.oo.lag_s, "engine": self.oo.engine, "factorization": self.oo.factorization,
             "max_delay_s": self.oo.max_delay_s, "updates": s.updates,
-            "latency_ms": self.latency.summary(),
+            "latency_ms": self.latency.summary(), "work_ms": self.work.summary(),
             "late_dropped": s.late_dropped, "rejected": s.rejected, "recoveries": s.recoveries, "restarts": s.restarts,
             "irls_replacements": s.irls_replacements, "dropped_factors": s.dropped_factors,
             "blocks_quarantined": dict(self._quarantine), "blocks_disabled": sorted(self._disabled),
-            "window_skips": s.window_skips,
+            "window_skips": s.window_skips, "notes": list(self.notes),
             "startup": {"attempts": s.init_attempts, "wall_s": s.init_wall_s, "startups": s.startups},
         }
 
@@ -1672,7 +1729,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
         "peak_memory_mb": peak,
         "gnss_withheld": [list(o) for o in options.gnss.outages],
         "gnss_outages": [list(o) for o in gnss_outages(used.t_s)] if used is not None else [],
-        "diagnostics": [r["message"] + "; " + r["action"] for r in online["recoveries"]],
+        "diagnostics": online["notes"] + [r["message"] + "; " + r["action"] for r in online["recoveries"]],
         "notes": list(rec.notes),
     }
     if folder is not None:

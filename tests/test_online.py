@@ -664,3 +664,19 @@ def test_due_factors_over_the_blocks_due_ranges_are_those_of_the_whole_window(de
     assert not nav.summary()["recoveries"]
     assert seen["windows"] > 500 and seen["factors"] > seen["windows"]
     assert {"gnss", "odometer", "nhc"} <= seen["kinds"]
+
+
+def test_odometer_distance_windows_are_reported_as_not_used_online(demo, caplog):
+    """Distance windows tie states a kilometre apart, further than the smoother keeps them: the online
+    mode says so (log, summary notes) and uses the odometer's speed at keyframes instead of dropping
+    the windows' factors silently."""
+    rec = cut(demo, 150.0)
+    o = online_options(lag_s=5.0)
+    o.aiding.odometer.distance_window_m = 500.0
+    with caplog.at_level("WARNING", logger="fgnav"):
+        nav = replay(rec, o, MemorySink(rec.frame))
+    s = nav.summary()
+    assert any("distance_window_m = 500 m is not used online" in n for n in s["notes"])
+    assert "distance_window_m = 500 m is not used online" in caplog.text
+    assert not s["recoveries"] and nav.stats.dropped_factors == 0
+    assert nav._delay_of.get("odometer", 0.0) > 0  # the odometer block ran, with its speed factors

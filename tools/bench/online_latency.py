@@ -6,9 +6,12 @@ Simulates car-s1 (default 1 h), replays it with ``fgnav run --mode online`` (10 
 by default) in a fresh process pinned to one core (``taskset -c 0``), and reads the run's
 ``latency.csv`` and ``summary.json``:
 
-- latency of every keyframe update, wall clock (``compute_ms``: from the keyframe being released to
-  its estimate and outputs being available) and the process's own CPU time (``cpu_ms``), p50, p99,
-  p99.9 and max, after the start-up;
+- latency of every keyframe update: from the keyframe being released to its estimate being published
+  (``latency_ms`` wall clock, ``latency_cpu_ms`` the process's own CPU time), p50, p99, p99.9 and max,
+  after the start-up;
+- the work of every update: the same plus what it does after publishing (periodic re-weighting, table
+  rows, marginalisation, lag outputs; ``compute_ms`` wall, ``cpu_ms`` CPU) -- on one core this is
+  what the next keyframe could have to wait for;
 - resident memory sampled every 50 updates: first and last value, maximum, and the slope of a
   straight-line fit (MB per hour) -- flat means memory does not grow with time;
 - real-time factor: recording duration / processing time.
@@ -43,7 +46,7 @@ def analyse(out: Path) -> dict:
            "startup_s": summ["timings_s"]["startup_s"], "peak_memory_mb": summ["peak_memory_mb"],
            "lag_s": summ["online"]["lag_s"], "engine": summ["online"]["engine"],
            "recoveries": len(summ["online"]["recoveries"])}
-    for col in ("compute_ms", "cpu_ms"):
+    for col in ("latency_ms", "latency_cpu_ms", "compute_ms", "cpu_ms"):
         x = lat[col].to_numpy()
         res[col] = {f"p{p:g}": float(np.percentile(x, p)) for p in q} | {"max": float(x.max()), "mean": float(x.mean())}
     mem = lat.dropna(subset=["rss_mb"])
@@ -54,7 +57,8 @@ def analyse(out: Path) -> dict:
                      "variables_max": float(mem["variables"].max()), "variables_last": float(mem["variables"].iloc[-1])}
     # latency per hour of stream: a slow growth would show here
     hour = ((lat["t_s"] - lat["t_s"].iloc[0]) // 3600).astype(int)
-    res["per_hour"] = {int(h): {"cpu_p50": float(g.cpu_ms.quantile(0.5)), "cpu_p99": float(g.cpu_ms.quantile(0.99)),
+    res["per_hour"] = {int(h): {"latency_cpu_p99": float(g.latency_cpu_ms.quantile(0.99)),
+                                "cpu_p50": float(g.cpu_ms.quantile(0.5)), "cpu_p99": float(g.cpu_ms.quantile(0.99)),
                                 "wall_p99": float(g.compute_ms.quantile(0.99))} for h, g in lat.groupby(hour)}
     return res
 
@@ -89,19 +93,27 @@ def main() -> int:
     r["load_average_before_after"] = [load0[1], load1[1]]
     r["output"] = str(out)
     c, w, m = r["cpu_ms"], r["compute_ms"], r["memory"]
+    lc, lw = r["latency_cpu_ms"], r["latency_ms"]
     print(f"\n{r['duration_s'] / 3600:.2f} h of car-s1, {args.keyframe_interval:g} s keyframes, lag {args.lag:g} s, "
           f"engine {args.engine}, one core (load average {load0[1]:.1f} -> {load1[1]:.1f} on {os.cpu_count()} cores)")
-    print(f"  {r['updates']} updates; latency wall p50 {w['p50']:.2f} ms, p99 {w['p99']:.2f} ms, p99.9 {w['p99.9']:.1f} ms, "
-          f"max {w['max']:.1f} ms")
-    print(f"                      cpu  p50 {c['p50']:.2f} ms, p99 {c['p99']:.2f} ms, p99.9 {c['p99.9']:.1f} ms, max {c['max']:.1f} ms")
+    print(f"  {r['updates']} updates; latency to the estimate, wall p50 {lw['p50']:.2f} ms, p99 {lw['p99']:.2f} ms, "
+          f"p99.9 {lw['p99.9']:.1f} ms, max {lw['max']:.1f} ms")
+    print(f"                                          cpu  p50 {lc['p50']:.2f} ms, p99 {lc['p99']:.2f} ms, "
+          f"p99.9 {lc['p99.9']:.1f} ms, max {lc['max']:.1f} ms")
+    print(f"  whole update (with the chores after publishing), wall p50 {w['p50']:.2f} ms, p99 {w['p99']:.2f} ms, "
+          f"p99.9 {w['p99.9']:.1f} ms, max {w['max']:.1f} ms")
+    print(f"                                          cpu  p50 {c['p50']:.2f} ms, p99 {c['p99']:.2f} ms, "
+          f"p99.9 {c['p99.9']:.1f} ms, max {c['max']:.1f} ms")
     print(f"  memory: {m['first_mb']:.0f} MB after the start-up, {m['last_mb']:.0f} MB at the end, max {m['max_mb']:.0f} MB, "
           f"slope {m['slope_mb_per_h']:+.2f} MB/h; variables in the smoother at most {m['variables_max']:.0f}")
     print(f"  processing {r['processing_s']:.0f} s for {r['duration_s']:.0f} s of data: {r['real_time_factor']:.1f}x real time "
           f"(start-up batch {r['startup_s']:.1f} s); peak RSS {r['peak_memory_mb']:.0f} MB; recoveries {r['recoveries']}")
     for h, v in r["per_hour"].items():
-        print(f"  hour {h}: cpu p50 {v['cpu_p50']:.2f} ms, cpu p99 {v['cpu_p99']:.2f} ms, wall p99 {v['wall_p99']:.2f} ms")
+        print(f"  hour {h}: latency cpu p99 {v['latency_cpu_p99']:.2f} ms; whole update cpu p50 {v['cpu_p50']:.2f} ms, "
+              f"cpu p99 {v['cpu_p99']:.2f} ms, wall p99 {v['wall_p99']:.2f} ms")
     target = 20.0
-    print(f"  target p99 <= {target:.0f} ms on one core: wall {'met' if w['p99'] <= target else 'NOT met'}, "
+    print(f"  target p99 <= {target:.0f} ms on one core: latency wall {'met' if lw['p99'] <= target else 'NOT met'}, "
+          f"cpu {'met' if lc['p99'] <= target else 'NOT met'}; whole update wall {'met' if w['p99'] <= target else 'NOT met'}, "
           f"cpu {'met' if c['p99'] <= target else 'NOT met'}")
     if args.json:
         Path(args.json).write_text(json.dumps(r, indent=2))
