@@ -270,6 +270,7 @@ class OnlineNavigator:
         self._disabled: set = self.__dict__.get("_disabled", set())
         self._busy = False  # this update added aiding factors
         self._chores = None  # what the update does after its estimate is published (_do_chores)
+        self._irls_pending = None  # a periodic re-weighting planned, its replacements not yet made
         self._fresh_window = False
         self._full_due = True
         self._window_t = -np.inf  # keyframe time of the last block window
@@ -603,6 +604,7 @@ class OnlineNavigator:
 
     def _new_smoother(self) -> FixedLagSmoother:
         self._full_due = True  # its first block window is looked at whole (BlockWindow.due)
+        self._irls_pending = None  # planned on the old smoother's factors
         oo = self.oo
         thr = {"x": [oo.relinearize_rotation_rad] * 3 + [oo.relinearize_position_m] * 3,
                "v": [oo.relinearize_velocity_mps] * 3, "b": [oo.relinearize_other] * 6, "m": [oo.relinearize_other] * 6}
@@ -846,7 +848,10 @@ class OnlineNavigator:
             return {}
         win, marg, periodic = chores
         tic = time.perf_counter()
-        irls = self._irls(win, t_new) if periodic else 0
+        # the periodic re-weighting is planned on one update and its replacements (a re-elimination
+        # reaching back over the horizon, ~10 ms) made on the next: the two halves on different updates
+        irls = self._irls_apply(self._irls_pending) if self._irls_pending is not None else 0
+        self._irls_pending = self._irls_plan(win, t_new) if periodic else None
         t_irls = time.perf_counter()
         if win is not None:
             self._emit_tables(win, t_new - self.oo.lag_s, refresh=True)
@@ -861,7 +866,7 @@ class OnlineNavigator:
             self.estimate = self.smoother.estimate()
         out = {"irls_periodic_ms": 1e3 * (t_irls - tic), "tables_ms": 1e3 * (t_tables - t_irls),
                "marginalize_ms": 1e3 * (time.perf_counter() - t_tables)}
-        if periodic:
+        if irls:
             out["irls_replaced_periodic"] = irls
         return out
 
@@ -999,41 +1004,55 @@ class OnlineNavigator:
         return False
 
     def _irls(self, win: BlockWindow, t_new: float) -> int:
-        """Post-fit IRLS over the recent linearised factors (the batch outer loop's semantics): the
-        blocks recompute their robust weights at the new estimate and rebuild their factors; a factor
-        is replaced when the rebuilt one differs from it by more than ``relinearize_tol_sigma``
-        (:func:`linearization_moved`)."""
+        """Post-fit IRLS over the recent linearised factors (the batch outer loop's semantics), now:
+        up to ``irls_iterations`` passes of :meth:`_irls_plan` and :meth:`_irls_apply`."""
+        self._irls_pending = None  # a deferred plan would remove factors this replaces
+        replaced = 0
+        for _ in range(self.oo.irls_iterations):
+            plan = self._irls_plan(win, t_new)
+            if not plan[1]:
+                break
+            replaced += self._irls_apply(plan)
+        return replaced
+
+    def _irls_plan(self, win: BlockWindow, t_new: float) -> tuple[list, list, list]:
+        """One re-weighting pass: the blocks recompute their robust weights at the current estimate and
+        rebuild their factors; a factor is to be replaced when the rebuilt one differs from it by more
+        than ``relinearize_tol_sigma`` (:func:`linearization_moved`).  Returns ``(smoother indices to
+        remove, factors to add, their signatures)``."""
         oo = self.oo
         tol = oo.relinearize_tol_sigma
         i_h = int(np.searchsorted(win.p.t_kf, t_new - oo.relinearize_horizon_s, side="left"))
-        replaced = 0
-        for _ in range(oo.irls_iterations):
-            win.refresh(self.estimate)
-            win.widen(0)  # every block re-weights over the whole window
-            for b in win.blocks:
-                win.call(b.update_weights)
-            win.weighted = True
-            remove, add, sigs = [], [], []
-            for _, sig, f in win.linearized(i_h):
-                rec = self._lin_records.get(sig)
-                if rec is None:
-                    continue
-                idx, old = rec
-                A0, b0 = gtsam.JacobianFactor(old.linearize(self.estimate)).jacobian()
-                A1, b1 = gtsam.JacobianFactor(f.linearize(win.local)).jacobian()
-                if linearization_moved(A0, b0, A1, b1, tol):
-                    remove.append(idx)
-                    add.append(win.to_global(f, win.local))
-                    sigs.append(sig)
-            if not add:
-                break
-            res = self.smoother.update(add, gtsam.Values(), remove=remove)
-            for idx, sig, f in zip(res.new_indices, sigs, add, strict=True):
-                self._lin_records[sig] = (idx, f)
-            self.estimate = self.smoother.estimate()
-            replaced += len(add)
-        self.stats.irls_replacements += replaced
-        return replaced
+        win.refresh(self.estimate)
+        win.widen(0)  # every block re-weights over the whole window
+        for b in win.blocks:
+            win.call(b.update_weights)
+        win.weighted = True
+        remove, add, sigs = [], [], []
+        for _, sig, f in win.linearized(i_h):
+            rec = self._lin_records.get(sig)
+            if rec is None:
+                continue
+            idx, old = rec
+            A0, b0 = gtsam.JacobianFactor(old.linearize(self.estimate)).jacobian()
+            A1, b1 = gtsam.JacobianFactor(f.linearize(win.local)).jacobian()
+            if linearization_moved(A0, b0, A1, b1, tol):
+                remove.append(idx)
+                add.append(win.to_global(f, win.local))
+                sigs.append(sig)
+        return remove, add, sigs
+
+    def _irls_apply(self, plan) -> int:
+        """Replace the factors of a :meth:`_irls_plan` in the smoother; the number replaced."""
+        remove, add, sigs = plan
+        if not add:
+            return 0
+        res = self.smoother.update(add, gtsam.Values(), remove=remove)
+        for idx, sig, f in zip(res.new_indices, sigs, add, strict=True):
+            self._lin_records[sig] = (idx, f)
+        self.estimate = self.smoother.estimate()
+        self.stats.irls_replacements += len(add)
+        return len(add)
 
     # ------------------------------------------------------------------ outputs
     def _record(self, values, kx, kv, kb, t, available, cov) -> KeyframeRecord:
@@ -1092,6 +1111,12 @@ class OnlineNavigator:
         t_cov = time.perf_counter()
         self._emit_due(t_new)
         t_emit = time.perf_counter()
+        if wall is not None and self._phase() in (2, 7, 9):
+            # an update of the cycle without a periodic chore: outputs are appended to their files now
+            # rather than in a batch on a busy update
+            self.sink.idle()
+        self._trim()
+        t_flush = time.perf_counter()
         if wall is not None:
             self.stats.updates += 1
             row = {"t_s": kf.t, "stream_t_s": self.imu.t_last, "compute_ms": 1e3 * (time.perf_counter() - wall[0]),
@@ -1099,14 +1124,14 @@ class OnlineNavigator:
                    "latency_ms": 1e3 * (t_pub - wall[0]), "latency_cpu_ms": 1e3 * (cpu_pub - wall[1])}
             row.update(info or {})
             row.update(chores)
-            row.update(newest_ms=1e3 * (t_pub - tic), anchor_ms=1e3 * (t_cov - t_chores), emit_ms=1e3 * (t_emit - t_cov))
+            row.update(newest_ms=1e3 * (t_pub - tic), anchor_ms=1e3 * (t_cov - t_chores), emit_ms=1e3 * (t_emit - t_cov),
+                       flush_ms=1e3 * (t_flush - t_emit))  # output files and buffer trimming
             if self.stats.updates % self.oo.memory_every == 0:
                 row["rss_mb"] = psutil.Process().memory_info().rss / 2**20
                 row["variables"] = len(self.key_time)
             self.sink.update(row)
             self.latency.add(row["latency_ms"])
             self.work.add(row["compute_ms"])
-        self._trim()
 
     def _emit_due(self, t_new: float, everything: bool = False) -> None:
         """Write the keyframes, bias nodes and table rows whose lag has passed."""
@@ -1201,7 +1226,7 @@ class OnlineNavigator:
         t_keep = self.kfs[0].t - 2.0
         self.imu.trim_before(t_keep)
         for b in self.aiding.values():
-            b.trim_before(t_keep)
+            b.trim_before(t_keep, slack_s=2.0)
         if self._required:
             self._required = {t for t in self._required if t > self.kfs[-1].t - 1e-9}
         for j in [j for j in self.node_t if j in self._emitted_bias and not self.estimate.exists(B(j))]:
@@ -1271,13 +1296,20 @@ class OnlineNavigator:
             d = 6 if getters[k] in ("atPose3", "atConstantBias") else len(np.atleast_1d(v))
             if joint is not None and n < 3:
                 sig[k] = np.sqrt(np.maximum(np.diag(joint[col:col + d, col:col + d]), 1e-18))
-            elif query and joint is not None and (self._phase() == 8 or k not in self._anchor_sig):
+            elif query and joint is not None and (self._anchor_refresh_due() or k not in self._anchor_sig):
                 sig[k] = np.sqrt(np.maximum(np.diag(self.smoother.covariance(k)), 1e-18))  # slow-moving: now and then
             elif k in self._anchor_sig:
                 sig[k] = self._anchor_sig[k]
             col += d
         self._anchor_sig = sig
         self._anchor = _Anchor(kf, jb, vals, sig, {k: self.key_time.get(k) for k in keys}, getters)
+
+    def _anchor_refresh_due(self) -> bool:
+        """Whether the anchor's slow-moving sigmas (calibration nodes, turn-on bias, receiver bias) are
+        read again: every 100th update, on the cycle's phase 8 -- each read walks the
+        Bayes tree (8 ms with 10 Hz keyframes), and they change little in 10 s (a re-anchor starts
+        from sigmas at most that old: larger, so conservative)."""
+        return (self.stats.updates + 1) % 100 == 8
 
     def _diagnose(self, exc, t_new: float) -> str:
         """What failed: the variable, its time and the aiding streams missing around it."""

@@ -229,8 +229,11 @@ class AidingBuffer:
                 self._chunks[n] = select_epochs(c, m)
         self._chunks = [c for c in self._chunks if stream_length(c)]
 
-    def trim_before(self, t_s: float) -> None:
-        """Forget epochs before ``t_s``."""
+    def trim_before(self, t_s: float, slack_s: float = 0.0) -> None:
+        """Forget epochs before ``t_s`` -- only once the oldest is more than ``slack_s`` older (trimming
+        copies the chunk it cuts: with slack it happens now and then, not at every keyframe)."""
+        if not self._chunks or self._chunks[0].t_s[0] >= t_s - slack_s:
+            return
         keep = []
         for c in self._chunks:
             if c.t_s[-1] < t_s:

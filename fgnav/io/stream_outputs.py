@@ -96,13 +96,18 @@ class FolderSink:
     propagated : bool
         Also write ``propagated.csv``.
     batch : int
-        Rows buffered per file before they are appended.
+        Rows buffered per file before they are appended, at the latest.
+    idle_batch : int
+        Rows of one file that :meth:`idle` appends.  The online mode calls :meth:`idle` on updates
+        without other work: converting and appending 500 trajectory rows takes 20 ms (measured), which
+        fell on one keyframe update every 50 s with 10 Hz keyframes; 50 rows take 2-3 ms.
     """
 
-    def __init__(self, out_dir, frame, propagated: bool = False, batch: int = 500):
+    def __init__(self, out_dir, frame, propagated: bool = False, batch: int = 500, idle_batch: int = 50):
         self.out = Path(out_dir)
         self.frame = frame
         self.batch = batch
+        self.idle_batch = idle_batch
         self._files: dict[str, _AppendCsv] = {}
         self._pending: dict[str, list] = {}
         self._tum = []
@@ -142,6 +147,18 @@ class FolderSink:
             self._queue("propagated.csv", row, self._flush_dicts)
 
     # ---------------------------------------------------------------- flushing
+    def _flusher(self, name):
+        if name in ("trajectory.csv", "trajectory_filtered.csv"):
+            return self._flush_nav
+        return self._flush_bias if name == "imu_bias.csv" else self._flush_dicts
+
+    def idle(self) -> None:
+        """A moment without other work: append the fullest queue if it holds ``idle_batch`` rows."""
+        name, q = max(self._pending.items(), key=lambda kv: len(kv[1]), default=(None, []))
+        if len(q) >= self.idle_batch:
+            self._flusher(name)(name, q)
+            q.clear()
+
     def _flush_nav(self, name, recs):
         tab = nav_rows(self.frame, recs)
         self._file(name).write(tab)
@@ -163,13 +180,11 @@ class FolderSink:
 
     def close(self, summary: dict | None, ok: bool = True) -> None:
         """Flush everything; on success rename the files into place and write ``summary.json``."""
-        flushers = {"trajectory.csv": self._flush_nav, "trajectory_filtered.csv": self._flush_nav,
-                    "imu_bias.csv": self._flush_bias}
         try:
             if ok:
                 for name, q in self._pending.items():
                     if q:
-                        flushers.get(name, self._flush_dicts)(name, q)
+                        self._flusher(name)(name, q)
                         q.clear()
         finally:
             for name, f in self._files.items():
@@ -224,6 +239,9 @@ class MemorySink:
 
     def update(self, row: dict) -> None:
         self.updates.append(row)
+
+    def idle(self) -> None:
+        """Nothing to flush (everything is kept in memory)."""
 
     def propagated_state(self, row: dict) -> None:
         self.propagated_rows.append(row)
