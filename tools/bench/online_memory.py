@@ -66,8 +66,12 @@ def main() -> int:
         print(f"  memory: after start-up {m['first_mb']:.0f} MB, end {m['last_mb']:.0f} MB, max {m['max_mb']:.0f} MB, "
               f"slope {m['slope_mb_per_h']:+.2f} MB/h; by hour: "
               + ", ".join(f"{h}: {v:.0f}" for h, v in r["rss_by_hour_mb"].items()))
+        lc, c = r["latency_cpu_ms"], r["cpu_ms"]
+        print(f"  latency to the estimate, cpu p50 {lc['p50']:.2f} ms, p99 {lc['p99']:.2f} ms, max {lc['max']:.1f} ms; "
+              f"whole update cpu p50 {c['p50']:.2f} ms, p99 {c['p99']:.2f} ms, max {c['max']:.1f} ms")
         for h, v in r["per_hour"].items():
-            print(f"  hour {h}: cpu p50 {v['cpu_p50']:.2f} ms, cpu p99 {v['cpu_p99']:.2f} ms, wall p99 {v['wall_p99']:.2f} ms")
+            print(f"  hour {h}: latency cpu p99 {v['latency_cpu_p99']:.2f} ms; whole update cpu p50 {v['cpu_p50']:.2f} ms, "
+                  f"cpu p99 {v['cpu_p99']:.2f} ms, wall p99 {v['wall_p99']:.2f} ms")
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))
     return 0
