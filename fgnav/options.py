@@ -49,9 +49,10 @@ class ZuptOptions(_Strict):
     enabled: bool = True
     #: velocity while standing [m/s] (suspension sway)
     sigma_velocity_mps: float = Field(default=0.02, gt=0)
-    #: attitude change between keyframes while standing [deg]
+    #: attitude change while standing, per sqrt(second) [deg]: between keyframes dt apart
+    #: ``sigma * sqrt(dt / 1 s)`` (a random walk: the same hold at any keyframe rate; per pair with 1 s keyframes)
     sigma_rotation_deg: float = Field(default=0.02, gt=0)
-    #: displacement between keyframes while standing [m]
+    #: displacement while standing, per sqrt(second) [m] (as the attitude)
     sigma_translation_m: float = Field(default=0.02, gt=0)
     #: detector: window length [s], speed above which a window moves [m/s], shortest stop [s]
     window_s: float = Field(default=0.5, gt=0)

@@ -61,8 +61,7 @@ class ZuptBlock(SensorBlock):
         same = (inside[:-1] >= 0) & (inside[:-1] == inside[1:])
         self.pairs = np.flatnonzero(same)  # (i, i+1) both still, same interval
         self._v_noise = gtsam.noiseModel.Isotropic.Sigma(3, self.opt.sigma_velocity_mps)
-        self._hold_noise = gtsam.noiseModel.Diagonal.Sigmas(
-            np.array([np.radians(self.opt.sigma_rotation_deg)] * 3 + [self.opt.sigma_translation_m] * 3))
+        self._hold_sigmas = np.array([np.radians(self.opt.sigma_rotation_deg)] * 3 + [self.opt.sigma_translation_m] * 3)
 
     def online_delay_s(self) -> float:
         """When a keyframe's stop decision is final (online mode) [s].
@@ -85,8 +84,13 @@ class ZuptBlock(SensorBlock):
         zero = np.zeros(3)
         for i in self.kf_still[(self.kf_still >= i0) & (self.kf_still <= i1)]:
             out.append(gtsam.PriorFactorVector(V(int(i)), zero, self._v_noise))
+        t = self.problem.t_kf
         for i in self.pairs[(self.pairs >= i0) & (self.pairs < i1)]:
-            out.append(gtsam.BetweenFactorPose3(X(int(i)), X(int(i) + 1), gtsam.Pose3(), self._hold_noise))
+            # a random walk: sigma per sqrt(second), so that a stop holds the attitude equally firmly
+            # whatever the keyframe rate (per pair, 10 Hz keyframes let the heading drift sqrt(10) times
+            # further over a 600 s stop than 1 s keyframes: 1.6 deg against 0.4 deg online, measured)
+            noise = gtsam.noiseModel.Diagonal.Sigmas(self._hold_sigmas * np.sqrt(max(t[i + 1] - t[i], 1e-3)))
+            out.append(gtsam.BetweenFactorPose3(X(int(i)), X(int(i) + 1), gtsam.Pose3(), noise))
         return out
 
     def factor_counts(self) -> dict[str, int]:

@@ -159,7 +159,7 @@ class StationaryMeasurements:
             H[:, L.BG] = -T * np.eye(3)
             rows_r.append(so3.log(R_prev.T @ x.R_wb))
             rows_H.append(H)
-            rows_var.append(np.full(3, self.var_rot + self.qg * T))
+            rows_var.append(np.full(3, (self.var_rot + self.qg) * T))  # per second, as the graph's hold
         if not rows_r:
             return None
         n = 3 * len(rows_r)
