@@ -928,11 +928,15 @@ class OnlineNavigator:
             return True
         return any(len(b.times_in(min(self._window_t, t_last), t_new)) for b in self.aiding.values())
 
+    def _window_reach(self) -> float:
+        """How far back from the newest keyframe the blocks' window reaches at least [s]: the
+        relinearisation horizon, the blocks' delays plus some context."""
+        return max(self.oo.relinearize_horizon_s, self.oo.context_s + self._max_delay())
+
     def _view_start(self, t_new: float) -> float:
-        """Start of the blocks' window: the relinearisation horizon, the blocks' delays plus some
-        context, and the previous epoch of every stream (chained variables link to it)."""
-        oo = self.oo
-        t = t_new - max(oo.relinearize_horizon_s, oo.context_s + self._max_delay())
+        """Start of the blocks' window: :meth:`_window_reach` before ``t_new``, and the previous epoch
+        of every stream (chained variables link to it)."""
+        t = t_new - self._window_reach()
         t_due = min(self._due.values(), default=t_new)
         for buf in self.aiding.values():
             last = buf.last_before(t_due + 1e-9)
@@ -950,7 +954,10 @@ class OnlineNavigator:
         than the oldest keyframe kept.  ``t_ref`` is the previous keyframe's time, so every keyframe
         dropped has had its lag output written at the previous update."""
         oo = self.oo
-        cut = t_ref - max(oo.lag_s, self._max_delay())
+        # the blocks' window reaches back this far (_view_start) and cannot start before the oldest
+        # keyframe: at short lags the stop detector then lacked its context (lag 0 with 10 Hz keyframes:
+        # the window was 3.6 s long, and two thirds of a stop's zero-velocity factors were never added)
+        cut = t_ref - max(oo.lag_s, self._window_reach())
         for buf in self.aiding.values():
             t_last = buf.last_before(t_ref + 1e-9)
             if t_last is not None and t_ref - t_last <= oo.hold_s:

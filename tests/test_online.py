@@ -271,8 +271,10 @@ def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
         def update(self, row):
             super().update(row)
             if len(self.updates) % 50 == 0:
-                sizes.append((row["t_s"], len(nav_holder[0].key_time), len(nav_holder[0].imu),
-                              nav_holder[0].imu.capacity, nav_holder[0].smoother.size()["factor_slots"]))
+                n = nav_holder[0]
+                sizes.append((row["t_s"], len(n.key_time), len(n.imu), n.imu.capacity, n.smoother.size()["factor_slots"],
+                              len(n.smoother.times), n.block_keys.size(), len(n._lin_records), len(n.node_t),
+                              len(n._last_use)))
 
     nav_holder = []
     sink = Probe(rec.frame)
@@ -289,9 +291,10 @@ def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
         OnlineNavigator.__init__ = orig
     s = np.array(sizes[2:], float)
     early, late = s[: len(s) // 3], s[-len(s) // 3:]
-    # variables, buffered IMU samples, buffer capacity and factor slots are bounded by the window
+    # variables, buffered IMU samples, buffer capacity, factor slots and the bookkeeping of variables
+    # (elimination times, block keys, linearised factors, bias nodes, uses) are bounded by the window
     # (lag + hold + batches), not by the time since the start
-    for c in (1, 2, 3, 4):
+    for c in range(1, s.shape[1]):
         assert late[:, c].max() <= 1.5 * early[:, c].max() + 10, c
 
 

@@ -164,6 +164,8 @@ class FixedLagSmoother:
                 if marginalize and "arginaliz" in str(exc):
                     raise MarginalisationError(str(exc)) from None
                 raise
+            for k in marginalize:  # the elimination times of marginalised variables (it grew by 200 bytes an update)
+                self.times.pop(k, None)
             r = self._ifls.getISAM2Result()
             return UpdateResult(list(r.getNewFactorsIndices()), r.getVariablesRelinearized(),
                                 r.getVariablesReeliminated(), len(marginalize))
