@@ -77,6 +77,7 @@ def main() -> int:
     ap.add_argument("--one", nargs=6, help=argparse.SUPPRESS)
     ap.add_argument("--dataset", help="dataset folder (default: simulate car-s1, 1 h)")
     ap.add_argument("--lags", default="0,1,10,60")
+    ap.add_argument("--methods", default="batch,ekf,online", help="which of batch, ekf, online to run")
     ap.add_argument("--keyframe-interval", type=float, default=1.0)
     ap.add_argument("--without", default="", help="sensors left out for every method (e.g. odometer,nhc)")
     ap.add_argument("--core", type=int, default=None, help="pin every run to this CPU core (taskset -c)")
@@ -93,7 +94,9 @@ def main() -> int:
         from fgnav.sim import simulate
         simulate("car-s1", ds)
     rows = {}
-    runs = [("batch", 0.0), ("ekf", 0.0)] + [("online", float(x)) for x in args.lags.split(",")]
+    methods = args.methods.split(",")
+    runs = [(m, 0.0) for m in ("batch", "ekf") if m in methods]
+    runs += [("online", float(x)) for x in args.lags.split(",")] if "online" in methods else []
     for method, lag in runs:
         name = method if method != "online" else f"online lag {lag:g} s"
         out = work / f"out-{method}-{lag:g}"
