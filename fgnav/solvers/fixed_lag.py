@@ -107,9 +107,11 @@ class FixedLagSmoother:
         """Time of a variable for the elimination order (None: untimed, eliminated last)."""
         self.times[int(key)] = np.inf if t is None else float(t) + (1e-6 if bias_node else 0.0)
 
-    def _time_groups(self, keys) -> gtsam.KeyGroupMap:
-        """Elimination groups 0..n-1 of ``keys`` in time order (GTSAM needs them below the count)."""
-        order = sorted(keys, key=lambda k: (self.times.get(k, np.inf), k))
+    def _time_groups(self, keys, first=()) -> gtsam.KeyGroupMap:
+        """Elimination groups 0..n-1 of ``keys`` in time order (GTSAM needs them below the count);
+        ``first`` (variables about to be marginalised) before all others, whatever their times."""
+        first = {int(k) for k in first}
+        order = sorted(keys, key=lambda k: (k not in first, self.times.get(k, np.inf), k))
         groups = gtsam.KeyGroupMap()
         for r, k in enumerate(order):
             groups.insert2(k, r)
@@ -176,8 +178,11 @@ class FixedLagSmoother:
             kl = gtsam.KeyList()
             for k in marginalize:
                 kl.push_back(k)
-            # re-eliminate the variables to drop (and their path to the root), oldest first: leaves
-            self._ordered_update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [], kl)
+            # re-eliminate the variables to drop (and their path to the root) before everything else:
+            # leaves.  In time order alone a block variable kept for later use (a calibration node,
+            # timed at its start) came before the keyframes to drop, which were then not leaves and
+            # marginalizeLeaves refused ("variables ... that are not unused"; car-s1 with the odometer)
+            self._ordered_update(gtsam.NonlinearFactorGraph(), gtsam.Values(), [], kl, first=marginalize)
             try:
                 self._isam.marginalizeLeaves(kl)
             except RuntimeError as exc:
@@ -186,8 +191,8 @@ class FixedLagSmoother:
                 self.times.pop(k, None)
         return out
 
-    def _ordered_update(self, g, values, remove, extra=None):
-        """An iSAM2 update whose re-eliminated variables are ordered in time."""
+    def _ordered_update(self, g, values, remove, extra=None, first=()):
+        """An iSAM2 update whose re-eliminated variables are ordered in time (``first`` before them)."""
         up = gtsam.ISAM2UpdateParams()
         up.removeFactorIndices = remove
         if extra is not None:
@@ -198,7 +203,7 @@ class FixedLagSmoother:
             keys.update(int(k) for k in extra)
         for n in range(g.size()):
             keys.update(int(k) for k in g.at(n).keys())
-        up.constrainedKeys = self._time_groups(keys)
+        up.constrainedKeys = self._time_groups(keys, first)
         return self._isam.update(g, values, up)
 
     # ---------------------------------------------------------------- queries
