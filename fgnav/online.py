@@ -227,6 +227,7 @@ class OnlineNavigator:
         self._stream_counts: dict[str, list] = {}
         self._block_dims: dict[str, int] = {}  # block variable symbol -> tangent dimension
         self._t_released = -np.inf
+        self._retry_start_at = -np.inf
         self.alignment: dict = {}
         self.latency = LatencyHistogram()  # until the estimate is published
         self.work = LatencyHistogram()  # the whole update
@@ -442,6 +443,8 @@ class OnlineNavigator:
         # without motion yet the alignment may still work (a baseline, gyrocompassing): try now and then
         if not ready and T - self._t_init_attempt < oo.init_retry_s:
             return
+        if T < self._retry_start_at:  # the last start-up could not be loaded (_start)
+            return
         self._t_init_attempt = T
         self._start(T)
 
@@ -486,7 +489,20 @@ class OnlineNavigator:
             log.info("online start-up at t = %.1f s not possible yet: %s", T, exc)
             self.stats.init_wall_s += time.perf_counter() - wall0
             return
-        self._load_batch(problem, values, graph, init, T)
+        try:
+            self._load_batch(problem, values, graph, init, T)
+        except (RuntimeError, MarginalisationError, ValueError) as exc:
+            if isinstance(exc, FgnavError):
+                raise
+            # the batch solution is good but the fixed-lag smoother could not take it: start afresh later
+            text = (f"online start-up at t = {T:.1f} s: the batch solution could not be loaded into the "
+                    f"fixed-lag smoother ({type(exc).__name__}: {exc})")
+            self._reset_solver_state()
+            self._t_init_attempt = T
+            self._retry_start_at = T + self.oo.init_retry_s
+            self.stats.init_wall_s += time.perf_counter() - wall0
+            self._log_recovery(T, text, f"start-up tried again after {self.oo.init_retry_s:g} s")
+            return
         dt = time.perf_counter() - wall0
         self.stats.init_wall_s += dt
         self.stats.startups.append({"t_s": T, "keyframes": int(problem.K), "wall_s": dt})

@@ -683,3 +683,29 @@ def test_odometer_distance_windows_are_reported_as_not_used_online(demo, caplog)
     assert "distance_window_m = 500 m is not used online" in caplog.text
     assert not s["recoveries"] and nav.stats.dropped_factors == 0
     assert nav._delay_of.get("odometer", 0.0) > 0  # the odometer block ran, with its speed factors
+
+
+def test_startup_that_cannot_be_loaded_is_retried(demo, monkeypatch):
+    """The batch start-up solved but the fixed-lag smoother refused it (GTSAM raised): logged as a
+    recovery, the start-up is tried again later, and the run goes on."""
+    from fgnav.solvers import fixed_lag
+
+    original = fixed_lag.FixedLagSmoother.load
+    calls = []
+
+    def load(self, *a, **k):
+        calls.append(1)
+        if len(calls) == 1:
+            raise ValueError("Asking to remove variables from the variable index that are not unused")
+        return original(self, *a, **k)
+
+    monkeypatch.setattr(fixed_lag.FixedLagSmoother, "load", load)
+    rec = cut(demo, 300.0)
+    sink = MemorySink(rec.frame)
+    nav = replay(rec, online_options(lag_s=5.0, init_retry_s=20.0), sink)
+    s = nav.summary()
+    first = s["recoveries"][0]
+    assert "could not be loaded" in first["message"] and "tried again after 20 s" in first["action"]
+    assert len(calls) == 2 and len(s["startup"]["startups"]) == 1
+    assert s["startup"]["startups"][0]["t_s"] >= first["t_s"] + 20.0
+    assert len(sink.lag) > 50
