@@ -467,9 +467,10 @@ class BlockWindow:
     def widen(self, i_from: int) -> None:
         """Give the local values every keyframe from ``i_from`` on (before asking the blocks for
         factors over that stretch: cheaper than the fall-back of :meth:`call`)."""
-        if self.full or (self._subset and self._subset[0] <= i_from and len(self._subset) == self.p.K - self._subset[0]):
+        need = set(range(max(0, int(i_from)), self.p.K))
+        if self.full or need <= set(self._subset):
             return
-        self._subset = sorted(set(self._subset) | set(range(max(0, int(i_from)), self.p.K)))
+        self._subset = sorted(need | set(self._subset))
         self.local = self._local_values(previous=self.local)
 
     def refresh(self, estimate: gtsam.Values) -> None:

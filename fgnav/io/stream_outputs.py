@@ -120,44 +120,50 @@ class FolderSink:
             f = self._files[name] = _AppendCsv(self.out / name, fmt)
         return f
 
-    def _queue(self, name, rec, flush):
+    def _queue(self, name, rec):
         q = self._pending.setdefault(name, [])
         q.append(rec)
         if len(q) >= self.batch:
-            flush(name, q)
-            q.clear()
+            self._flush(name)
 
     # ---------------------------------------------------------------- records
     def keyframe(self, rec, kind: str) -> None:
         """A keyframe estimate: ``kind`` "lag" (``trajectory.csv``) or "filtered"."""
         name = "trajectory.csv" if kind == "lag" else "trajectory_filtered.csv"
-        self._queue(name, rec, self._flush_nav)
+        self._queue(name, rec)
 
     def bias(self, rec) -> None:
-        self._queue("imu_bias.csv", rec, self._flush_bias)
+        self._queue("imu_bias.csv", rec)
 
     def table_rows(self, stem: str, df: pd.DataFrame) -> None:
         self._file(f"{stem}.csv").write(df)
 
     def update(self, row: dict) -> None:
-        self._queue("latency.csv", row, self._flush_dicts)
+        self._queue("latency.csv", row)
 
     def propagated_state(self, row: dict) -> None:
         if self.propagated:
-            self._queue("propagated.csv", row, self._flush_dicts)
+            self._queue("propagated.csv", row)
 
     # ---------------------------------------------------------------- flushing
-    def _flusher(self, name):
+    def _flush(self, name) -> None:
+        """Append the queued rows of one file (converted by the file's kind) and empty the queue."""
+        q = self._pending.get(name)
+        if not q:
+            return
         if name in ("trajectory.csv", "trajectory_filtered.csv"):
-            return self._flush_nav
-        return self._flush_bias if name == "imu_bias.csv" else self._flush_dicts
+            self._flush_nav(name, q)
+        elif name == "imu_bias.csv":
+            self._flush_bias(name, q)
+        else:
+            self._flush_dicts(name, q)
+        q.clear()
 
     def idle(self) -> None:
         """A moment without other work: append the fullest queue if it holds ``idle_batch`` rows."""
         name, q = max(self._pending.items(), key=lambda kv: len(kv[1]), default=(None, []))
         if len(q) >= self.idle_batch:
-            self._flusher(name)(name, q)
-            q.clear()
+            self._flush(name)
 
     def _flush_nav(self, name, recs):
         tab = nav_rows(self.frame, recs)
@@ -182,10 +188,8 @@ class FolderSink:
         """Flush everything; on success rename the files into place and write ``summary.json``."""
         try:
             if ok:
-                for name, q in self._pending.items():
-                    if q:
-                        self._flusher(name)(name, q)
-                        q.clear()
+                for name in self._pending:
+                    self._flush(name)
         finally:
             for name, f in self._files.items():
                 if not ok:

@@ -63,6 +63,13 @@ def analyse(out: Path) -> dict:
     return res
 
 
+def print_per_hour(r: dict) -> None:
+    """The CPU percentiles of each hour of stream (:func:`analyse`'s ``per_hour``): growth would show."""
+    for h, v in r["per_hour"].items():
+        print(f"  hour {h}: latency cpu p99 {v['latency_cpu_p99']:.2f} ms; whole update cpu p50 {v['cpu_p50']:.2f} ms, "
+              f"cpu p99 {v['cpu_p99']:.2f} ms, wall p99 {v['wall_p99']:.2f} ms")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--duration", type=float, default=3600.0, help="recording length [s]")
@@ -108,9 +115,7 @@ def main() -> int:
           f"slope {m['slope_mb_per_h']:+.2f} MB/h; variables in the smoother at most {m['variables_max']:.0f}")
     print(f"  processing {r['processing_s']:.0f} s for {r['duration_s']:.0f} s of data: {r['real_time_factor']:.1f}x real time "
           f"(start-up batch {r['startup_s']:.1f} s); peak RSS {r['peak_memory_mb']:.0f} MB; recoveries {r['recoveries']}")
-    for h, v in r["per_hour"].items():
-        print(f"  hour {h}: latency cpu p99 {v['latency_cpu_p99']:.2f} ms; whole update cpu p50 {v['cpu_p50']:.2f} ms, "
-              f"cpu p99 {v['cpu_p99']:.2f} ms, wall p99 {v['wall_p99']:.2f} ms")
+    print_per_hour(r)
     target = 20.0
     print(f"  target p99 <= {target:.0f} ms on one core: latency wall {'met' if lw['p99'] <= target else 'NOT met'}, "
           f"cpu {'met' if lc['p99'] <= target else 'NOT met'}; whole update wall {'met' if w['p99'] <= target else 'NOT met'}, "

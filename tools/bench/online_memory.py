@@ -22,7 +22,7 @@ from pathlib import Path
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from online_latency import analyse
+from online_latency import analyse, print_per_hour
 
 
 def main() -> int:
@@ -69,9 +69,7 @@ def main() -> int:
         lc, c = r["latency_cpu_ms"], r["cpu_ms"]
         print(f"  latency to the estimate, cpu p50 {lc['p50']:.2f} ms, p99 {lc['p99']:.2f} ms, max {lc['max']:.1f} ms; "
               f"whole update cpu p50 {c['p50']:.2f} ms, p99 {c['p99']:.2f} ms, max {c['max']:.1f} ms")
-        for h, v in r["per_hour"].items():
-            print(f"  hour {h}: latency cpu p99 {v['latency_cpu_p99']:.2f} ms; whole update cpu p50 {v['cpu_p50']:.2f} ms, "
-                  f"cpu p99 {v['cpu_p99']:.2f} ms, wall p99 {v['wall_p99']:.2f} ms")
+        print_per_hour(r)
     if args.json:
         Path(args.json).write_text(json.dumps(report, indent=2))
     return 0
