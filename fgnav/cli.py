@@ -90,8 +90,36 @@ def _options_from_args(args):
     _aiding_from_args(args, opt)
     _online_from_args(args, opt)
     _ranging_from_args(args, opt)
+    if getattr(args, "fail_on", None) is not None:
+        opt.integrity.fail_on = args.fail_on
+    if getattr(args, "no_sigma_inflation", False):
+        opt.integrity.inflate_sigmas = False
     opt.progress = not args.quiet
     return opt
+
+
+def _integrity_exit(summary: dict, opt) -> int:
+    """Exit status from the solution's integrity (docs/exit-codes.md): raises when it is at least ``--fail-on``."""
+    from .errors import IntegrityFailure
+    from .integrity.checks import RANK
+
+    integ = summary.get("integrity") or {}
+    status = integ.get("status", "ok")
+    fail_on = opt.integrity.fail_on
+    if fail_on != "never" and RANK[status] >= RANK[fail_on]:
+        raise IntegrityFailure(status, integ.get("reasons", []))
+    return 0
+
+
+def _print_integrity(summary: dict) -> None:
+    integ = summary.get("integrity")
+    if not integ:
+        return
+    inf = integ.get("sigma_inflation", {})
+    extra = f"; reported sigmas x{inf['factor']:.2f} (measured noise)" if inf.get("applied") else ""
+    print(f"  integrity: {integ['status'].upper()}{extra}")
+    for r in integ["reasons"]:
+        print(f"    - {r}")
 
 
 def _ranging_from_args(args, opt) -> None:
@@ -166,7 +194,7 @@ def cmd_run(args) -> int:
         plot_solution(sol, summary, out / "trajectory.png")
     _print_run(summary, sol, out)
     _print_calibration(sol)
-    return 0
+    return _integrity_exit(summary, opt)
 
 
 def _run_online(args, rec, opt) -> int:
@@ -231,6 +259,7 @@ def _print_run(summary, sol, out: Path) -> None:
           f"LM {s['lm_iterations']} iterations in {s['outer_iterations']} outer passes")
     rtf = summary["real_time_factor"]
     print(f"  processing {summary['timings_s']['total_s']:.2f} s ({rtf:.0f}x real time), peak memory {summary['peak_memory_mb']:.0f} MB")
+    _print_integrity(summary)
     print(f"  median 1-sigma: horizontal {np.hypot(med['sigma_e_m'], med['sigma_n_m']):.3f} m, vertical {med['sigma_u_m']:.3f} m, "
           f"roll {med['sigma_roll_deg']:.3f}, pitch {med['sigma_pitch_deg']:.3f}, heading {med['sigma_heading_deg']:.3f} deg")
     if summary["gnss_outages"]:
@@ -409,6 +438,11 @@ def build_parser() -> argparse.ArgumentParser:
                    help="initial heading source (default auto: the most accurate available)")
     _add_aiding_flags(r)
     r.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
+    r.add_argument("--fail-on", choices=["failed", "degraded", "never"],
+                   help="exit non-zero (4) when the solution's integrity status is at least this bad (default failed; "
+                        "docs/integrity.md, docs/exit-codes.md)")
+    r.add_argument("--no-sigma-inflation", action="store_true",
+                   help="report the sigmas as computed from the stated noise, even when the residuals say it is too small")
     o = r.add_argument_group("online mode (issue 6; docs/online.md)")
     o.add_argument("--mode", choices=["offline", "online"], help="offline: whole recording (default); online: replay "
                    "as a stream through the fixed-lag smoother, writing the estimates available at the time")
@@ -491,7 +525,7 @@ def main(argv=None) -> int:
         return args.func(args)
     except FgnavError as exc:
         print(f"fgnav: error: {exc}", file=sys.stderr)
-        return 2
+        return exc.exit_code
     except KeyboardInterrupt:
         print("fgnav: interrupted", file=sys.stderr)
         return 130

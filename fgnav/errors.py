@@ -110,4 +110,5 @@ class IntegrityFailure(FgnavError):
     def __init__(self, status: str, reasons: list[str]):
         self.status = status
         self.reasons = list(reasons)
-        super().__init__(f"solution integrity {status}: " + "; ".join(self.reasons))
+        more = f" (and {len(self.reasons) - 2} more reasons in summary.json)" if len(self.reasons) > 2 else ""
+        super().__init__(f"solution integrity {status}: " + "; ".join(self.reasons[:2]) + more)

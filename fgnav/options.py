@@ -379,6 +379,40 @@ class OnlineOptions(_Strict):
     replay_latency_s: float = Field(default=0.0, ge=0)
 
 
+class IntegrityOptions(_Strict):
+    """Integrity of the solution: screening before the solve, checks after it (docs/integrity.md)."""
+
+    #: screen GNSS for slips (sign flips, swapped axes) and gross errors before the solve
+    screen_gnss: bool = True
+    #: speed bound of the GNSS screening when the file has no velocities [m/s]
+    max_speed_mps: float = Field(default=100.0, gt=0)
+    #: fixes further than this from the origin declared in dataset.yaml stop the run [m]
+    max_origin_distance_m: float = Field(default=1.0e6, gt=0)
+    #: noise scale (residual scatter over stated sigma) above which a sensor is degraded / failed
+    noise_scale_degraded: float = Field(default=2.0, gt=1)
+    noise_scale_failed: float = Field(default=10.0, gt=1)
+    #: noise scale below which the stated noise is reported as pessimistic (no change of status)
+    noise_scale_low: float = Field(default=0.3, gt=0, lt=1)
+    #: share of a sensor's measurements down-weighted (robust weight < 0.5): degraded / failed
+    downweighted_degraded: float = Field(default=0.05, gt=0, le=1)
+    downweighted_failed: float = Field(default=0.3, gt=0, le=1)
+    #: share of GNSS epochs rejected before the solve: degraded / failed
+    rejected_degraded: float = Field(default=0.1, gt=0, le=1)
+    rejected_failed: float = Field(default=0.5, gt=0, le=1)
+    #: a calibration state this many prior sigmas from zero: degraded / failed
+    calibration_prior_degraded: float = Field(default=10.0, gt=0)
+    calibration_prior_failed: float = Field(default=30.0, gt=0)
+    #: fewest measurements of a sensor for its noise scale to be judged
+    min_measurements: int = Field(default=20, ge=1)
+    #: re-solve once with a sensor's sigmas scaled by its measured noise scale when it is above
+    #: ``noise_scale_degraded`` (GNSS, whose sigmas come with the data)
+    rescale_noise: bool = True
+    #: multiply the reported sigmas by the a-posteriori noise factor when it is above 1
+    inflate_sigmas: bool = True
+    #: the exit status of ``fgnav run``: non-zero when the status is at least this bad ("never": always 0)
+    fail_on: Literal["failed", "degraded", "never"] = "failed"
+
+
 class RunOptions(_Strict):
     """All options of ``fgnav run``."""
 
@@ -396,6 +430,7 @@ class RunOptions(_Strict):
     ranging: RangingOptions = Field(default_factory=RangingOptions)  # ranges, no-IMU backbone, wheels (issue 8)
     aiding: AidingOptions = Field(default_factory=AidingOptions)  # odometer, NHC, calibration, GNSS QC (issue 3)
     online: OnlineOptions = Field(default_factory=OnlineOptions)  # fixed-lag smoother over a stream (issue 6)
+    integrity: IntegrityOptions = Field(default_factory=IntegrityOptions)
     progress: bool = True
 
 

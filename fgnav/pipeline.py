@@ -9,6 +9,7 @@ from . import __version__
 from .evaluate import gnss_outages
 from .graph.kinematic import KinematicProblem
 from .graph.problem import Problem
+from .integrity.batch import screen_recording, screening_summary, solve_checked
 from .io.dataset import read_dataset
 from .io.outputs import write_solution
 from .options import RunOptions
@@ -32,13 +33,21 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
     t_start = time.perf_counter()
     rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
     t_read = time.perf_counter()
-    problem = Problem(rec, options) if rec.imu is not None else KinematicProblem(rec, options)  # no IMU: issue 8
-    t_build = time.perf_counter()
-    sol = smooth(problem, progress=progress)
+    rec_used, screening = screen_recording(rec, options)  # GNSS slips and gross errors, before the solve
+    t_build = 0.0
+
+    def solve(r):
+        nonlocal t_build
+        tb = time.perf_counter()
+        problem = Problem(r, options) if r.imu is not None else KinematicProblem(r, options)  # no IMU: docs/ranges.md
+        t_build += time.perf_counter() - tb
+        return smooth(problem, progress=progress), problem
+
+    sol, problem, integrity = solve_checked(rec_used, options, solve, screening, rec)
     t_done = time.perf_counter()
     duration = rec.t_end_s - rec.t_start_s
     processing = t_done - t_read
-    sol.stats["timings_s"].update(read_s=t_read - t_start, build_s=t_build - t_read, total_s=t_done - t_start)
+    sol.stats["timings_s"].update(read_s=t_read - t_start, build_s=t_build, total_s=t_done - t_start)
     summary = {
         "fgnav_version": __version__,
         "dataset": {"name": rec.config.name, "source": rec.source, "t_start_s": rec.t_start_s,
@@ -58,6 +67,8 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         "gnss_outages": [] if problem.gnss is None else [list(o) for o in gnss_outages(problem.gnss.gd.t_s)],
         "diagnostics": sol.diagnostics,
         "notes": list(rec.notes),
+        "integrity": integrity.as_dict(),
+        "input": screening_summary(screening),
     }
     if out_dir is not None:
         write_solution(sol, out_dir, summary)

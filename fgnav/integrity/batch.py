@@ -1,0 +1,101 @@
+"""Integrity around one batch solve: screen the recording, solve, assess, re-solve with measured GNSS
+noise when its stated noise is wrong, and inflate the reported sigmas (docs/integrity.md)."""
+from __future__ import annotations
+
+import logging
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+
+from .checks import Check, IntegrityReport, assess
+from .gnss_screen import ScreeningOptions, ScreeningReport, screen
+from .inflate import inflate, inflation_factor
+
+log = logging.getLogger("fgnav")
+
+
+def _file_lines(path: Path, t_s: np.ndarray) -> np.ndarray | None:
+    """File line (header = line 1) of each epoch, matched by time; None when the file cannot be re-read."""
+    try:
+        import pandas as pd
+
+        t_file = pd.read_csv(path, usecols=["t_s"])["t_s"].to_numpy(float)
+    except (OSError, ValueError, KeyError):
+        return None
+    pos = np.searchsorted(t_file, t_s)
+    pos = np.clip(pos, 0, len(t_file) - 1)
+    if not np.allclose(t_file[pos], t_s, rtol=0, atol=1e-9):
+        return None
+    return pos + 2
+
+
+def screen_recording(rec, opt) -> tuple[object, ScreeningReport | None]:
+    """The recording with the GNSS epochs the screening rejects removed (raises DataError on a slip)."""
+    if rec.gnss is None or not opt.integrity.screen_gnss or len(rec.gnss) < 3:
+        return rec, None
+    path = Path(rec.source) / rec.config.gnss.file if rec.source else Path(rec.config.gnss.file)
+    io = opt.integrity
+    sopt = ScreeningOptions(max_origin_distance_m=io.max_origin_distance_m, max_speed_mps=io.max_speed_mps)
+    origin = rec.config.origin
+    keep, rep = screen(rec.gnss, rec.imu, path, None if origin is None else (origin.lat_deg, origin.lon_deg),
+                       lines=_file_lines(path, rec.gnss.t_s), opt=sopt)
+    for r in rep.rejected[:5]:
+        where = f"line {r['line']}" if r["line"] is not None else f"t = {r['t_s']:.3f} s"
+        log.warning("%s, %s: GNSS epoch rejected before the solve: %s", path, where, r["reason"])
+    if rep.n_rejected > 5:
+        log.warning("%s: %d GNSS epochs rejected before the solve in all (summary.json, input.screened_gnss_epochs)",
+                    path, rep.n_rejected)
+    if rep.n_rejected == 0:
+        return rec, rep
+    return replace(rec, gnss=rec.gnss.select(keep)), rep
+
+
+def _scaled_gnss(rec, s_pos: float, s_vel: float):
+    g = rec.gnss
+    return replace(rec, gnss=replace(g, sigma_enu_m=g.sigma_enu_m * s_pos,
+                                     sigma_vel_enu_mps=None if g.sigma_vel_enu_mps is None else g.sigma_vel_enu_mps * s_vel))
+
+
+def solve_checked(rec, opt, solve, screening: ScreeningReport | None, rec_unscreened):
+    """``solve(rec) -> (solution, problem)``; returns ``(solution, problem, report)`` with the report final.
+
+    When GNSS residuals say its stated noise is too small by more than ``noise_scale_degraded`` (and
+    nothing else is wrong: a wrong lever arm also inflates the residuals, and no noise scale fixes it), the
+    recording is solved again once with the GNSS sigmas scaled by the measured factors: the robust kernel
+    otherwise down-weights nearly every epoch and the solution rests on dead reckoning with
+    over-confident sigmas (measured on the demo drive with 30 m noise stated as 0.5 m).
+    """
+    io = opt.integrity
+    sol, problem = solve(rec)
+    rep = assess(sol, rec_unscreened, opt, screening)
+    s_pos = rep.noise_scale.get("gnss_pos", 1.0)
+    s_vel = rep.noise_scale.get("gnss_vel", 1.0)
+    gnss_only = all(c.status == "ok" or c.sensor in ("gnss_pos", "gnss_vel") for c in rep.checks)
+    if io.rescale_noise and rec.gnss is not None and gnss_only and max(s_pos, s_vel) > io.noise_scale_degraded:
+        f_pos, f_vel = max(s_pos, 1.0), max(s_vel, 1.0)
+        log.warning("GNSS residuals are %.1fx (position) and %.1fx (velocity) their stated sigmas: solving again "
+                    "with the GNSS sigmas scaled by those factors", s_pos, s_vel)
+        sol, problem = solve(_scaled_gnss(rec, f_pos, f_vel))
+        first = rep
+        rep = assess(sol, rec_unscreened, opt, screening)
+        rep.add(Check("gnss.noise_rescaled", "gnss", max(f_pos, f_vel), [1.0, io.noise_scale_degraded], "degraded",
+                      f"gnss: the stated noise was too small by {f_pos:.1f}x (position) and {f_vel:.1f}x (velocity): "
+                      "solved again with the GNSS sigmas scaled by those factors; the reported sigmas assume the "
+                      "measured noise, not the stated one"))
+        rep.notes.append("first solve: " + "; ".join(first.reasons))
+    factor = inflation_factor(rep.noise_scale) if io.inflate_sigmas else 1.0
+    if factor > 1.0:
+        inflate(sol, factor)
+        rep.notes.append(f"reported sigmas multiplied by {factor:.2f}, the largest measured noise scale")
+    rep.sigma_inflation = {"applied": factor > 1.0, "factor": factor}
+    return sol, problem, rep
+
+
+def screening_summary(rep: ScreeningReport | None) -> dict:
+    if rep is None:
+        return {"screened_gnss_epochs": [], "gnss_screening": []}
+    return {"screened_gnss_epochs": rep.rejected, "gnss_screening": rep.checks}
+
+
+__all__ = ["screen_recording", "solve_checked", "screening_summary", "IntegrityReport"]

@@ -1,0 +1,421 @@
+"""GNSS gross errors caught before the solve: the track against the dataset origin, its own velocities,
+the gyro, and itself.
+
+A robust kernel bounds the pull of a bad epoch on a solution that starts near the truth; it cannot undo a
+start that the bad epochs chose.  Measured on the 600 s demo drive: with the longitude sign flipped for
+the whole file, the solver converges to a mirrored world (4 100 km off, exit 0, 1.4 m sigma); with 30 %
+of the epochs moved 1 km north, LM follows them to 6.6 m RMS while the clean run gives 0.88 m.  Each of
+these is plain before any graph exists, so this module looks first:
+
+1. **Conventions** (whole file): positions far from the origin declared in ``dataset.yaml``; position
+   differences that disagree with the receiver's own velocities; a track that turns the other way than
+   the gyro says (a mirror image).  Each is tested against the usual slips -- longitude or latitude sign
+   flipped, latitude and longitude swapped -- and the run stops with a :class:`~fgnav.errors.DataError`
+   that names the one that explains the data.
+2. **Epochs** (per row): every epoch is checked against its neighbours in time (each pair's displacement
+   against what their velocities, or a speed bound, allow).  An epoch inconsistent with most of its
+   neighbours is rejected before the solve and listed; a part of the file that jumps away and stays
+   there is either explained by a slip (and the run stops naming the first line) or, when it is a small
+   minority, rejected like single outliers.
+
+Everything here is vectorised numpy over the epochs: the whole screening of a 1 h, 1 Hz file is a few
+milliseconds (measured in ``tests/test_integrity.py``'s timing check).
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from ..errors import DataError
+from ..recording import GnssStream, ImuStream
+
+#: the usual slips, as functions of (lat, lon) -> (lat, lon)
+SLIPS = {
+    "the longitude sign is flipped": lambda la, lo: (la, -lo),
+    "the latitude sign is flipped": lambda la, lo: (-la, lo),
+    "latitude and longitude are swapped": lambda la, lo: (lo, la),
+}
+
+
+@dataclass
+class ScreeningOptions:
+    """Thresholds of the screening (see :class:`fgnav.options.IntegrityOptions`)."""
+
+    #: positions further than this from the declared origin are implausible [m]
+    max_origin_distance_m: float = 1.0e6
+    #: speed bound when the file has no velocities [m/s]
+    max_speed_mps: float = 100.0
+    #: change of acceleration allowed between two epochs' velocities [m/s^2]
+    max_accel_change_mps2: float = 4.0
+    #: neighbours on each side an epoch is checked against
+    neighbours: int = 5
+    #: an epoch consistent with fewer than this share of its neighbours is an outlier
+    min_consistent_share: float = 0.5
+    #: a consistent block of more than this share of epochs away from the main one stops the run
+    max_minority_share: float = 0.05
+
+
+@dataclass
+class ScreeningReport:
+    """What the screening did: epochs rejected (index into the input stream, time, file line, reason)."""
+
+    rejected: list[dict] = field(default_factory=list)
+    checks: list[str] = field(default_factory=list)
+
+    @property
+    def n_rejected(self) -> int:
+        return len(self.rejected)
+
+
+def _enu(lat, lon, h, lat0, lon0, h0):
+    """Local ENU of geodetic points about ``(lat0, lon0, h0)`` [m] (spherical-Earth scale, enough here)."""
+    R = 6378137.0
+    e = np.radians(((lon - lon0) + 180.0) % 360.0 - 180.0) * R * np.cos(np.radians(lat0))
+    n = np.radians(lat - lat0) * R
+    return np.stack([e, n, h - h0], axis=1)
+
+
+def _origin_distance_m(lat, lon, lat0, lon0) -> np.ndarray:
+    """Great-circle distance of each point from the origin [m] (haversine)."""
+    p1, p2 = np.radians(lat0), np.radians(lat)
+    dl = np.radians(lon - lon0)
+    a = np.sin((p2 - p1) / 2) ** 2 + np.cos(p1) * np.cos(p2) * np.sin(dl / 2) ** 2
+    return 2 * 6371000.0 * np.arcsin(np.sqrt(np.clip(a, 0.0, 1.0)))
+
+
+def _line(index, lines) -> int | None:
+    return None if lines is None else int(lines[index])
+
+
+def check_origin(g: GnssStream, lat0: float, lon0: float, path, lines=None, opt: ScreeningOptions | None = None) -> str | None:
+    """Stop when the fixes are far from the declared origin; name the slip that would bring them back."""
+    opt = opt or ScreeningOptions()
+    d = _origin_distance_m(g.lat_deg, g.lon_deg, lat0, lon0)
+    med = float(np.median(d))
+    if med <= opt.max_origin_distance_m:
+        return f"fixes within {med / 1e3:.1f} km (median) of the declared origin"
+    for slip, fn in SLIPS.items():
+        la, lo = fn(g.lat_deg, g.lon_deg)
+        if np.all(np.abs(la) <= 90) and float(np.median(_origin_distance_m(la, lo, lat0, lon0))) <= opt.max_origin_distance_m:
+            raise DataError(path, f"the fixes are {med / 1e3:.0f} km from the origin declared in dataset.yaml "
+                                  f"({lat0:.5f}, {lon0:.5f}); {slip} in the whole file? (with that undone they are "
+                                  f"{np.median(_origin_distance_m(la, lo, lat0, lon0)) / 1e3:.1f} km from it)",
+                            field="lat_deg/lon_deg")
+    raise DataError(path, f"the fixes are {med / 1e3:.0f} km from the origin declared in dataset.yaml "
+                          f"({lat0:.5f}, {lon0:.5f}): check the origin, or the file's coordinates", field="lat_deg/lon_deg")
+
+
+def _velocity_agreement(p, t, v):
+    """Slope of position differences against the mean of their velocities, per horizontal axis.
+
+    Returns ``(slope_e, slope_n, cross_en, cross_ne, n)``: about 1, 1, 0, 0 for a consistent file; the
+    cross slopes ~1 when east and north are exchanged.
+    """
+    dt = np.diff(t)
+    ok = (dt > 0) & (dt <= 2.0) & np.all(np.isfinite(v[:-1, :2]), axis=1) & np.all(np.isfinite(v[1:, :2]), axis=1)
+    dp = np.diff(p[:, :2], axis=0)[ok]
+    dv = (0.5 * (v[:-1, :2] + v[1:, :2]) * dt[:, None])[ok]
+    if len(dp) < 10 or float(np.sum(dv ** 2)) < 1e2:
+        return None
+
+    def slope(a, b):
+        den = float(np.sum(b ** 2))
+        return float(np.sum(a * b) / den) if den > 0 else np.nan
+
+    return (slope(dp[:, 0], dv[:, 0]), slope(dp[:, 1], dv[:, 1]), slope(dp[:, 0], dv[:, 1]), slope(dp[:, 1], dv[:, 0]),
+            len(dp))
+
+
+def check_velocities(g: GnssStream, path) -> str | None:
+    """Stop when the track's own displacements disagree with the receiver's velocities in sign or axes."""
+    if g.vel_enu_mps is None:
+        return None
+    lat0, lon0, h0 = float(np.median(g.lat_deg)), float(np.median(g.lon_deg)), float(np.median(g.h_m))
+    res = _velocity_agreement(_enu(g.lat_deg, g.lon_deg, g.h_m, lat0, lon0, h0), g.t_s, g.vel_enu_mps)
+    if res is None:
+        return None
+    se, sn, sen, sne, n = res
+    if abs(se - 1) < 0.3 and abs(sn - 1) < 0.3:
+        return f"position differences agree with the velocities (slopes east {se:.2f}, north {sn:.2f}, {n} pairs)"
+    guess = None
+    if se < -0.5 and abs(sn - 1) < 0.3:
+        guess = "the longitude sign is flipped"
+    elif sn < -0.5 and abs(se - 1) < 0.3:
+        guess = "the latitude sign is flipped"
+    elif abs(sen) > 0.3 and abs(sne) > 0.3:
+        guess = "latitude and longitude are swapped (or the velocity columns ve_mps and vn_mps)"
+    if guess is None and (abs(se - 1) < 0.6 and abs(sn - 1) < 0.6):
+        return None  # scale-like disagreement (heavily filtered velocities): not a convention slip
+    raise DataError(path, f"the fixes move against the file's own velocities (slope of position differences on "
+                          f"velocity: east {se:.2f}, north {sn:.2f}; 1.00 expected over {n} epoch pairs); "
+                          + (f"{guess} in the whole file?" if guess else "check the velocity columns' axes and units"),
+                    field="lat_deg/lon_deg")
+
+
+def check_turns(g: GnssStream, imu: ImuStream | None, path) -> str | None:
+    """Stop when the GNSS track turns the opposite way to the gyro: the track is a mirror image.
+
+    The course comes from the velocities (or the position differences) where the horizontal speed is
+    above 3 m/s; the turn of the body about its mean "up" (the direction of the mean specific force,
+    which for a land vehicle is gravity's) is the gyro integrated over the same epoch pair.  A mirror
+    (a sign flip of latitude or longitude, or the two swapped) changes the sign of every turn.
+    """
+    if imu is None or len(g) < 20 or len(imu) < 100:
+        return None
+    lat0, lon0, h0 = float(np.median(g.lat_deg)), float(np.median(g.lon_deg)), float(np.median(g.h_m))
+    p = _enu(g.lat_deg, g.lon_deg, g.h_m, lat0, lon0, h0)
+    t = g.t_s
+    if g.vel_enu_mps is not None and np.all(np.isfinite(g.vel_enu_mps[:, :2])):
+        v = g.vel_enu_mps[:, :2]
+    else:
+        v = np.gradient(p[:, :2], t, axis=0)
+    course = np.arctan2(v[:, 0], v[:, 1])  # clockwise from north
+    fast = np.hypot(v[:, 0], v[:, 1]) > 3.0
+    dt = np.diff(t)
+    pair = fast[:-1] & fast[1:] & (dt > 0) & (dt <= 2.0)
+    d_course = (np.diff(course) + np.pi) % (2 * np.pi) - np.pi
+    # gyro turn about the mean up over each pair: cumulative integral interpolated at the GNSS epochs
+    up_b = np.mean(imu.accel_mps2, axis=0)
+    norm = np.linalg.norm(up_b)
+    if norm < 1.0:
+        return None
+    yaw_rate = imu.gyro_radps @ (up_b / norm)
+    cum = np.concatenate([[0.0], np.cumsum(yaw_rate[1:] * imu.dt_s[1:])])
+    th = np.interp(t, imu.t_s, cum)
+    d_gyro = np.diff(th)
+    turning = pair & (np.abs(d_gyro) > np.radians(1.0) * dt) & (t[1:] <= imu.t_s[-1]) & (t[:-1] >= imu.t_s[0])
+    a, b = -d_course[turning], d_gyro[turning]  # counter-clockwise turn from GNSS, and from the gyro
+    if len(a) < 10 or np.degrees(np.sum(np.abs(b))) < 90.0:
+        return None
+    slope = float(np.sum(a * b) / np.sum(b * b))
+    corr = float(np.corrcoef(a, b)[0, 1])
+    if slope < -0.5 and corr < -0.5:
+        raise DataError(path, f"the GNSS track turns the opposite way to the gyro over {len(a)} turning epoch pairs "
+                              f"(slope {slope:.2f}, correlation {corr:.2f}; +1 expected): the track is a mirror image -- "
+                              "a longitude or latitude sign flipped, or latitude and longitude swapped? "
+                              "(or an IMU axis convention other than the one declared)", field="lat_deg/lon_deg")
+    return f"track turns agree with the gyro (slope {slope:.2f}, correlation {corr:.2f}, {len(a)} pairs)"
+
+
+def _pair_consistency(p, t, sig, v, sig_v, k: int, opt: ScreeningOptions):
+    """``ok[i, m]``: epoch i consistent with epoch i+m+1 (m < k); ``valid[i, m]`` where that pair exists."""
+    N = len(t)
+    ok = np.zeros((N, k), bool)
+    valid = np.zeros((N, k), bool)
+    for m in range(1, k + 1):
+        i = np.arange(N - m)
+        j = i + m
+        dt = t[j] - t[i]
+        dp = p[j] - p[i]
+        var = sig[i] ** 2 + sig[j] ** 2
+        if v is not None:
+            vv = 0.5 * (v[i] + v[j])
+            fin = np.isfinite(vv)
+            pred = np.where(fin, vv * dt[:, None], 0.0)
+            sv2 = np.where(fin, (0.5 * (sig_v[i] + sig_v[j]) * dt[:, None]) ** 2, 0.0)
+            slack = np.where(fin, 0.5 * opt.max_accel_change_mps2 * dt[:, None] ** 2, opt.max_speed_mps * dt[:, None])
+            miss = np.abs(dp - pred) - slack
+            thr = 4.0 * np.sqrt(var + sv2) + 3.0
+            good = np.all(miss <= thr, axis=1)
+        else:
+            d = np.linalg.norm(dp[:, :2], axis=1)
+            good = d <= opt.max_speed_mps * dt + 4.0 * np.sqrt(var[:, 0] + var[:, 1]) + 3.0
+            good &= np.abs(dp[:, 2]) <= 0.5 * opt.max_speed_mps * dt + 4.0 * np.sqrt(var[:, 2]) + 3.0
+        ok[i, m - 1] = good
+        valid[i, m - 1] = True
+    return ok, valid
+
+
+def screen_epochs(g: GnssStream, path, lines=None, opt: ScreeningOptions | None = None) -> tuple[np.ndarray, list[dict]]:
+    """Epochs to keep (bool mask) and the rejected ones with reasons; stops on a persistent jump that a slip explains."""
+    opt = opt or ScreeningOptions()
+    N = len(g)
+    keep = np.ones(N, bool)
+    if N < 3:
+        return keep, []
+    lat0, lon0, h0 = float(np.median(g.lat_deg)), float(np.median(g.lon_deg)), float(np.median(g.h_m))
+    p = _enu(g.lat_deg, g.lon_deg, g.h_m, lat0, lon0, h0)
+    sig = np.nan_to_num(g.sigma_enu_m, nan=10.0)
+    v = g.vel_enu_mps
+    sig_v = None
+    if v is not None:
+        sig_v = np.nan_to_num(g.sigma_vel_enu_mps, nan=1.0) if g.sigma_vel_enu_mps is not None else np.full_like(v, 0.5)
+    k = min(opt.neighbours, N - 1)
+    scale = scatter_factor(p, g.t_s, sig, v, sig_v, opt)
+    if scale > 3.0:  # stated sigmas far too small: judge consistency on the measured scatter instead
+        sig, sig_v = sig * scale, None if sig_v is None else sig_v * scale
+    ok, valid = _pair_consistency(p, g.t_s, sig, v, sig_v, k, opt)
+    inlier = np.ones(N, bool)
+    for _ in range(2):  # second pass: votes of inliers only, so an outlier's neighbours are not blamed for it
+        share, votes_ok, votes_n = _votes(ok, valid, inlier, k)
+        inlier = share >= opt.min_consistent_share
+    outliers = np.flatnonzero(~inlier)
+    rejected = [_rejection(g, int(i), lines, f"inconsistent with {votes_n[i] - votes_ok[i]:.0f} of its "
+                                             f"{votes_n[i]:.0f} neighbours in time") for i in outliers]
+    # persistent jumps: consecutive inliers that disagree split the inliers into blocks; the main track
+    # chains the blocks that continue it, the others are displaced
+    idx = np.flatnonzero(inlier)
+    if len(idx) >= 2:
+        sub = lambda a: None if a is None else a[idx]  # noqa: E731
+        ok1, _ = _pair_consistency(p[idx], g.t_s[idx], sig[idx], sub(v), sub(sig_v), 1, opt)
+        breaks = np.flatnonzero(~ok1[:-1, 0]) + 1
+        starts = np.concatenate([[0], breaks])
+        ends = np.concatenate([breaks, [len(idx)]])
+        if len(starts) > 1:
+            on_track = _chain(p[idx], g.t_s[idx], sig[idx], sub(v), sub(sig_v), starts, ends, opt)
+            _check_blocks(g, idx, starts, ends, on_track, path, lines, opt)
+            for b in np.flatnonzero(~on_track):
+                for i in idx[starts[b]:ends[b]]:
+                    inlier[i] = False
+                    rejected.append(_rejection(g, int(i), lines, "in a stretch displaced from the rest of the track"))
+    rejected.sort(key=lambda r: r["t_s"])
+    return inlier, rejected
+
+
+def _votes(ok, valid, inlier, k):
+    """Share of consistent pairs per epoch among its pairs with inlier partners, both directions in time."""
+    N = len(inlier)
+    votes_ok = np.zeros(N)
+    votes_n = np.zeros(N)
+    for m in range(1, k + 1):
+        pair = valid[: N - m, m - 1]
+        good = ok[: N - m, m - 1]
+        fwd = pair & inlier[m:]  # epoch i, partner i + m
+        votes_ok[: N - m] += good & fwd
+        votes_n[: N - m] += fwd
+        bwd = pair & inlier[: N - m]  # epoch i + m, partner i
+        votes_ok[m:] += good & bwd
+        votes_n[m:] += bwd
+    return votes_ok / np.maximum(votes_n, 1), votes_ok, votes_n
+
+
+def _chain(p, t, sig, v, sig_v, starts, ends, opt) -> np.ndarray:
+    """Blocks on the main track: from the largest block, each next block continues the track if its first
+    epoch is consistent with the track's last (forward, then backward in time)."""
+    nb = len(starts)
+    sizes = ends - starts
+    main = int(np.argmax(sizes))
+    on = np.zeros(nb, bool)
+    on[main] = True
+
+    def consistent(i, j):
+        sl = [i, j]
+        ok, _ = _pair_consistency(p[sl], t[sl], sig[sl], None if v is None else v[sl],
+                                  None if sig_v is None else sig_v[sl], 1, opt)
+        return bool(ok[0, 0])
+
+    end = ends[main] - 1
+    for b in range(main + 1, nb):
+        if consistent(end, starts[b]):
+            on[b] = True
+            end = ends[b] - 1
+    first = starts[main]
+    for b in range(main - 1, -1, -1):
+        if consistent(ends[b] - 1, first):
+            on[b] = True
+            first = starts[b]
+    return on
+
+
+def scatter_factor(p, t, sig, v, sig_v, opt: ScreeningOptions) -> float:
+    """Robust scatter of consecutive epochs' horizontal misfit over its stated sigma (about 1, or less
+    when the errors are correlated in time; 40 when the stated sigma is 40x too small)."""
+    dt = np.diff(t)
+    ok = (dt > 0) & (dt <= 2.0)
+    if ok.sum() < 10:
+        return 1.0
+    var = (sig[:-1, :2] ** 2 + sig[1:, :2] ** 2)[ok]
+    dp = np.diff(p[:, :2], axis=0)[ok]
+    if v is not None and np.all(np.isfinite(v[:, :2])):
+        dp = dp - (0.5 * (v[:-1, :2] + v[1:, :2]) * dt[:, None])[ok]
+        var = var + ((0.5 * (sig_v[:-1, :2] + sig_v[1:, :2]) * dt[:, None]) ** 2)[ok]
+    else:
+        dp = np.diff(p[:, :2], 2, axis=0)[ok[1:]] if len(p) > 3 else dp  # second differences without velocities
+        var = 1.5 * var[: len(dp)]
+    r = np.abs(dp) / np.sqrt(var)
+    return float(np.median(r) / 0.6745)
+
+
+def _rejection(g, i, lines, reason) -> dict:
+    return {"t_s": float(g.t_s[i]), "line": _line(i, lines), "reason": reason}
+
+
+def _check_blocks(g, idx, starts, ends, on_track, path, lines, opt):
+    """A block away from the main track: a slip (stop, naming it), a large minority (stop), or outliers."""
+    N = len(g)
+    for b in range(len(starts)):
+        if on_track[b]:
+            continue
+        n_b = ends[b] - starts[b]
+        if n_b / N <= opt.max_minority_share:
+            continue
+        first = idx[starts[b]]
+        # is the block the main track with a slip? test the slips on the block's epochs near the jump
+        prev = idx[starts[b] - 1] if starts[b] > 0 else idx[ends[b]]
+        lat0, lon0 = float(g.lat_deg[prev]), float(g.lon_deg[prev])
+        jump = float(_origin_distance_m(np.array([g.lat_deg[first]]), np.array([g.lon_deg[first]]), lat0, lon0)[0])
+        where = f"from line {_line(first, lines)} on" if lines is not None else f"from t = {g.t_s[first]:.3f} s on"
+        last = idx[ends[b] - 1]
+        for slip, fn in SLIPS.items():
+            la, lo = fn(np.array([g.lat_deg[first]]), np.array([g.lon_deg[first]]))
+            if abs(la[0]) <= 90 and _origin_distance_m(la, lo, lat0, lon0)[0] < max(200.0, 0.1 * jump):
+                raise DataError(path, f"{slip} {where} (a jump of {jump / 1e3:.1f} km at t = {g.t_s[first]:.3f} s, "
+                                      f"{n_b} epochs up to t = {g.t_s[last]:.3f} s)?", line=_line(first, lines),
+                                field="lat_deg/lon_deg")
+        if n_b / N > 0.2:
+            raise DataError(path, f"the track jumps by {jump / 1e3:.3f} km {where} (t = {g.t_s[first]:.3f} s) and stays "
+                                  f"there for {n_b} epochs ({100 * n_b / N:.0f} % of the file): the two parts cannot both "
+                                  "be right; check the file", line=_line(first, lines), field="lat_deg/lon_deg")
+
+
+def _explain_by_slip(g: GnssStream, bad: np.ndarray, path, lines, opt: ScreeningOptions) -> None:
+    """Many epochs rejected: stop if undoing a slip on them makes them consistent (naming where it starts)."""
+    for slip, fn in SLIPS.items():
+        la, lo = fn(g.lat_deg[bad], g.lon_deg[bad])
+        if np.any(np.abs(la) > 90):
+            continue
+        lat, lon = g.lat_deg.copy(), g.lon_deg.copy()
+        lat[bad], lon[bad] = la, lo
+        g2 = GnssStream(g.t_s, lat, lon, g.h_m, g.sigma_enu_m, g.vel_enu_mps, g.sigma_vel_enu_mps, g.quality, g.nsat)
+        keep2, _ = screen_epochs(g2, path, lines, opt)
+        if np.mean(~keep2) <= opt.max_minority_share:
+            ib = np.flatnonzero(bad)
+            first, last = int(ib[0]), int(ib[-1])
+            span = "in the whole file" if len(ib) >= 0.95 * len(g) else (
+                f"from line {_line(first, lines)} on" if lines is not None else f"from t = {g.t_s[first]:.3f} s on")
+            raise DataError(path, f"{slip} {span}? ({len(ib)} epochs from t = {g.t_s[first]:.3f} s to "
+                                  f"{g.t_s[last]:.3f} s disagree with their neighbours and agree once that is undone)",
+                            line=None if span == "in the whole file" else _line(first, lines), field="lat_deg/lon_deg")
+
+
+def screen(g: GnssStream, imu: ImuStream | None, path, origin_latlon=None, lines=None,
+           opt: ScreeningOptions | None = None) -> tuple[np.ndarray, ScreeningReport]:
+    """All checks in order; returns the mask of epochs to keep and the report (raises on a slip).
+
+    ``lines`` are the file line numbers of the epochs (for messages), ``origin_latlon`` the origin
+    declared in ``dataset.yaml`` (None when the origin is the first fix).
+    """
+    opt = opt or ScreeningOptions()
+    rep = ScreeningReport()
+    if origin_latlon is not None:
+        rep.checks.append(check_origin(g, origin_latlon[0], origin_latlon[1], path, lines, opt))
+    keep, rejected = screen_epochs(g, path, lines, opt)
+    share_bad = float(np.mean(~keep)) if len(keep) else 0.0
+    if share_bad > 0.2:
+        _explain_by_slip(g, ~keep, path, lines, opt)
+        if share_bad > 0.5:
+            check_velocities(g, path)  # raises with the likely cause when the velocities say so
+            raise DataError(path, f"{100 * share_bad:.0f} % of the GNSS epochs disagree with their neighbours in time "
+                                  "(position jumps their velocities or a speed bound cannot explain): the track cannot "
+                                  "be trusted; check the file", field="lat_deg/lon_deg")
+    kept = g.select(keep)
+    msg = check_velocities(kept, path)
+    if msg:
+        rep.checks.append(msg)
+    msg = check_turns(kept, imu, path)
+    if msg:
+        rep.checks.append(msg)
+    rep.rejected = rejected
+    rep.checks.append(f"{int((~keep).sum())} of {len(keep)} epochs rejected as gross errors")
+    return keep, rep
