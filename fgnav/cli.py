@@ -199,9 +199,11 @@ def cmd_run(args) -> int:
 
 def _run_online(args, rec, opt) -> int:
     """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md)."""
+    from .integrity.batch import check_conventions
     from .online import run_online, table_view
     from .report.plots import plot_solution
 
+    check_conventions(rec, opt)  # a slip of the whole file stops the replay before it starts (docs/integrity.md)
     _, summary = run_online(rec, args.out, opt, keep_solution=False)
     out = Path(args.out)
     traj = pd.read_csv(out / "trajectory.csv")

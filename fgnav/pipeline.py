@@ -28,8 +28,11 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
     options = options or RunOptions()
     progress = options.progress if progress is None else progress
     if options.mode == "online":  # replay as a stream through the fixed-lag smoother (issue 6)
+        from .integrity.batch import check_conventions
         from .online import run_online
-        return run_online(dataset, out_dir, options, progress)
+        rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
+        check_conventions(rec, options)
+        return run_online(rec, out_dir, options, progress)
     t_start = time.perf_counter()
     rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
     t_read = time.perf_counter()

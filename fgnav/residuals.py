@@ -8,7 +8,11 @@ file stem ends in ``_residuals`` contributes in one of two layouts.
 - wide (the GNSS layout): per group ``g``, component columns ``<g>_<c>_sigma`` and a weight column
   ``<g>_weight``; one row per epoch and group, the residual being the norm of the finite components
   (``dof`` of them) -- the quantity the group's robust weight was computed from.  The sensor is the
-  table's stem prefix and the group, e.g. ``gnss_pos``.
+  table's stem prefix and the group, e.g. ``gnss_pos``;
+- narrow (odometer, NHC, carrier phases): one ``weight`` column and component columns ``<c>_sigma``
+  (``residual_sigma``, ``lateral_sigma``, ...); the sensor is the stem prefix (``odometer``, ``nhc``).
+  Columns that are sigmas rather than residuals (``sigma_*``) and norms (``*_norm_sigma``) are not
+  components.
 
 Columns of the result: ``t_s`` [s], ``sensor``, ``residual_sigma`` (whitened residual: signed for a
 scalar, the norm for a vector), ``dof``, ``weight`` (the IRLS weight in [0, 1]: near 0 marks an
@@ -56,6 +60,20 @@ def _wide(stem: str, table: pd.DataFrame) -> list[pd.DataFrame]:
     return out
 
 
+def _narrow(stem: str, table: pd.DataFrame) -> list[pd.DataFrame]:
+    cols = [c for c in table.columns if str(c).endswith("_sigma") and not str(c).startswith("sigma_")
+            and "norm" not in str(c)]
+    if "weight" not in table or not cols:
+        return []
+    comp = table[cols].to_numpy(float)
+    fin = np.isfinite(comp)
+    dof = fin.sum(axis=1)
+    keep = dof > 0
+    val = comp[:, 0] if len(cols) == 1 else np.sqrt(np.nansum(np.where(fin, comp, 0.0) ** 2, axis=1))
+    return [pd.DataFrame({"t_s": table["t_s"].to_numpy(float)[keep], "sensor": stem[: -len("_residuals")],
+                          "residual_sigma": val[keep], "dof": dof[keep], "weight": table["weight"].to_numpy(float)[keep]})]
+
+
 def collect_residuals(tables: dict[str, pd.DataFrame]) -> pd.DataFrame | None:
     """The ``residuals.csv`` table from a solution's tables, or None when no block reports residuals."""
     parts = []
@@ -65,7 +83,7 @@ def collect_residuals(tables: dict[str, pd.DataFrame]) -> pd.DataFrame | None:
         if {"sensor", "residual_sigma", "weight"} <= set(t.columns):
             parts.append(_long(t))
         else:
-            parts += _wide(stem, t)
+            parts += _wide(stem, t) or _narrow(stem, t)
     parts = [p for p in parts if len(p)]
     if not parts:
         return None

@@ -51,6 +51,23 @@ def screen_recording(rec, opt) -> tuple[object, ScreeningReport | None]:
     return replace(rec, gnss=rec.gnss.select(keep)), rep
 
 
+def check_conventions(rec, opt) -> None:
+    """The online mode's screening: the same slip checks (raising on a slip), but no epoch removed.
+
+    A causal estimator cannot know the future epochs that make one fix an outlier; its robust kernel
+    handles those as they arrive.  A slip of the whole file (a sign, a swap) is a property of the file,
+    checked before the replay starts.
+    """
+    if rec.gnss is None or not opt.integrity.screen_gnss or len(rec.gnss) < 3:
+        return
+    path = Path(rec.source) / rec.config.gnss.file if rec.source else Path(rec.config.gnss.file)
+    io = opt.integrity
+    origin = rec.config.origin
+    screen(rec.gnss, rec.imu, path, None if origin is None else (origin.lat_deg, origin.lon_deg),
+           lines=_file_lines(path, rec.gnss.t_s),
+           opt=ScreeningOptions(max_origin_distance_m=io.max_origin_distance_m, max_speed_mps=io.max_speed_mps))
+
+
 def _scaled_gnss(rec, s_pos: float, s_vel: float):
     g = rec.gnss
     return replace(rec, gnss=replace(g, sigma_enu_m=g.sigma_enu_m * s_pos,
@@ -98,4 +115,4 @@ def screening_summary(rep: ScreeningReport | None) -> dict:
     return {"screened_gnss_epochs": rep.rejected, "gnss_screening": rep.checks}
 
 
-__all__ = ["screen_recording", "solve_checked", "screening_summary", "IntegrityReport"]
+__all__ = ["check_conventions", "screen_recording", "solve_checked", "screening_summary", "IntegrityReport"]
