@@ -224,6 +224,7 @@ def _run_online(args, rec, opt) -> int:
               f"p99 {work.get('p99', float('nan')):.2f} ms")
     print(f"  processing {summary['timings_s']['processing_s']:.1f} s ({summary['real_time_factor']:.1f}x real time), "
           f"peak memory {summary['peak_memory_mb']:.0f} MB")
+    _print_integrity(summary)
     med = traj.median(numeric_only=True)
     print(f"  median 1-sigma: horizontal {np.hypot(med['sigma_e_m'], med['sigma_n_m']):.3f} m, "
           f"vertical {med['sigma_u_m']:.3f} m, heading {med['sigma_heading_deg']:.3f} deg")
@@ -232,7 +233,7 @@ def _run_online(args, rec, opt) -> int:
     if any(on["late_dropped"].values()):
         print(f"  late measurements not used: {on['late_dropped']}")
     print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(out)}")
-    return 0
+    return _integrity_exit(summary, opt)
 
 
 def _print_calibration(sol) -> None:

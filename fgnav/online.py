@@ -1737,6 +1737,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
     from . import __version__
     from .evaluate import gnss_outages
     from .io.dataset import read_dataset
+    from .integrity.online import IntegrityMonitor
     from .io.stream_outputs import FolderSink, MemorySink
 
     options = options or RunOptions(mode="online")
@@ -1747,6 +1748,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
     mem = MemorySink(rec.frame) if (keep_solution or out_dir is None) else None
     folder = FolderSink(out_dir, rec.frame, propagated=options.online.propagated_every > 0) if out_dir is not None else None
     sink = _Tee(folder, mem) if folder is not None and mem is not None else (folder or mem)
+    monitor = sink = IntegrityMonitor(sink, options.integrity)  # a status with every update (docs/integrity.md)
     ok = False
     try:
         nav = replay(rec, options, sink, progress=progress)
@@ -1755,6 +1757,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
         if not ok and folder is not None:
             folder.close(None, ok=False)
     t_done = time.perf_counter()
+    integrity = monitor.report()
     duration = rec.t_end_s - rec.t_start_s
     processing = t_done - t_read
     _, used = _events(rec, options)
@@ -1786,6 +1789,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
         "gnss_outages": [list(o) for o in gnss_outages(used.t_s)] if used is not None else [],
         "diagnostics": online["notes"] + [r["message"] + "; " + r["action"] for r in online["recoveries"]],
         "notes": list(rec.notes),
+        "integrity": integrity,
     }
     if folder is not None:
         folder.close(summary, ok=True)

@@ -240,3 +240,64 @@ def test_residuals_table_holds_the_narrow_layouts():
     assert list(odo.residual_sigma) == [0.5, -2.0] and list(odo.dof) == [1, 1] and list(odo.weight) == [1.0, 0.4]
     nhc = r[r.sensor == "nhc"].iloc[0]
     assert nhc.residual_sigma == pytest.approx(5.0) and nhc.dof == 2
+
+
+def test_online_monitor_grades_recent_residuals_and_the_whole_run():
+    from fgnav.integrity.online import IntegrityMonitor
+
+    class Sink:
+        def __init__(self):
+            self.rows, self.tables = [], []
+
+        def update(self, row):
+            self.rows.append(dict(row))
+
+        def table_rows(self, stem, df):
+            self.tables.append(stem)
+
+    rng = np.random.default_rng(9)
+    sink = Sink()
+    mon = IntegrityMonitor(sink, IntegrityOptions(), window=100)
+    t = 0.0
+    for k in range(60):  # 60 updates of 5 GNSS epochs: stated noise right for 30, then 8x too small
+        scale = 1.0 if k < 30 else 8.0
+        e = scale * rng.normal(size=(5, 3))
+        tab = pd.DataFrame({"t_s": t + np.arange(5), "pos_e_sigma": e[:, 0], "pos_n_sigma": e[:, 1],
+                            "pos_u_sigma": e[:, 2], "pos_weight": 1.0})
+        mon.table_rows("gnss_residuals", tab)
+        mon.update({"t_s": t + 4})
+        t += 5
+    statuses = [r["integrity"] for r in sink.rows]
+    assert statuses[25] == "ok" and statuses[-1] == "degraded"  # 8x: above 2 (degraded), below 10 (failed)
+    assert sink.tables == ["gnss_residuals"] * 60  # everything forwarded
+    assert [e["status"] for e in mon.timeline] == ["degraded"]
+    assert 140 < mon.timeline[0]["t_s"] < 250  # the window of 100 epochs turns once over half of it is bad
+    whole = mon.report()
+    # whole run: half the epochs at scale 1, half at 8: the median of the mixture lies between them
+    assert 1.0 < whole["noise_scale"]["gnss_pos"] < 8.0
+    assert whole["timeline"] and whole["notes"]
+
+
+@pytest.mark.slow
+def test_online_replay_reports_understated_gnss_noise(tmp_path):
+    import json
+
+    ds = tmp_path / "noisy"
+    shutil.copytree(DEMO, ds)
+    rng = np.random.default_rng(10)
+    keep = {}
+    for name in ("imu.csv", "gnss.csv", "odometer.csv", "truth.csv"):
+        t = pd.read_csv(ds / name)
+        keep[name] = t[t.t_s <= 150.0]
+    g = keep["gnss.csv"].copy()
+    g["lat_deg"] += rng.normal(0, 30.0, len(g)) / M_PER_DEG_LAT  # 30 m noise where the file says 0.5 m
+    keep["gnss.csv"] = g
+    for name, t in keep.items():
+        t.to_csv(ds / name, index=False, float_format="%.12g")
+    out = tmp_path / "out"
+    rc = _run(ds, out, "--mode", "online")
+    s = json.loads((out / "summary.json").read_text())
+    assert s["integrity"]["status"] == "failed" and rc == 4
+    assert any(r.startswith("gnss_pos: residuals are") for r in s["integrity"]["reasons"])
+    lat = pd.read_csv(out / "latency.csv")
+    assert set(lat["integrity"]) <= {"ok", "degraded", "failed"} and lat["integrity"].iloc[-1] == "failed"

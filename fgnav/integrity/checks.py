@@ -76,34 +76,51 @@ def _grade(value: float, degraded: float, failed: float) -> str:
     return "failed" if value > failed else "degraded" if value > degraded else "ok"
 
 
+def group_checks(sensor: str, scale: float, share: float, n: int, opt) -> list[Check]:
+    """Grades of one residual group from its noise scale and its down-weighted share.
+
+    ``scale`` is the median of the residual magnitudes over the median of their chi distribution
+    (``|r| / median(chi_dof)``), ``share`` the share of robust weights below 0.5, over ``n`` measurements.
+    """
+    status = _grade(scale, opt.noise_scale_degraded, opt.noise_scale_failed)
+    if status != "ok":
+        msg = (f"{sensor}: residuals are {scale:.1f}x their stated sigma over {n} measurements "
+               f"(about 1 expected): its stated noise is too small by about {scale:.0f}x, or the data or model is wrong")
+    elif scale < opt.noise_scale_low:
+        msg = (f"{sensor}: residuals are {scale:.2f}x their stated sigma: its stated noise is pessimistic "
+               "(sigmas that depend on it are too large, not too small)")
+    else:
+        msg = f"{sensor}: noise scale {scale:.2f}"
+    out = [Check(f"{sensor}.noise_scale", sensor, scale, [opt.noise_scale_low, opt.noise_scale_degraded], status, msg)]
+    status = _grade(share, opt.downweighted_degraded, opt.downweighted_failed)
+    msg = (f"{sensor}: {100 * share:.1f} % of {n} measurements down-weighted by the robust kernel"
+           + ("" if status == "ok" else " (the solution rests on the others)"))
+    out.append(Check(f"{sensor}.downweighted_share", sensor, share, [0.0, opt.downweighted_degraded], status, msg))
+    return out
+
+
+def scaled_residuals(residuals: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """Per sensor of a ``residuals.csv`` table: ``(|r| / median(chi_dof), weight)`` of its finite rows."""
+    out = {}
+    for sensor, d in residuals.groupby("sensor", sort=True):
+        r = np.abs(d["residual_sigma"].to_numpy(float))
+        k = d["dof"].to_numpy(int)
+        fin = np.isfinite(r) & (k > 0)
+        out[str(sensor)] = (r[fin] / _chi_median(k[fin]), d["weight"].to_numpy(float)[fin])
+    return out
+
+
 def residual_checks(rep: IntegrityReport, residuals: pd.DataFrame | None, opt) -> None:
     """Noise scale and down-weighted share of every residual group."""
     if residuals is None or not len(residuals):
         return
-    for sensor, d in residuals.groupby("sensor", sort=True):
-        r = np.abs(d["residual_sigma"].to_numpy(float))
-        k = d["dof"].to_numpy(int)
-        w = d["weight"].to_numpy(float)
-        fin = np.isfinite(r) & (k > 0)
-        if fin.sum() < opt.min_measurements:
+    for sensor, (scaled, w) in scaled_residuals(residuals).items():
+        if len(scaled) < opt.min_measurements:
             continue
-        scale = float(np.median(r[fin] / _chi_median(k[fin])))
-        rep.noise_scale[sensor] = scale
-        status = _grade(scale, opt.noise_scale_degraded, opt.noise_scale_failed)
-        if status != "ok":
-            msg = (f"{sensor}: residuals are {scale:.1f}x their stated sigma over {int(fin.sum())} measurements "
-                   f"(about 1 expected): its stated noise is too small by about {scale:.0f}x, or the data or model is wrong")
-        elif scale < opt.noise_scale_low:
-            msg = (f"{sensor}: residuals are {scale:.2f}x their stated sigma: its stated noise is pessimistic "
-                   "(sigmas that depend on it are too large, not too small)")
-        else:
-            msg = f"{sensor}: noise scale {scale:.2f}"
-        rep.add(Check(f"{sensor}.noise_scale", sensor, scale, [opt.noise_scale_low, opt.noise_scale_degraded], status, msg))
-        share = float(np.mean(w[fin] < 0.5))
-        status = _grade(share, opt.downweighted_degraded, opt.downweighted_failed)
-        msg = (f"{sensor}: {100 * share:.1f} % of {int(fin.sum())} measurements down-weighted by the robust kernel"
-               + ("" if status == "ok" else " (the solution rests on the others)"))
-        rep.add(Check(f"{sensor}.downweighted_share", sensor, share, [0.0, opt.downweighted_degraded], status, msg))
+        checks = group_checks(sensor, float(np.median(scaled)), float(np.mean(w < 0.5)), len(scaled), opt)
+        rep.noise_scale[sensor] = checks[0].value
+        for c in checks:
+            rep.add(c)
 
 
 def screening_check(rep: IntegrityReport, n_rejected: int, n_total: int, opt) -> None:

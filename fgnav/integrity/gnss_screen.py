@@ -243,8 +243,9 @@ def screen_epochs(g: GnssStream, path, lines=None, opt: ScreeningOptions | None 
         sig_v = np.nan_to_num(g.sigma_vel_enu_mps, nan=1.0) if g.sigma_vel_enu_mps is not None else np.full_like(v, 0.5)
     k = min(opt.neighbours, N - 1)
     scale = scatter_factor(p, g.t_s, sig, v, sig_v, opt)
-    if scale > 3.0:  # stated sigmas far too small: judge consistency on the measured scatter instead
-        sig, sig_v = sig * scale, None if sig_v is None else sig_v * scale
+    if np.any(scale > 3.0):  # stated sigmas far too small: judge consistency on the measured scatter instead
+        f = np.where(scale > 3.0, scale, 1.0)
+        sig, sig_v = sig * f, None if sig_v is None else sig_v * f
     ok, valid = _pair_consistency(p, g.t_s, sig, v, sig_v, k, opt)
     inlier = np.ones(N, bool)
     for _ in range(2):  # second pass: votes of inliers only, so an outlier's neighbours are not blamed for it
@@ -318,23 +319,24 @@ def _chain(p, t, sig, v, sig_v, starts, ends, opt) -> np.ndarray:
     return on
 
 
-def scatter_factor(p, t, sig, v, sig_v, opt: ScreeningOptions) -> float:
-    """Robust scatter of consecutive epochs' horizontal misfit over its stated sigma (about 1, or less
-    when the errors are correlated in time; 40 when the stated sigma is 40x too small)."""
+def scatter_factor(p, t, sig, v, sig_v, opt: ScreeningOptions) -> np.ndarray:
+    """Robust scatter of consecutive epochs' misfit over its stated sigma, per axis e, n, u (about 1, or
+    less when the errors are correlated in time; 40 on an axis whose stated sigma is 40x too small)."""
     dt = np.diff(t)
     ok = (dt > 0) & (dt <= 2.0)
     if ok.sum() < 10:
-        return 1.0
-    var = (sig[:-1, :2] ** 2 + sig[1:, :2] ** 2)[ok]
-    dp = np.diff(p[:, :2], axis=0)[ok]
-    if v is not None and np.all(np.isfinite(v[:, :2])):
-        dp = dp - (0.5 * (v[:-1, :2] + v[1:, :2]) * dt[:, None])[ok]
-        var = var + ((0.5 * (sig_v[:-1, :2] + sig_v[1:, :2]) * dt[:, None]) ** 2)[ok]
-    else:
-        dp = np.diff(p[:, :2], 2, axis=0)[ok[1:]] if len(p) > 3 else dp  # second differences without velocities
-        var = 1.5 * var[: len(dp)]
+        return np.ones(3)
+    var = (sig[:-1] ** 2 + sig[1:] ** 2)[ok]
+    dp = np.diff(p, axis=0)[ok]
+    if v is not None and np.all(np.isfinite(v)):
+        dp = dp - (0.5 * (v[:-1] + v[1:]) * dt[:, None])[ok]
+        var = var + ((0.5 * (sig_v[:-1] + sig_v[1:]) * dt[:, None]) ** 2)[ok]
+    elif len(p) > 3:  # second differences without velocities
+        ok2 = ok[1:] & ok[:-1]
+        dp = np.diff(p, 2, axis=0)[ok2]
+        var = (sig[:-2] ** 2 + 4 * sig[1:-1] ** 2 + sig[2:] ** 2)[ok2]
     r = np.abs(dp) / np.sqrt(var)
-    return float(np.median(r) / 0.6745)
+    return np.median(r, axis=0) / 0.6745
 
 
 def _rejection(g, i, lines, reason) -> dict:
@@ -355,6 +357,8 @@ def _check_blocks(g, idx, starts, ends, on_track, path, lines, opt):
         prev = idx[starts[b] - 1] if starts[b] > 0 else idx[ends[b]]
         lat0, lon0 = float(g.lat_deg[prev]), float(g.lon_deg[prev])
         jump = float(_origin_distance_m(np.array([g.lat_deg[first]]), np.array([g.lon_deg[first]]), lat0, lon0)[0])
+        if jump < 1.0e3:  # a slip moves fixes by far more (except within 1 km of the equator or meridian 0)
+            continue
         where = f"from line {_line(first, lines)} on" if lines is not None else f"from t = {g.t_s[first]:.3f} s on"
         last = idx[ends[b] - 1]
         for slip, fn in SLIPS.items():
