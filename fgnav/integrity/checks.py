@@ -99,6 +99,18 @@ def group_checks(sensor: str, scale: float, share: float, n: int, opt) -> list[C
     return out
 
 
+def noise_scale(scaled: np.ndarray, weight: np.ndarray) -> float:
+    """The noise scale of a group: the median over the measurements the robust kernel kept (weight >= 0.5)
+    when they are the majority, else over all.
+
+    Outliers that the kernel already handles are not noise: on the S6 multilateration preset (one
+    +300 m outlier among the 6 ranges of every epoch, by design) the median over all ranges reads 2.4,
+    over the kept ones 1.7.
+    """
+    kept = weight >= 0.5
+    return float(np.median(scaled[kept] if kept.mean() >= 0.5 else scaled))
+
+
 def scaled_residuals(residuals: pd.DataFrame) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """Per sensor of a ``residuals.csv`` table: ``(|r| / median(chi_dof), weight)`` of its finite rows."""
     out = {}
@@ -117,7 +129,7 @@ def residual_checks(rep: IntegrityReport, residuals: pd.DataFrame | None, opt) -
     for sensor, (scaled, w) in scaled_residuals(residuals).items():
         if len(scaled) < opt.min_measurements:
             continue
-        checks = group_checks(sensor, float(np.median(scaled)), float(np.mean(w < 0.5)), len(scaled), opt)
+        checks = group_checks(sensor, noise_scale(scaled, w), float(np.mean(w < 0.5)), len(scaled), opt)
         rep.noise_scale[sensor] = checks[0].value
         for c in checks:
             rep.add(c)
@@ -132,11 +144,12 @@ def screening_check(rep: IntegrityReport, n_rejected: int, n_total: int, opt) ->
     rep.add(Check("gnss.rejected_share", "gnss", share, [0.0, opt.rejected_degraded], status, msg))
 
 
-#: physical bounds by calibration state kind: (name fragment, unit, degraded above, failed above)
+#: physical bounds by calibration state kind: (name fragment, {unit: factor to the bound's unit},
+#: degraded above, failed above); a state in a unit not listed is judged against its prior only
 CALIBRATION_BOUNDS = (
-    ("scale", None, 0.1, 0.3),         # a scale-factor *error* (dimensionless): 10 % / 30 %
-    ("mounting", "deg", 10.0, 30.0),   # mounting angles [deg]
-    ("lever_arm", "m", 10.0, 100.0),   # lever arms [m]
+    ("scale", {"1": 1.0, "": 1.0, "ppm": 1e-6, "%": 0.01}, 0.1, 0.3),  # a scale-factor *error*: 10 % / 30 %
+    ("mounting", {"deg": 1.0, "rad": 57.29577951308232}, 10.0, 30.0),  # mounting angles [deg]
+    ("lever_arm", {"m": 1.0}, 10.0, 100.0),  # lever arms [m]
 )
 
 
@@ -146,16 +159,17 @@ def calibration_checks(rep: IntegrityReport, calibration: pd.DataFrame | None, o
         return
     for _, row in calibration.iterrows():
         name = str(row["name"])
-        unit = "" if str(row["unit"]) in ("1", "") else f" {row['unit']}"
+        unit = "" if not isinstance(row["unit"], str) or row["unit"] in ("1", "") else f" {row['unit']}"
         lo = row.get("estimate_min", np.nan)
         hi = row.get("estimate_max", np.nan)
         vals = [v for v in (row["estimate"], lo, hi) if np.isfinite(v)]
         if not vals:
             continue
         worst = max(vals, key=abs)
-        for frag, unit, deg, fail in CALIBRATION_BOUNDS:
-            if frag in name and (unit is None or str(row["unit"]) == unit):
-                status = _grade(abs(worst), deg, fail)
+        for frag, units, deg, fail in CALIBRATION_BOUNDS:
+            to_bound = units.get(str(row["unit"]) if isinstance(row["unit"], str) else "")
+            if frag in name and to_bound is not None:
+                status = _grade(abs(worst) * to_bound, deg, fail)
                 if status != "ok":
                     rep.add(Check(f"{name}.bound", name.split(".")[0], float(worst), [-deg, deg], status,
                                   f"{name} = {worst:.4g}{unit}: outside the plausible range +-{deg:g} "

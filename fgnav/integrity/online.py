@@ -20,7 +20,7 @@ import logging
 import numpy as np
 
 from ..residuals import collect_residuals
-from .checks import RANK, IntegrityReport, group_checks, scaled_residuals
+from .checks import RANK, IntegrityReport, group_checks, noise_scale, scaled_residuals
 
 log = logging.getLogger("fgnav")
 
@@ -118,7 +118,7 @@ class IntegrityMonitor:
             r, w = g.recent()
             if len(r) < io.min_measurements:
                 continue
-            for c in group_checks(sensor, float(np.median(r)), float(np.mean(w < 0.5)), len(r), io):
+            for c in group_checks(sensor, noise_scale(r, w), float(np.mean(w < 0.5)), len(r), io):
                 if c.status != "ok":
                     reasons.append(c.message)
                     if RANK[c.status] > RANK[status]:
