@@ -3,6 +3,7 @@ noise when its stated noise is wrong, and inflate the reported sigmas (docs/inte
 from __future__ import annotations
 
 import logging
+import time
 from dataclasses import replace
 from pathlib import Path
 
@@ -38,8 +39,10 @@ def screen_recording(rec, opt) -> tuple[object, ScreeningReport | None]:
     io = opt.integrity
     sopt = ScreeningOptions(max_origin_distance_m=io.max_origin_distance_m, max_speed_mps=io.max_speed_mps)
     origin = rec.config.origin
+    tic = time.perf_counter()
     keep, rep = screen(rec.gnss, rec.imu, path, None if origin is None else (origin.lat_deg, origin.lon_deg),
                        lines=_file_lines(path, rec.gnss.t_s), opt=sopt)
+    rep.elapsed_s = time.perf_counter() - tic
     for r in rep.rejected[:5]:
         where = f"line {r['line']}" if r["line"] is not None else f"t = {r['t_s']:.3f} s"
         log.warning("%s, %s: GNSS epoch rejected before the solve: %s", path, where, r["reason"])
@@ -85,7 +88,9 @@ def solve_checked(rec, opt, solve, screening: ScreeningReport | None, rec_unscre
     """
     io = opt.integrity
     sol, problem = solve(rec)
+    tic = time.perf_counter()
     rep = assess(sol, rec_unscreened, opt, screening)
+    elapsed = time.perf_counter() - tic
     s_pos = rep.noise_scale.get("gnss_pos", 1.0)
     s_vel = rep.noise_scale.get("gnss_vel", 1.0)
     gnss_only = all(c.status == "ok" or c.sensor in ("gnss_pos", "gnss_vel") for c in rep.checks)
@@ -95,17 +100,21 @@ def solve_checked(rec, opt, solve, screening: ScreeningReport | None, rec_unscre
                     "with the GNSS sigmas scaled by those factors", s_pos, s_vel)
         sol, problem = solve(_scaled_gnss(rec, f_pos, f_vel))
         first = rep
+        tic = time.perf_counter()
         rep = assess(sol, rec_unscreened, opt, screening)
+        elapsed += time.perf_counter() - tic
         rep.add(Check("gnss.noise_rescaled", "gnss", max(f_pos, f_vel), [1.0, io.noise_scale_degraded], "degraded",
                       f"gnss: the stated noise was too small by {f_pos:.1f}x (position) and {f_vel:.1f}x (velocity): "
                       "solved again with the GNSS sigmas scaled by those factors; the reported sigmas assume the "
                       "measured noise, not the stated one"))
         rep.notes.append("first solve: " + "; ".join(first.reasons))
+    tic = time.perf_counter()
     factor = inflation_factor(rep.noise_scale) if io.inflate_sigmas else 1.0
     if factor > 1.0:
         inflate(sol, factor)
         rep.notes.append(f"reported sigmas multiplied by {factor:.2f}, the largest measured noise scale")
     rep.sigma_inflation = {"applied": factor > 1.0, "factor": factor}
+    rep.elapsed_s = elapsed + time.perf_counter() - tic + (0.0 if screening is None else screening.elapsed_s)
     return sol, problem, rep
 
 

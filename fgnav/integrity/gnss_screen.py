@@ -18,8 +18,8 @@ these is plain before any graph exists, so this module looks first:
    there is either explained by a slip (and the run stops naming the first line) or, when it is a small
    minority, rejected like single outliers.
 
-Everything here is vectorised numpy over the epochs: the whole screening of a 1 h, 1 Hz file is a few
-milliseconds (measured in ``tests/test_integrity.py``'s timing check).
+Everything here is vectorised numpy over the epochs (the screening of the 10 min demo drive takes
+10-40 ms; the time of every run is in ``summary.json``, ``integrity.elapsed_s``).
 """
 from __future__ import annotations
 
@@ -62,6 +62,7 @@ class ScreeningReport:
 
     rejected: list[dict] = field(default_factory=list)
     checks: list[str] = field(default_factory=list)
+    elapsed_s: float = 0.0
 
     @property
     def n_rejected(self) -> int:
