@@ -309,23 +309,6 @@ def cmd_demo(args) -> int:
     return cmd_evaluate(argparse.Namespace(out=args.out, truth=str(ds / "truth.csv"), max_gap=1.0, no_plots=False))
 
 
-def cmd_convert(args) -> int:
-    from .io import converters
-
-    from .io.converters.ranging import convert_librsf_uwb, convert_plaza  # range beacons (issue 8)
-
-    fn = {"rtklib-drive": converters.convert_rtklib_drive, "comma2k19": converters.convert_comma2k19,
-          "librsf-uwb": convert_librsf_uwb, "plaza": convert_plaza}[args.format]
-    report = fn(args.source, args.out)
-    print(f"converted {args.source} into {args.out}: " + ", ".join(f"{k} {v}" for k, v in report.counts.items()))
-    for name, value in report.time_offsets_s.items():
-        print(f"  time offset, {name}: {value:.4f} s")
-    for w in report.warnings:
-        print(f"  warning: {w}")
-    print(f"  findings and assumptions: {Path(args.out) / 'README.md'}")
-    return 0
-
-
 def cmd_compare(args) -> int:
     from .compare import CompareOptions, compare, format_comparison
     from .kalman import KalmanOptions
@@ -445,12 +428,6 @@ def build_parser() -> argparse.ArgumentParser:
     d.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
     d.set_defaults(func=cmd_demo)
 
-    c = sub.add_parser("convert", help="convert a public recording into a fgnav dataset")
-    c.add_argument("format", choices=["rtklib-drive", "comma2k19", "librsf-uwb", "plaza"], help="source format")
-    c.add_argument("source", help="source folder (plaza: 1 or 2 for the gtsam package's Plaza1/Plaza2, or a .mat file)")
-    c.add_argument("--out", required=True, help="dataset folder to write")
-    c.set_defaults(func=cmd_convert)
-
     k = sub.add_parser("compare", help="run several methods (batch, online, ekf, rts) on one dataset and compare them",
                        formatter_class=argparse.RawDescriptionHelpFormatter,
                        epilog="example:\n  fgnav compare sim/car-s1 --methods batch,ekf,rts --out out/cmp")
@@ -481,6 +458,8 @@ def build_parser() -> argparse.ArgumentParser:
     mc.set_defaults(func=cmd_montecarlo)
     from .perception_cli import add_parsers as _add_perception_parsers  # camera, lidar, tracking (issue 7)
     _add_perception_parsers(sub)
+    from .convert_cli import add_parsers as _add_convert_parsers  # convert FORMAT ..., inspect (docs/formats.md)
+    _add_convert_parsers(sub)
     return p
 
 
