@@ -2,7 +2,8 @@
 
 - **Epochs**: sentences are grouped by their UTC time of day (GGA, RMC, GST carry one); VTG and GSA,
   which carry none, belong to the epoch of the last time-stamped sentence before them (the order
-  receivers send: RMC, VTG, GGA, GSA, ...).
+  receivers send: RMC, VTG, GGA, GSA, ...; a log whose epochs open with VTG before any time-stamped
+  sentence would shift VTG by one epoch). RMC's speed wins over VTG's.
 - **Time**: NMEA carries UTC *time of day* only; the date comes from RMC (the epoch's own RMC, or the
   last one before it; epochs before the first RMC take its date). A time of day that goes back by more
   than 12 h starts the next day. UTC becomes GPS time with fgnav's leap-second table; ``t_s`` is GPS
