@@ -6,6 +6,7 @@ The formats, their units and frames: docs/formats.md. Registered by :func:`add_p
 """
 from __future__ import annotations
 
+import argparse
 from pathlib import Path
 
 
@@ -50,8 +51,21 @@ def cmd_rosbag(args) -> int:
 def cmd_gnss_file(args) -> int:
     from .io.formats import nmea, rtklib_pos, ubx
 
-    fn = {"nmea": nmea.convert_nmea, "ubx": ubx.convert_ubx, "rtklib-pos": rtklib_pos.convert_rtklib_pos}[args.format]
-    return _print_report(args.source, args.out, fn(args.source, args.out, settings=_settings(args)))
+    if args.format == "nmea":
+        rep = nmea.convert_nmea(args.source, args.out, settings=_settings(args), date=args.date)
+    else:
+        fn = {"ubx": ubx.convert_ubx, "rtklib-pos": rtklib_pos.convert_rtklib_pos}[args.format]
+        rep = fn(args.source, args.out, settings=_settings(args))
+    return _print_report(args.source, args.out, rep)
+
+
+def _date(text: str):
+    import datetime as dt
+
+    try:
+        return dt.date.fromisoformat(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"date {text!r}: expected YYYY-MM-DD") from None
 
 
 def cmd_imu_table(args) -> int:
@@ -124,6 +138,9 @@ def add_parsers(sub) -> None:
         p = fs.add_parser(name, help=f"{text}: gnss.csv, added to the dataset in --out when there is one")
         common(p, text)
         with_settings(p)
+        if name == "nmea":
+            p.add_argument("--date", type=_date, metavar="YYYY-MM-DD",
+                           help="UTC date of the first epoch, for a log without RMC (NMEA times are UTC time of day)")
         p.set_defaults(func=cmd_gnss_file)
 
     t = fs.add_parser("imu-table", help="an IMU CSV with a YAML column mapping (axes, units, time unit)")

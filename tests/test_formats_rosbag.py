@@ -214,3 +214,12 @@ def test_round_trip_car_s1_demo(tmp_path, kind):
     assert len(a) == len(b) > 500
     np.testing.assert_allclose(b["t_s"], a["t_s"], atol=1e-6)
     assert np.abs(b[["e_m", "n_m", "u_m"]].to_numpy() - a[["e_m", "n_m", "u_m"]].to_numpy()).max() < 1e-3
+
+
+def test_a_rosbag1_file_without_its_suffix_is_named(tmp_path):
+    bag = _bag_path(tmp_path, "rosbag1")
+    write_small_bag(bag, "rosbag1")
+    bare = tmp_path / "recording"
+    bag.rename(bare)
+    with pytest.raises(DataError, match="rosbag 1 file .* rename it to NAME.bag"):
+        inspect_bag(bare)

@@ -22,6 +22,8 @@ class BagWriter:
         if kind not in KINDS:
             raise ValueError(f"bag kind {kind!r}: one of {KINDS}")
         self.path, self.kind = Path(path), kind
+        if kind == "rosbag1" and self.path.suffix != ".bag":
+            raise ValueError(f"{path}: a rosbag 1 file must be named *.bag (readers tell the kinds apart by it)")
         self.ros1 = kind == "rosbag1"
         self.store = get_typestore(Stores.ROS1_NOETIC if self.ros1 else Stores.ROS2_HUMBLE)
         self._cons: dict[str, object] = {}
@@ -147,7 +149,7 @@ class BagWriter:
 
 
 def dataset_to_bag(dataset, bag_path, kind: str = "mcap", base_unix_s: int = 1_700_000_000) -> dict:
-    """Write a dataset's IMU, GNSS (fix + ENU velocity) and odometer speed into a bag.
+    """Write a dataset's IMU and GNSS (fix + ENU velocity) into a bag (other streams are not written).
 
     Stamps are ``base_unix_s + t_s`` (header and receive time alike), so ``fgnav convert rosbag`` gives
     the same ``t_s`` back. IMU white noise goes into the message covariances (per-sample variance

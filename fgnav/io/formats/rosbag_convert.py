@@ -48,9 +48,12 @@ class BagTopics:
     camera_info: str | None = None
 
     def roles(self) -> dict[str, tuple[str, tuple]]:
-        allowed = {"imu": IMU_TYPES, "gnss": FIX_TYPES, "gnss_velocity": TWIST_TYPES, "odometry": TWIST_TYPES,
-                   "scan": SCAN_TYPES, "image": IMAGE_TYPES, "camera_info": INFO_TYPES}
-        return {r: (getattr(self, r), allowed[r]) for r in allowed if getattr(self, r)}
+        """Role -> (topic, message types allowed) of the topics given."""
+        given = {"imu": (self.imu, IMU_TYPES), "gnss": (self.gnss, FIX_TYPES),
+                 "gnss_velocity": (self.gnss_velocity, TWIST_TYPES), "odometry": (self.odometry, TWIST_TYPES),
+                 "scan": (self.scan, SCAN_TYPES), "image": (self.image, IMAGE_TYPES),
+                 "camera_info": (self.camera_info, INFO_TYPES)}
+        return {r: v for r, v in given.items() if v[0]}
 
 
 @dataclass
