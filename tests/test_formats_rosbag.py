@@ -221,5 +221,5 @@ def test_a_rosbag1_file_without_its_suffix_is_named(tmp_path):
     write_small_bag(bag, "rosbag1")
     bare = tmp_path / "recording"
     bag.rename(bare)
-    with pytest.raises(DataError, match="rosbag 1 file .* rename it to NAME.bag"):
+    with pytest.raises(DataError, match="rosbag 1 file without the .bag suffix.*rename it to NAME.bag"):
         inspect_bag(bare)

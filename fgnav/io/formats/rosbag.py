@@ -50,8 +50,9 @@ def _bag_path(path) -> Path:
         return p.parent
     if p.is_file() and p.suffix != ".bag":
         head = p.open("rb").read(13)
-        what = "a rosbag 1 file" if head.startswith(b"#ROSBAG V2.0") else "neither a rosbag 1 file nor a rosbag 2 folder"
-        raise DataError(p, f"{what}: a rosbag 1 file is read by its .bag suffix (rename it to NAME.bag)")
+        what = "a rosbag 1 file without the .bag suffix" if head.startswith(b"#ROSBAG V2.0") else \
+            "neither a rosbag 1 file (NAME.bag) nor a rosbag 2 folder"
+        raise DataError(p, f"{what}: rosbags tells the kinds apart by the name; rename it to NAME.bag")
     if p.is_dir() and not (p / "metadata.yaml").is_file():
         raise DataError(p, "a rosbag 2 folder needs metadata.yaml (a bare .mcap or .db3 file cannot be read without it)")
     return p
