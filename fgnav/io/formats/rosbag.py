@@ -94,6 +94,20 @@ class Bag:
         """Topic -> (message type, message count)."""
         return {t: (i.msgtype, i.msgcount) for t, i in self._reader.topics.items()}
 
+    def receive_times(self, decode_first: dict[str, int]) -> Iterator[tuple[str, int, object | None]]:
+        """``(topic, receive_ns, msg)`` of every message; ``msg`` is decoded only for the first
+        ``decode_first[topic]`` messages of a topic (``None`` after: counting needs no decoding)."""
+        left = dict(decode_first)
+        for con, t_ns, raw in self._reader.messages():
+            msg = None
+            if left.get(con.topic, 0) > 0:
+                left[con.topic] -= 1
+                try:
+                    msg = self._reader.deserialize(raw, con.msgtype)
+                except self._errors as exc:
+                    raise DataError(self.path, f"message on {con.topic} cannot be decoded as {con.msgtype}: {exc}") from None
+            yield con.topic, int(t_ns), msg
+
     def messages(self, topics) -> Iterator[tuple[str, str, int, object]]:
         want = set(topics)
         cons = [c for c in self._reader.connections if c.topic in want]
@@ -116,8 +130,8 @@ def inspect_bag(path) -> tuple[pd.DataFrame, dict]:
     """Topics of a bag: type, count, receive-time span and mean rate; plus the bag's kind and span.
 
     The rate is ``(count - 1) / span`` of the receive times (what a user sees in ``ros2 bag info``);
-    the header stamps are read for the types fgnav converts, and their median offset from the
-    receive time is shown.
+    the header stamps of the first 500 messages of each type fgnav converts are decoded, and their
+    median offset from the receive time is shown.
     """
     rows = []
     with Bag(path) as bag:
@@ -125,9 +139,9 @@ def inspect_bag(path) -> tuple[pd.DataFrame, dict]:
         first: dict[str, list] = {t: [] for t in topics}
         offsets: dict[str, list] = {t: [] for t in topics}
         stamped = {t for t, (ty, _) in topics.items() if ty in IMU_TYPES + FIX_TYPES + TWIST_TYPES + SCAN_TYPES + IMAGE_TYPES}
-        for topic, ty, t_ns, msg in bag.messages(topics):
+        for topic, t_ns, msg in bag.receive_times({t: 500 for t in stamped}):
             first[topic].append(t_ns)
-            if topic in stamped and len(offsets[topic]) < 2000:
+            if msg is not None:
                 offsets[topic].append(t_ns - stamp_ns(msg))
         t0 = min((min(v) for v in first.values() if v), default=0)
         for topic, (ty, n) in sorted(topics.items()):
