@@ -14,8 +14,9 @@ def _print_report(source, out, report, notes_file: str = "conversion.md") -> int
     print(f"converted {source} into {out}: " + ", ".join(f"{k} {v}" for k, v in report.counts.items()))
     for name, value in report.time_offsets_s.items():
         print(f"  time offset, {name}: {value:.4f} s")
-    for a in report.assumptions:
-        print(f"  assumed: {a}")
+    if notes_file == "conversion.md":  # the public-recording converters print as they always did
+        for a in report.assumptions:
+            print(f"  assumed: {a}")
     for w in report.warnings:
         print(f"  warning: {w}")
     print(f"  findings and assumptions: {Path(out) / notes_file}")

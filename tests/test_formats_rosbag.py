@@ -223,3 +223,28 @@ def test_a_rosbag1_file_without_its_suffix_is_named(tmp_path):
     bag.rename(bare)
     with pytest.raises(DataError, match="rosbag 1 file without the .bag suffix.*rename it to NAME.bag"):
         inspect_bag(bare)
+
+
+def test_twist_stamped_odometry_and_gnss_velocity_without_covariance(tmp_path):
+    """TwistStamped carries no covariance: the assumed sigmas are used and reported."""
+    from fgnav.io.formats.rosbag_convert import ASSUMED_ODO_SIGMA_MPS, ASSUMED_VEL_SIGMA_MPS
+
+    bag = _bag_path(tmp_path, "rosbag1")
+    with BagWriter(bag, "rosbag1") as w:
+        for k in range(1, 1001):
+            h = T0 + k * 10_000_000
+            w.write("/imu", "sensor_msgs/msg/Imu", h, w.imu(h, (0, 0, 0), (0, 0, G)))
+        for k in range(11):
+            h = T0 + k * 10**9
+            w.write("/fix", "sensor_msgs/msg/NavSatFix", h, w.fix(h, 48.1, 11.5, 520.0, np.diag([0.25, 0.25, 1.0])))
+            w.write("/vel", "geometry_msgs/msg/TwistStamped", h, w.twist(h, (1.0, 2.0, 0.5)))
+        for k in range(1, 101):
+            h = T0 + k * 100_000_000
+            w.write("/wheel", "geometry_msgs/msg/TwistStamped", h, w.twist(h, (3.0, 0.0, 0.0)))
+    rep = convert_rosbag(bag, tmp_path / "ds", BagTopics(imu="/imu", gnss="/fix", gnss_velocity="/vel", odometry="/wheel"))
+    rec = read_dataset(tmp_path / "ds")
+    np.testing.assert_allclose(rec.gnss.vel_enu_mps, np.tile([1.0, 2.0, 0.5], (len(rec.gnss), 1)))
+    np.testing.assert_allclose(rec.gnss.sigma_vel_enu_mps, ASSUMED_VEL_SIGMA_MPS)
+    cfg = yaml.safe_load((tmp_path / "ds" / "dataset.yaml").read_text())
+    assert cfg["odometer"]["speed_sigma_mps"] == ASSUMED_ODO_SIGMA_MPS
+    assert any("zero or unknown" in a for a in rep.assumptions)
