@@ -30,7 +30,8 @@ def _bag_path(tmp: Path, kind: str) -> Path:
 
 
 def write_small_bag(path: Path, kind: str, scan: str = "laser") -> dict:
-    """20 s static IMU at 100 Hz; fixes at 1 Hz for 12 s only (the topic stops early), fix 3 without a fix,
+    """20 s static IMU at 100 Hz; fixes at 1 Hz for 12 s only and a 2-D fix (NaN altitude) at 12.5 s (the topic stops
+    early), fix 3 without a fix,
     fixes 5 and 6 with COVARIANCE_TYPE_UNKNOWN / a zero covariance; odometry at 10 Hz; scans at 5 Hz."""
     truth = {"lat": 48.1, "lon": 11.5, "h": 520.0, "sig": (0.3, 0.4, 0.9), "ranges": None}
     with BagWriter(path, kind) as w:
@@ -49,6 +50,8 @@ def write_small_bag(path: Path, kind: str, scan: str = "laser") -> dict:
                 cov = np.zeros((3, 3))
             w.write("/fix", "sensor_msgs/msg/NavSatFix", h + GNSS_LAG_NS,
                     w.fix(h, truth["lat"] + 1e-6 * k, truth["lon"], truth["h"], cov, ctype, status))
+        h = T0 + 12_500_000_000  # a 2-D fix without altitude: dropped
+        w.write("/fix", "sensor_msgs/msg/NavSatFix", h + GNSS_LAG_NS, w.fix(h, truth["lat"], truth["lon"], np.nan))
         for k in range(1, 201):
             h = T0 + k * 100_000_000
             w.write("/odom", "nav_msgs/msg/Odometry", h + 2_000_000, w.odometry(h, 0.01 * k, 0.0004))
@@ -82,8 +85,8 @@ def test_small_bag_every_storage(tmp_path, kind):
     for k in (5.0, 6.0):  # unknown and zero covariance: the assumed sigmas, never a zero
         np.testing.assert_allclose(sig.loc[k], [ASSUMED_FIX_SIGMA_M[0], ASSUMED_FIX_SIGMA_M[0], ASSUMED_FIX_SIGMA_M[1]])
     text = (out / "conversion.md").read_text()
-    assert "STATUS_NO_FIX" in text and "COVARIANCE_TYPE_UNKNOWN" in text
-    assert "/fix stops at 12.000 s" in text
+    assert "STATUS_NO_FIX" in text and "COVARIANCE_TYPE_UNKNOWN" in text and "1 fix(es) with a NaN" in text
+    assert "/fix stops at 12.500 s" in text  # its last message (the 2-D fix, then dropped)
     assert "/imu: receive - header stamp [ms] (median, min, max): [5, 5, 5]" in text
     assert "/fix: receive - header stamp [ms] (median, min, max): [80, 80, 80]" in text
     # odometry: forward speed and its sigma from the covariance
@@ -139,9 +142,9 @@ def test_inspect_lists_counts_rates_spans(tmp_path, capsys):
     write_small_bag(bag, "sqlite3")
     table, info = inspect_bag(bag)
     t = table.set_index("topic")
-    assert t.loc["/imu", "count"] == 2000 and t.loc["/fix", "count"] == 13
+    assert t.loc["/imu", "count"] == 2000 and t.loc["/fix", "count"] == 14
     assert t.loc["/imu", "rate_hz"] == pytest.approx(100.0)
-    assert t.loc["/fix", "end_s"] - t.loc["/fix", "start_s"] == pytest.approx(12.0)
+    assert t.loc["/fix", "end_s"] - t.loc["/fix", "start_s"] == pytest.approx(12.5)
     assert t.loc["/fix", "receive_minus_header_ms"] == pytest.approx(80.0)
     assert main(["inspect", str(bag)]) == 0
     assert "sensor_msgs/NavSatFix" in capsys.readouterr().out

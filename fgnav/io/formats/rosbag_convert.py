@@ -166,6 +166,11 @@ def _gnss(s: Series, t_s: np.ndarray, vel: tuple | None, rep: ConversionReport, 
     ok = status >= 0
     if (~ok).any():
         rep.findings.append(f"{s.topic}: {int((~ok).sum())} fix(es) with status -1 (STATUS_NO_FIX) dropped")
+    finite = np.isfinite(a[:, :3]).all(axis=1)
+    if (ok & ~finite).any():
+        rep.findings.append(f"{s.topic}: {int((ok & ~finite).sum())} fix(es) with a NaN latitude, longitude or altitude "
+                            "(a 2-D fix without altitude) dropped")
+    ok &= finite
     a, t_s, status, ctype = a[ok], t_s[ok], status[ok], ctype[ok]
     if not len(a):
         raise DataError(s.topic, "no NavSatFix with a fix (every status is -1)")
