@@ -217,3 +217,13 @@ def test_kitti_gravity_removed_is_added_back(tmp_path):
     th, ph = np.radians(2.0), 0.01
     np.testing.assert_allclose(rec.imu.accel_mps2[0], [0.1 + G0 * np.sin(th), G0 * np.sin(ph) * np.cos(th),
                                                        G0 * np.cos(ph) * np.cos(th)], atol=1e-9)
+
+
+def test_euroc_and_kitti_through_the_command_line(tmp_path, capsys):
+    write_euroc(tmp_path / "V1_01", n_cam=3)
+    assert main(["convert", "euroc", str(tmp_path / "V1_01"), "--no-images", "--out", str(tmp_path / "e")]) == 0
+    assert not (tmp_path / "e" / "features.csv").exists()
+    write_kitti(tmp_path / "drive")
+    assert main(["convert", "kitti", str(tmp_path / "drive" / "oxts"), "--out", str(tmp_path / "k")]) == 0
+    out = capsys.readouterr().out
+    assert "imu 1000" in out and "imu 50, gnss 50, truth 50" in out

@@ -140,12 +140,10 @@ def read_imu_table(path, mapping: ImuTableMapping, rep: ConversionReport) -> tup
     if len(df) < 2:
         raise DataError(path, "fewer than two IMU rows")
     tm = mapping.time
-    raw_t = pd.to_numeric(df.iloc[:, tm.column] if isinstance(tm.column, int) else df[tm.column], errors="coerce") \
-        if (isinstance(tm.column, int) or tm.column in df.columns) else None
-    if raw_t is None:
-        raise DataError(path, f"time: no column {tm.column!r}; the header has {list(df.columns)}", line=1, field=str(tm.column))
     t = _column(path, df, tm.column, "time")
+    raw_t = pd.to_numeric(df.iloc[:, tm.column] if isinstance(tm.column, int) else df[tm.column])
     if tm.unit == "ns" and raw_t.dtype.kind in "iu":
+        # integer nanoseconds stay integers until T0 is taken off: a float64 of Unix ns keeps only ~256 ns
         t_ns = raw_t.to_numpy(np.int64)
         t0 = int(t_ns[0]) // 10**9 * 10**9 if t_ns[0] > 10**15 else 0
         t = (t_ns - t0) * 1e-9
