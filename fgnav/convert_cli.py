@@ -117,7 +117,12 @@ def add_parsers(sub) -> None:
         common(p, text)
         p.set_defaults(func=cmd_convert_recording)
 
-    r = fs.add_parser("rosbag", help="rosbag 1 or rosbag 2 (sqlite3, mcap): IMU, NavSatFix, odometry, scans, images")
+    r = fs.add_parser("rosbag", help="rosbag 1 or rosbag 2 (sqlite3, mcap): IMU, NavSatFix, odometry, scans, images",
+                      formatter_class=argparse.RawDescriptionHelpFormatter,
+                      epilog="frames: ROS REP-103/105 (body x forward, y left, z up; ENU); what was assumed goes to "
+                             "conversion.md (docs/formats.md)\n\nexample:\n  fgnav inspect run.bag\n"
+                             "  fgnav convert rosbag run.bag --imu /imu/data --gnss /fix --gnss-velocity /fix_velocity "
+                             "--odometry /odom --out data/run")
     r.add_argument("bag", help="rosbag 1 file or rosbag 2 folder")
     r.add_argument("--out", required=True, help="dataset folder to write")
     r.add_argument("--imu", required=True, metavar="TOPIC", help="sensor_msgs/Imu topic")

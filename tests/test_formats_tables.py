@@ -14,7 +14,7 @@ from fgnav.earth import LocalFrame
 from fgnav.errors import ConfigError
 from fgnav.io.dataset import read_dataset
 from fgnav.io.formats.euroc import convert_euroc, identify_axes
-from fgnav.io.formats.imu_table import convert_imu_table
+from fgnav.io.formats.imu_table import TABLE_CLOCK, convert_imu_table
 from fgnav.io.formats.kitti import FIELDS, convert_kitti_oxts
 from fgnav.transform import axes_to_R_bs
 from helpers import SHARED
@@ -43,7 +43,7 @@ def test_the_six_line_mapping_ns_degps_g_frd(tmp_path):
     np.testing.assert_allclose(rec.imu.gyro_radps, np.radians(raw[:, :3]) * sign, rtol=1e-9)
     np.testing.assert_allclose(rec.imu.accel_mps2, raw[:, 3:] * G0 * sign, rtol=1e-9)
     np.testing.assert_allclose(rec.imu.t_s, (t_ns - 1_700_000_000 * 10**9) * 1e-9, atol=1e-9)
-    assert rep.time_offsets_s["T0 (clock value of t_s = 0) [s]"] == 1_700_000_000
+    assert rep.time_offsets_s[TABLE_CLOCK] == -1_700_000_000
     assert rec.config.imu.rate_hz == pytest.approx(200.0)
 
 

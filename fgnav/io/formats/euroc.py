@@ -111,7 +111,7 @@ def convert_euroc(src, out, images: bool = True, settings: dict | None = None) -
         i = int(np.flatnonzero(~np.isfinite(v).all(axis=1))[0])
         raise DataError(mav / "imu0" / "data.csv", "not a number", line=i + 2)
     t0 = int(t_ns[0]) // NS * NS
-    rep.time_offsets_s["T0 (EuRoC stamp of t_s = 0) [s]"] = t0 / NS
+    rep.time_offsets_s["EuRoC stamp [s] -> t_s (minus T0, the first IMU stamp floored)"] = -t0 / NS
     t_s = (t_ns - t0) / NS
     imu_yaml = read_sensor_yaml(mav / "imu0" / "sensor.yaml")
     cam_yaml = read_sensor_yaml(mav / "cam0" / "sensor.yaml")

@@ -38,6 +38,8 @@ from ..converters.timing import WEEK_S
 from .common import ASSUMED_MEMS_NOISE, finish
 
 G0_MPS2 = 9.80665
+#: the report's name of the clock shift (t_s = table time + offset, offset = -T0)
+TABLE_CLOCK = "table clock [s] -> t_s (minus T0, the first stamp floored)"
 _TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "gps_tow_s": 1.0}
 _GYRO = {"rad/s": (1.0, "rate"), "deg/s": (np.pi / 180.0, "rate"), "rad": (1.0, "increment"), "deg": (np.pi / 180.0, "increment")}
 _ACCEL = {"m/s^2": (1.0, "rate"), "g": (None, "rate"), "m/s": (1.0, "increment")}
@@ -148,7 +150,7 @@ def read_imu_table(path, mapping: ImuTableMapping, rep: ConversionReport) -> tup
         t0 = int(t_ns[0]) // 10**9 * 10**9 if t_ns[0] > 10**15 else 0
         t = (t_ns - t0) * 1e-9
         if t0:
-            rep.time_offsets_s["T0 (clock value of t_s = 0) [s]"] = t0 * 1e-9
+            rep.time_offsets_s[TABLE_CLOCK] = -t0 * 1e-9
     else:
         t = t * _TIME_SCALE[tm.unit]
         if tm.unit == "gps_tow_s":
@@ -159,7 +161,7 @@ def read_imu_table(path, mapping: ImuTableMapping, rep: ConversionReport) -> tup
         elif t[0] > 1e6:
             t0 = float(np.floor(t[0]))
             t = t - t0
-            rep.time_offsets_s["T0 (clock value of t_s = 0) [s]"] = t0
+            rep.time_offsets_s[TABLE_CLOCK] = -t0
     t = t + tm.offset_s
     g = np.column_stack([_column(path, df, c, f"gyro {a}") for c, a in zip(mapping.gyro.columns, "xyz")])
     a = np.column_stack([_column(path, df, c, f"accel {a}") for c, a in zip(mapping.accel.columns, "xyz")])

@@ -79,7 +79,7 @@ def convert_kitti_oxts(src, out, settings: dict | None = None) -> ConversionRepo
     ns = stamps.astype("datetime64[ns]").astype(np.int64)
     t0 = int(ns[0]) // 10**9 * 10**9
     t_s = (ns - t0) * 1e-9
-    rep.time_offsets_s["T0 (timestamps.txt clock, Unix seconds of t_s = 0)"] = t0 * 1e-9
+    rep.time_offsets_s["timestamps.txt clock (Unix s) -> t_s (minus T0, the first stamp floored)"] = -t0 * 1e-9
     d = np.diff(t_s)
     if np.any(d <= 0):
         i = int(np.flatnonzero(d <= 0)[0]) + 1

@@ -302,7 +302,7 @@ def convert_rosbag(bag_path, out, topics: BagTopics, time: str = "header", setti
     if col.scans:
         firsts.append(min(h if (time == "header" and h) else r for r, h, _, _ in col.scans))
     t0 = int(min(firsts)) // NS * NS
-    rep.time_offsets_s["T0 (Unix time of t_s = 0)"] = t0 / NS
+    rep.time_offsets_s["bag stamp (Unix s) -> t_s (minus T0, the first used stamp floored)"] = -t0 / NS
     raw: dict = {"name": rep.name, "description": f"converted from {kind} {Path(bag_dir).name}"}
     tables: dict = {}
     t_of = {}
