@@ -62,7 +62,8 @@ def write_small_bag(path: Path, kind: str, scan: str = "laser") -> dict:
             if scan == "laser":
                 w.write("/scan", "sensor_msgs/msg/LaserScan", h, w.laser_scan(h, r, time_increment=1e-4))
             else:
-                w.write("/points", "sensor_msgs/msg/PointCloud2", h, w.point_cloud(h, np.column_stack([r, -r, 0.5 * r])))
+                w.write("/points", "sensor_msgs/msg/PointCloud2", h,
+                        w.point_cloud(h, np.column_stack([r, -r, 0.5 * r]), t_ns=np.arange(181) * 100_000))
     return truth
 
 
@@ -106,6 +107,10 @@ def test_small_bag_every_storage(tmp_path, kind):
         np.testing.assert_allclose(scans.t_s[0], 0.2 + 180 * 1e-4, atol=1e-9)
     else:
         np.testing.assert_allclose(pts, np.column_stack([r, -r, 0.5 * r]), atol=1e-5)
+        # Ouster-style 't' [ns after the stamp]: the scan is timed at its last point, 18 ms after the stamp
+        np.testing.assert_allclose(trel, (np.arange(181) - 180) * 1e-4, atol=1e-9)
+        np.testing.assert_allclose(scans.t_s[0], 0.2 + 0.018, atol=1e-9)
+        assert "per-point times from the field 't'" in (out / "conversion.md").read_text()
 
 
 def test_receive_time_option_shifts_by_the_lag(tmp_path):

@@ -110,15 +110,18 @@ class BagWriter:
             angle_increment=float(angle_increment), time_increment=float(time_increment), scan_time=0.1, range_min=0.1,
             range_max=30.0, ranges=r, intensities=np.zeros(len(r), np.float32))
 
-    def point_cloud(self, stamp_ns, xyz, extra_field: bool = True):
-        """A PointCloud2 with x, y, z float32 (and an intensity field between points, to test offsets)."""
+    def point_cloud(self, stamp_ns, xyz, extra_field: bool = True, t_ns=None):
+        """A PointCloud2 with x, y, z float32 (an intensity field after them, to test offsets; with ``t_ns``, an
+        Ouster-style uint32 ``t`` field of each point's nanoseconds after the stamp)."""
         F = self._t("sensor_msgs/msg/PointField")
         pts = np.asarray(xyz, np.float32)
-        names = ["x", "y", "z"] + (["intensity"] if extra_field else [])
-        rec = np.zeros(len(pts), dtype=[(n, "<f4") for n in names])
+        names = ["x", "y", "z"] + (["intensity"] if extra_field else []) + (["t"] if t_ns is not None else [])
+        rec = np.zeros(len(pts), dtype=[(n, "<u4" if n == "t" else "<f4") for n in names])
         for i, n in enumerate("xyz"):
             rec[n] = pts[:, i]
-        fields = [F(name=n, offset=4 * i, datatype=7, count=1) for i, n in enumerate(names)]
+        if t_ns is not None:
+            rec["t"] = np.asarray(t_ns, np.uint32)
+        fields = [F(name=n, offset=4 * i, datatype=6 if n == "t" else 7, count=1) for i, n in enumerate(names)]
         step = 4 * len(names)
         return self._t("sensor_msgs/msg/PointCloud2")(
             header=self.header(stamp_ns, "lidar"), height=1, width=len(pts), fields=fields, is_bigendian=False,

@@ -223,22 +223,39 @@ def laser_points(msg) -> tuple[np.ndarray, np.ndarray | None]:
 _PF_DTYPES = {1: np.int8, 2: np.uint8, 3: np.int16, 4: np.uint16, 5: np.int32, 6: np.uint32, 7: np.float32, 8: np.float64}
 
 
-def cloud_points(msg) -> np.ndarray:
-    """x, y, z (N, 3) of a PointCloud2 (any point layout, NaN points dropped), via a numpy record view."""
+#: per-point time fields of common lidar drivers -> (scale to seconds, relative to the header stamp?)
+#: Velodyne ``time`` [s, float, from the sweep's stamp], Ouster ``t`` [ns, uint32, from the sweep's stamp],
+#: Hesai/Livox-style ``timestamp`` [s, float64, absolute]
+POINT_TIME_FIELDS = {"time": (1.0, True), "t": (1e-9, True), "timestamp": (1.0, False)}
+
+
+def cloud_points(msg) -> tuple[np.ndarray, np.ndarray | None, str | None]:
+    """x, y, z (N, 3) of a PointCloud2 (any point layout, NaN points dropped), via a numpy record view,
+    with each point's time after the header stamp [s] when the cloud has one of :data:`POINT_TIME_FIELDS`
+    (and the name of that field)."""
     fields = {f.name: f for f in msg.fields}
     missing = [c for c in "xyz" if c not in fields]
     if missing:
         raise ValueError(f"PointCloud2 without field(s) {missing}")
+    tname = next((n for n in POINT_TIME_FIELDS if n in fields), None)
+    names = list("xyz") + ([tname] if tname else [])
     endian = ">" if msg.is_bigendian else "<"
-    dt = np.dtype({"names": list("xyz"), "formats": [np.dtype(_PF_DTYPES[fields[c].datatype]).newbyteorder(endian) for c in "xyz"],
-                   "offsets": [fields[c].offset for c in "xyz"], "itemsize": msg.point_step})
+    dt = np.dtype({"names": names, "formats": [np.dtype(_PF_DTYPES[fields[c].datatype]).newbyteorder(endian) for c in names],
+                   "offsets": [fields[c].offset for c in names], "itemsize": msg.point_step})
     n = msg.width * msg.height
     buf = np.asarray(msg.data, np.uint8)
     if msg.height > 1 and msg.row_step != msg.width * msg.point_step:
         buf = buf.reshape(msg.height, msg.row_step)[:, : msg.width * msg.point_step].ravel()
     rec = np.frombuffer(buf.tobytes(), dtype=dt, count=n)
     pts = np.column_stack([rec["x"], rec["y"], rec["z"]]).astype(float)
-    return pts[np.isfinite(pts).all(axis=1)]
+    ok = np.isfinite(pts).all(axis=1)
+    if tname is None:
+        return pts[ok], None, None
+    scale, relative = POINT_TIME_FIELDS[tname]
+    t = rec[tname].astype(float) * scale
+    if not relative:
+        t = t - stamp_ns(msg) * 1e-9
+    return pts[ok], t[ok], tname
 
 
 def image_grey(msgtype: str, msg) -> np.ndarray:

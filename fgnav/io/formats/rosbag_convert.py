@@ -63,6 +63,7 @@ class _Collected:
     frames: list = field(default_factory=list)  # (receive_ns, header_ns)
     info: dict | None = None
     skipped: dict = field(default_factory=dict)
+    point_time_field: str | None = None
 
 
 def _check_topics(bag: Bag, topics: BagTopics) -> dict[str, str]:
@@ -93,7 +94,11 @@ def _collect(bag: Bag, role_of: dict[str, str], tracker) -> _Collected:
         h = stamp_ns(msg)
         try:
             if role == "scan":
-                pts, trel = laser_points(msg) if ty == "sensor_msgs/msg/LaserScan" else (cloud_points(msg), None)
+                if ty == "sensor_msgs/msg/LaserScan":
+                    pts, trel = laser_points(msg)
+                else:
+                    pts, trel, tfield = cloud_points(msg)
+                    c.point_time_field = c.point_time_field or tfield
                 c.scans.append((t_ns, h, pts, trel))
                 continue
             if role == "image":
@@ -236,7 +241,8 @@ def _scans(col: _Collected, topic: str, use: str, t0: int, rep: ConversionReport
         _, _, pts, trel = col.scans[k]
         t = (t_ns[k] - t0) / NS
         if trel is not None and len(trel):
-            # ROS stamps a LaserScan at its first ray; fgnav's scan time is its last point (t_rel_s <= 0)
+            # ROS stamps a sweep at its first ray (LaserScan; the drivers' PointCloud2 time fields count from the
+            # stamp too); fgnav's scan time is its last point (t_rel_s <= 0), as its deskewing wants
             t += float(trel.max())
             pts = np.column_stack([pts, trel - trel.max()])
         name = f"scans/{len(rows):06d}.npy"
@@ -247,6 +253,13 @@ def _scans(col: _Collected, topic: str, use: str, t0: int, rep: ConversionReport
     dt = float(np.median(np.diff(idx["t_s"]))) if len(idx) > 1 else 1.0
     rep.assumptions.append(f"{topic}: lidar frame = body frame (extrinsics position [0, 0, 0], axes FLU) assumed; give "
                            "lidar.extrinsics with --settings")
+    if col.point_time_field:
+        from .rosbag import POINT_TIME_FIELDS
+
+        scale, relative = POINT_TIME_FIELDS[col.point_time_field]
+        rep.assumptions.append(f"{topic}: per-point times from the field '{col.point_time_field}' read as "
+                               f"{'seconds' if scale == 1 else 'nanoseconds'} "
+                               f"{'after the header stamp' if relative else 'of absolute time'} (kept as t_rel_s for deskewing)")
     return tables, {"file": "scans.csv", "rate_hz": float(round(1.0 / dt, 6))}
 
 
