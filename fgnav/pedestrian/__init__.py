@@ -1,0 +1,1 @@
+"""Pedestrian navigation with foot-mounted IMUs: stance detection (docs/pedestrian.md)."""
