@@ -1,0 +1,60 @@
+"""EKF re-admission of GNSS after outages: GNSS-on horizontal RMS with and without the first epochs after
+each outage, re-admission off and on (fgnav.kalman.options.KalmanOptions.readmit_*).
+
+    python tools/bench/ekf_readmission.py DATASET [--every 180 --duration 60 --after 5]
+
+Prints, per setting, the RMS over GNSS epochs, the same without the ``--after`` seconds after each
+outage, their ratio, the worst post-outage error, and the CPU time of the filter.
+"""
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    from fgnav.evaluate import evaluate
+    from fgnav.graph.problem import Problem
+    from fgnav.io.dataset import read_dataset
+    from fgnav.kalman import KalmanOptions
+    from fgnav.kalman.ekf import run_ekf
+    from fgnav.options import RunOptions
+    from fgnav.pipeline import periodic_outages
+
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("dataset")
+    ap.add_argument("--every", type=float, default=180.0)
+    ap.add_argument("--duration", type=float, default=60.0)
+    ap.add_argument("--after", type=float, default=5.0, help="seconds after each outage left out of the second RMS")
+    a = ap.parse_args(argv)
+    rec = read_dataset(a.dataset)
+    opt = RunOptions(progress=False)
+    outages = periodic_outages(rec.t_start_s, rec.t_end_s, a.every, a.duration)
+    opt.gnss.outages = outages
+    problem = Problem(rec, opt)
+    t_gnss = problem.gnss.gd.t_s
+    ends = np.array([s + d for s, d in outages])
+    print(f"{a.dataset}: {rec.t_end_s - rec.t_start_s:.0f} s, {len(outages)} outages of {a.duration:g} s every {a.every:g} s")
+    print(f"{'re-admission':>14s} {'GNSS-on RMS m':>14s} {'without post':>13s} {'ratio':>6s} {'worst post m':>13s} {'CPU s':>6s}")
+    for name, ko in (("off", KalmanOptions(readmit_after_s=0.0)), ("on", KalmanOptions())):
+        c0 = time.process_time()
+        sol = run_ekf(problem, ko)
+        cpu = time.process_time() - c0
+        _, err = evaluate(sol.navigation_table(), rec.truth, [])
+        at = np.isin(np.round(err["t_s"].to_numpy(), 6), np.round(t_gnss, 6))
+        h = np.hypot(err["err_e_m"].to_numpy(), err["err_n_m"].to_numpy())
+        t = err["t_s"].to_numpy()
+        post = np.zeros(len(t), bool)
+        for e in ends:
+            post |= (t >= e) & (t < e + a.after)
+        on, clean = h[at], h[at & ~post]
+        r_on, r_clean = float(np.sqrt(np.mean(on ** 2))), float(np.sqrt(np.mean(clean ** 2)))
+        worst = float(h[at & post].max()) if np.any(at & post) else float("nan")
+        print(f"{name:>14s} {r_on:14.3f} {r_clean:13.3f} {r_on / r_clean:6.2f} {worst:13.2f} {cpu:6.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
