@@ -166,6 +166,9 @@ def cmd_run(args) -> int:
         plot_solution(sol, summary, out / "trajectory.png")
     _print_run(summary, sol, out)
     _print_calibration(sol)
+    if args.report:  # quality-control report (docs/report.md)
+        from .report_cli import report_after_run
+        report_after_run(args, rec, opt, summary)
     return 0
 
 
@@ -202,6 +205,9 @@ def _run_online(args, rec, opt) -> int:
     if any(on["late_dropped"].values()):
         print(f"  late measurements not used: {on['late_dropped']}")
     print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(out)}")
+    if args.report:  # quality-control report (docs/report.md)
+        from .report_cli import report_after_run
+        report_after_run(args, rec, opt, summary)
     return 0
 
 
@@ -302,7 +308,8 @@ def cmd_demo(args) -> int:
     print(f"demo: smoothing the bundled simulated drive {ds}")
     ns = argparse.Namespace(dataset=str(ds), out=args.out, options=None, keyframe_interval=None, bias_interval=None,
                             no_gnss_velocity=False, robust=None, robust_threshold=None, outage=None, quiet=args.quiet,
-                            outage_every=None, outage_duration=None, outage_first=None, no_plots=False)
+                            outage_every=None, outage_duration=None, outage_first=None, no_plots=False,
+                            report=False)
     cmd_run(ns)
     print()
     print(f"demo: accuracy against the simulation's truth ({ds / 'truth.csv'})")
@@ -337,6 +344,9 @@ def cmd_compare(args) -> int:
     summary = compare(args.dataset, args.methods, args.out, co)
     print(format_comparison(summary))
     print(f"comparison written to {Path(args.out) / 'comparison.json'} (plots: position.png, velocity.png, attitude.png)")
+    if args.report:  # quality-control report (docs/report.md)
+        from .report_cli import report_after_compare
+        report_after_compare(args)
     return 0
 
 
@@ -481,6 +491,8 @@ def build_parser() -> argparse.ArgumentParser:
     mc.set_defaults(func=cmd_montecarlo)
     from .perception_cli import add_parsers as _add_perception_parsers  # camera, lidar, tracking (issue 7)
     _add_perception_parsers(sub)
+    from .report_cli import add_parsers as _add_report_parsers  # fgnav report, run/compare --report
+    _add_report_parsers(sub)
     return p
 
 

@@ -1,0 +1,168 @@
+"""Read a run's output folder into what the report shows; the report reads tables only, it never solves.
+
+Everything but ``trajectory.csv`` is optional: a missing table makes its section say it is absent and
+how to get it.  GNSS fixes for the plan view come from the dataset's ``gnss.csv`` (the folder named in
+``summary.json``, or ``--dataset``), read with fgnav's own reader.
+"""
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from ...errors import DataError, FgnavError
+
+#: the causal solution a run can hold, in order of preference: (file, what it is)
+FORWARD_TABLES = (
+    ("trajectory_forward.csv", "error-state EKF (filtered, causal) on the same Problem"),
+    ("trajectory_filtered.csv", "online fixed-lag smoother, each keyframe at lag 0 (causal)"),
+)
+
+
+@dataclass
+class GnssFixes:
+    """GNSS fixes in the working frame: ``t_s``, ``e_m``, ``n_m``, ``u_m`` and, joined from the run's
+    residuals, ``weight`` and ``residual_norm_sigma``, plus ``offset_h_m`` (horizontal distance of the
+    fix from the smoothed IMU position interpolated to its time; the lever arm is not removed)."""
+
+    table: pd.DataFrame
+    source: str
+
+
+@dataclass
+class RunFolder:
+    out: Path
+    summary: dict
+    traj: pd.DataFrame
+    forward: pd.DataFrame | None = None
+    forward_what: str = ""
+    forward_meta: dict = field(default_factory=dict)
+    bias: pd.DataFrame | None = None
+    calibration: pd.DataFrame | None = None
+    residual_tables: dict[str, pd.DataFrame] = field(default_factory=dict)
+    gnss_qc: pd.DataFrame | None = None
+    stops: list[tuple[float, float]] = field(default_factory=list)
+    gnss: GnssFixes | None = None
+    gnss_note: str = ""
+    errors: pd.DataFrame | None = None
+    metrics: dict | None = None
+
+    @property
+    def outages(self) -> list[tuple[float, float]]:
+        return [tuple(map(float, o)) for o in self.summary.get("gnss_outages", [])]
+
+    @property
+    def withheld(self) -> list[tuple[float, float]]:
+        return [(float(a), float(a) + float(d)) for a, d in self.summary.get("gnss_withheld", [])]
+
+
+def _csv(path: Path) -> pd.DataFrame | None:
+    if not path.is_file():
+        return None
+    try:
+        return pd.read_csv(path)
+    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
+        raise DataError(path, f"cannot be read as CSV ({exc})") from None
+
+
+def read_run_folder(out, dataset=None, truth=None, max_gap_s: float = 1.0) -> RunFolder:
+    """Load a run folder; ``dataset`` overrides where the GNSS fixes are read, ``truth`` a truth.csv."""
+    out = Path(out)
+    tp = out / "trajectory.csv"
+    if not tp.is_file():
+        raise FgnavError(f"{tp}: not found (run 'fgnav run DATASET --out {out}' first)")
+    sp = out / "summary.json"
+    try:
+        summary = json.loads(sp.read_text()) if sp.is_file() else {}
+    except json.JSONDecodeError as exc:
+        raise DataError(sp, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
+    rf = RunFolder(out=out, summary=summary, traj=_csv(tp))
+    for name, what in FORWARD_TABLES:
+        meta = out / (Path(name).stem + ".json")
+        if meta.is_file():
+            rf.forward_meta = json.loads(meta.read_text())
+        f = _csv(out / name)
+        if f is not None:
+            rf.forward, rf.forward_what = f, what
+            break
+    rf.bias = _csv(out / "imu_bias.csv")
+    rf.calibration = _csv(out / "calibration.csv")
+    rf.gnss_qc = _csv(out / "gnss_qc.csv")
+    st = _csv(out / "stationary.csv")
+    if st is not None:
+        rf.stops = list(zip(st["t_start_s"].astype(float), st["t_end_s"].astype(float)))
+    for p in sorted(out.glob("*_residuals.csv")):
+        tab = _csv(p)
+        if tab is not None and len(tab):
+            rf.residual_tables[p.stem] = tab
+    rf.gnss, rf.gnss_note = _gnss_fixes(rf, dataset)
+    _truth(rf, truth, max_gap_s)
+    return rf
+
+
+def _dataset_folder(rf: RunFolder, dataset) -> Path | None:
+    if dataset is not None:
+        return Path(dataset)
+    src = rf.summary.get("dataset", {}).get("source")
+    if not src:
+        return None
+    p = Path(src)
+    if not p.is_absolute() and not p.exists():
+        p = rf.out / src  # a relative source written from another working directory
+    return p
+
+
+def _gnss_fixes(rf: RunFolder, dataset) -> tuple[GnssFixes | None, str]:
+    from ...earth import LocalFrame
+    from ...io.dataset import read_gnss
+
+    folder = _dataset_folder(rf, dataset)
+    if folder is None or not (folder / "gnss.csv").is_file():
+        where = f"{folder / 'gnss.csv'}" if folder is not None else "the dataset (summary.json names none)"
+        return None, f"GNSS fixes not shown: {where} not found (give the dataset with 'fgnav report OUT --dataset DIR')"
+    o = rf.summary.get("origin")
+    if not o:
+        return None, "GNSS fixes not shown: summary.json has no working-frame origin"
+    g, _ = read_gnss(folder / "gnss.csv")
+    p = LocalFrame(o["lat_deg"], o["lon_deg"], o["h_m"]).geodetic_to_w(g.lat_deg, g.lon_deg, g.h_m)
+    tab = pd.DataFrame({"t_s": np.asarray(g.t_s, float), "e_m": p[:, 0], "n_m": p[:, 1], "u_m": p[:, 2]})
+    tr = rf.traj
+    t = tr["t_s"].to_numpy(float)
+    inside = (tab["t_s"] >= t[0]) & (tab["t_s"] <= t[-1])
+    de = tab["e_m"] - np.interp(tab["t_s"], t, tr["e_m"])
+    dn = tab["n_m"] - np.interp(tab["t_s"], t, tr["n_m"])
+    tab["offset_h_m"] = np.where(inside, np.hypot(de, dn), np.nan)
+    res = rf.residual_tables.get("gnss_residuals")
+    tab["weight"], tab["residual_norm_sigma"] = np.nan, np.nan
+    if res is not None and "pos_weight" in res:
+        comps = [c for c in ("pos_e_sigma", "pos_n_sigma", "pos_u_sigma") if c in res]
+        r = res[["t_s", "pos_weight"]].astype(float).assign(norm=np.sqrt(np.nansum(res[comps].to_numpy(float) ** 2, axis=1)))
+        m = pd.merge_asof(tab[["t_s"]].reset_index(), r.sort_values("t_s"), on="t_s", direction="nearest",
+                          tolerance=1e-3)
+        tab.loc[m["index"], "weight"] = m["pos_weight"].to_numpy()
+        tab.loc[m["index"], "residual_norm_sigma"] = m["norm"].to_numpy()
+    withheld = np.zeros(len(tab), bool)
+    for a, b in rf.withheld:
+        withheld |= (tab["t_s"] >= a) & (tab["t_s"] <= b)
+    tab["withheld"] = withheld
+    return GnssFixes(tab, str(folder / "gnss.csv")), ""
+
+
+def _truth(rf: RunFolder, truth, max_gap_s: float) -> None:
+    """Errors against a truth: computed when ``truth`` is given, else those of 'fgnav evaluate' if present."""
+    if truth is not None:
+        from ...evaluate import evaluate
+        from ...io.dataset import read_truth
+
+        try:
+            rf.metrics, rf.errors = evaluate(rf.traj, read_truth(truth), rf.outages, max_gap_s=max_gap_s)
+        except ValueError as exc:
+            raise DataError(truth, str(exc)) from None
+        rf.metrics["truth"] = str(truth)
+        return
+    mp, ep = rf.out / "metrics.json", rf.out / "errors.csv"
+    if mp.is_file() and ep.is_file():
+        rf.metrics, rf.errors = json.loads(mp.read_text()), _csv(ep)
