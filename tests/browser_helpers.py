@@ -22,7 +22,10 @@ FLAGS = ["--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-
 DOM_PROBE = """(() => {
   const plots = [...document.querySelectorAll('div.plot')].map(el => ({
     id: el.id, svg: el.querySelectorAll('.main-svg').length,
-    points: (el.data || []).reduce((n, t) => n + ((t.x || t.y || []).filter(v => v !== null).length), 0),
+    // drawn marks: marker and bar points plus the vertices of drawn lines (what a reader sees)
+    points: el.querySelectorAll('path.point').length
+            + [...el.querySelectorAll('path.js-line')].reduce(
+                (n, p) => n + ((p.getAttribute('d') || '').match(/[ML]/g) || []).length, 0),
     height: el.getBoundingClientRect().height}));
   const sections = [...document.querySelectorAll('section')].map(s => ({
     id: s.id, level: s.dataset.level,

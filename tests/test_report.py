@@ -24,10 +24,10 @@ def test_r95_horizontal_closed_forms_and_sampling():
     # circular: P(|e| <= r) = 1 - exp(-r^2 / 2 s^2) -> r = s sqrt(-2 ln 0.05)
     s = 0.7
     r = an.r95_horizontal(np.array([np.eye(2) * s**2]))[0]
-    assert r == pytest.approx(s * np.sqrt(-2 * np.log(0.05)), rel=2e-4)
+    assert r == pytest.approx(s * np.sqrt(-2 * np.log(0.05)), rel=1e-9)
     # one axis only: the 1-D two-sided 95 % quantile
     r = an.r95_horizontal(np.array([np.diag([4.0, 0.0])]))[0]
-    assert r == pytest.approx(2.0 * 1.959964, rel=2e-4)
+    assert r == pytest.approx(2.0 * 1.959963984540054, rel=1e-9)
     # correlated, unequal: coverage by sampling (independent computation), binomial sd 0.0005
     P = np.array([[2.0, 0.9], [0.9, 0.8]])
     r = an.r95_horizontal(P[None])[0]
@@ -81,6 +81,8 @@ def test_separation_flags_exactly_the_shifted_epochs_and_wraps_heading():
     assert sep.table["d_heading_deg"].to_numpy() == pytest.approx(-0.1)
     assert sep.share_within_3sigma["east"] == pytest.approx(1 - 3 / len(t))
     assert sep.share_all_axes == pytest.approx(1 - 3 / len(t))
+    # exact difference sigma sqrt(0.4^2 - 0.3^2) = 0.265 m: 1.4 m is beyond it too; equal sigmas left out
+    assert sep.share_within_3sigma_difference == {"east": pytest.approx(1 - 4 / len(t))}
 
 
 def test_sensor_residual_layouts():

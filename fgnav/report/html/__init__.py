@@ -32,18 +32,17 @@ def build_report(out_dir, tolerance_h_m: float | None = None, truth=None, datase
     sep = an.separation(rf.forward, rf.traj) if rf.forward is not None else None
     if sep is not None and sep.matched == 0:
         sep = None
-    sensors, sensor_levels = sensors_section(rf)
-    secs = [None, plan_section(rf, acc), accuracy_section(rf, acc),
-            separation_section(rf, sep, ABSENT_FORWARD), sensors, calibration_section(rf), truth_section(rf)]
-    t_build = time.perf_counter() - t0
-    secs[0] = summary_section(rf, acc, tolerance_h_m, sep, sensor_levels, None)
+    sensors, sensor_warnings = sensors_section(rf)
+    secs = [summary_section(rf, acc, tolerance_h_m, sep, sensor_warnings), plan_section(rf, acc),
+            accuracy_section(rf, acc), separation_section(rf, sep, ABSENT_FORWARD), sensors, calibration_section(rf),
+            truth_section(rf)]
     name = rf.summary.get("dataset", {}).get("name", Path(out_dir).name)
     text = render(f"fgnav quality-control report: {name}", f"run folder {Path(out_dir).resolve()}", secs,
                   footer=f"fgnav report; tables read from {Path(out_dir).resolve()}")
     dest = Path(path) if path is not None else Path(out_dir) / REPORT_NAME
     write_page(dest, text)
     seconds = time.perf_counter() - t0
-    return dest, {"seconds": seconds, "bytes": dest.stat().st_size, "tables_s": t_build,
+    return dest, {"seconds": seconds, "bytes": dest.stat().st_size,
                   "levels": {s.key: s.level for s in secs}, "verdicts": {s.key: s.verdict for s in secs},
                   "separation": None if sep is None else {"share_all_axes": sep.share_all_axes,
                                                           "flagged_epochs": int(sep.flagged["t_s"].nunique()),

@@ -38,22 +38,25 @@ AXES = (
 
 
 def _cdf_radius(r: np.ndarray, rho: np.ndarray) -> np.ndarray:
-    """``P(z1^2 + rho z2^2 <= r^2)`` for independent unit normals (rho in [0, 1]), by quadrature over z2."""
-    from scipy.special import erf  # scipy is a dependency; special functions only
+    """``P(z1^2 + rho z2^2 <= r^2)`` for independent unit normals (rho in [0, 1]).
 
-    z2 = np.linspace(-8.0, 8.0, 801)
-    w = np.exp(-0.5 * z2**2) / np.sqrt(2.0 * np.pi) * (z2[1] - z2[0])
-    a = np.sqrt(np.maximum(r[:, None] ** 2 - rho[:, None] * z2[None, :] ** 2, 0.0))
-    return (erf(a / np.sqrt(2.0)) * w[None, :]).sum(axis=1)
+    In polar coordinates of ``(z1, z2)`` the angle is uniform and the squared radius is chi-square(2),
+    so ``P = mean over theta of 1 - exp(-r^2 / (2 (cos^2 + rho sin^2)))``: a smooth periodic integrand,
+    for which the trapezoidal rule converges exponentially (256 angles: 1e-12).
+    """
+    th = np.linspace(0.0, np.pi, 256, endpoint=False)
+    c = np.cos(th) ** 2 + rho[:, None] * np.sin(th) ** 2
+    with np.errstate(divide="ignore"):
+        return 1.0 - np.exp(-(r[:, None] ** 2) / (2.0 * c)).mean(axis=1)
 
 
 @functools.lru_cache(maxsize=1)
 def _r95_table() -> tuple[np.ndarray, np.ndarray]:
     """``f(rho)`` with ``r95 = sqrt(lambda_max) f(lambda_min / lambda_max)`` on a grid of rho, by bisection
-    (all grid points at once; about 50 ms)."""
+    (all grid points at once; a few ms)."""
     rho = np.linspace(0.0, 1.0, 101)
     lo, hi = np.full_like(rho, 1.9), np.full_like(rho, 2.5)
-    for _ in range(30):  # bracket 0.6 -> 6e-10
+    for _ in range(34):  # bracket 0.6 -> 3.5e-11
         mid = 0.5 * (lo + hi)
         below = _cdf_radius(mid, rho) < 0.95
         lo, hi = np.where(below, mid, lo), np.where(below, hi, mid)
@@ -64,7 +67,7 @@ def r95_horizontal(P_en: np.ndarray) -> np.ndarray:
     """95 % horizontal error radius [m] of 2-D Gaussian errors with covariances ``P_en`` (K,2,2).
 
     Exact for unequal axes (not the ``2.45 sigma`` of a circular error nor the ``2 DRMS`` rule):
-    ``r95 = sqrt(lambda_max) f(lambda_min / lambda_max)``, ``f`` tabulated once by quadrature
+    ``r95 = sqrt(lambda_max) f(lambda_min / lambda_max)``, ``f`` tabulated once from the polar form of the CDF (:func:`_cdf_radius`), interpolated to 5e-6
     (``f(1) = sqrt(chi2_2^-1(0.95)) = 2.4477``, ``f(0) = 1.95996``).
     """
     lam = np.linalg.eigvalsh(P_en)
@@ -180,6 +183,9 @@ class Separation:
     table: pd.DataFrame
     share_within_3sigma: dict[str, float]
     share_all_axes: float
+    #: per axis, the share within 3 sqrt(sigma_f^2 - sigma_s^2) (the exact sigma of the difference for a
+    #: filter and a smoother on the same linear-Gaussian data; epochs with sigma_f <= sigma_s left out)
+    share_within_3sigma_difference: dict[str, float]
     flagged: pd.DataFrame  # t_s, axis, separation, combined sigma, z, for every |z| > 3
     matched: int
     unmatched: int
@@ -199,7 +205,7 @@ def separation(forward: pd.DataFrame, smoothed: pd.DataFrame, tol_s: float = 1e-
     have = m[f"{cols[0]}_f"].notna()
     m = m[have].reset_index(drop=True)
     out = {"t_s": m["t_s"].to_numpy(float)}
-    share, flagged = {}, []
+    share, share_diff, flagged = {}, {}, []
     ok_all = np.ones(len(m), bool)
     for label, c, sc, angle in AXES:
         d = m[f"{c}_f"].to_numpy(float) - m[f"{c}_s"].to_numpy(float)
@@ -214,6 +220,10 @@ def separation(forward: pd.DataFrame, smoothed: pd.DataFrame, tol_s: float = 1e-
             continue
         within = np.abs(z) <= 3.0
         share[label] = float(within[fin].mean())
+        sf, ss = m[f"{sc}_f"].to_numpy(float), m[f"{sc}_s"].to_numpy(float)
+        pos = fin & (sf > ss)
+        if pos.any():
+            share_diff[label] = float(np.mean(np.abs(d[pos]) <= 3.0 * np.sqrt(sf[pos] ** 2 - ss[pos] ** 2)))
         ok_all &= within | ~fin
         bad = fin & ~within
         if bad.any():
@@ -222,7 +232,8 @@ def separation(forward: pd.DataFrame, smoothed: pd.DataFrame, tol_s: float = 1e-
     tab = pd.DataFrame(out)
     fl = (pd.concat(flagged, ignore_index=True).sort_values(["t_s", "axis"], kind="stable").reset_index(drop=True)
           if flagged else pd.DataFrame(columns=["t_s", "axis", "separation", "combined_sigma", "z"]))
-    return Separation(tab, share, float(ok_all.mean()) if len(m) else float("nan"), fl, len(m), len(s) - len(m))
+    return Separation(tab, share, float(ok_all.mean()) if len(m) else float("nan"), share_diff, fl, len(m),
+                      len(s) - len(m))
 
 
 # ------------------------------------------------------------------ per-sensor residuals

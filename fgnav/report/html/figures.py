@@ -17,19 +17,31 @@ WITHHELD_FILL = "rgba(255,127,14,0.13)"
 COLORS = ["#1f77b4", "#ff7f0e", "#2ca02c", "#d62728", "#9467bd", "#8c564b", "#e377c2", "#7f7f7f"]
 
 
-def num(x, sig: int = 5) -> list:
-    """Floats rounded to ``sig`` significant digits, NaN/inf as None (JSON null: a gap in the line)."""
+#: arrays at least this long go to the page as base64 typed arrays (plotly.js ``{dtype, bdata}``): about
+#: 10x faster to encode than JSON numbers and half the size; NaN in them is a gap, as null in a list
+TYPED_MIN = 32
+
+
+#: float32 (7 digits) is enough to draw values below this magnitude: 2 mm at 20 km, 4 ms at t = 46000 s
+F4_MAX = 1e5
+
+
+def num(x, sig: int = 5):
+    """Numbers for a figure: a list (``sig`` significant digits, NaN/inf as None) for short arrays, a
+    base64 typed array for long ones (float32 when every value is below :data:`F4_MAX` in magnitude,
+    else float64, e.g. Unix times)."""
+    import base64
+
     a = np.asarray(x, float)
+    if a.size >= TYPED_MIN:
+        fin = np.isfinite(a)
+        wide = bool(fin.any() and np.abs(a[fin]).max() >= F4_MAX)
+        t = np.where(fin, a, np.nan).astype(np.float64 if wide else np.float32)
+        return {"dtype": "f8" if wide else "f4", "bdata": base64.b64encode(t.tobytes()).decode("ascii")}
     fin = np.isfinite(a)
-    out = np.zeros_like(a)
-    if fin.any():
-        mag = np.floor(np.log10(np.maximum(np.abs(a[fin]), 1e-300)))
-        scale = 10.0 ** (sig - 1 - mag)
-        out[fin] = np.round(a[fin] * scale) / scale
-    lst = out.tolist()
-    if fin.all():
-        return lst
-    return [v if f else None for v, f in zip(lst, fin.tolist())]
+    lst = np.where(fin, a, 0.0).tolist()
+    lst = [float(f"{v:.{sig}g}") for v in lst]
+    return lst if fin.all() else [v if f else None for v, f in zip(lst, fin.tolist())]
 
 
 def thin(n: int, keep: np.ndarray | None = None, max_points: int = MAX_POINTS) -> np.ndarray:
@@ -50,9 +62,10 @@ def spans(intervals, fill: str, xref: str = "x") -> list[dict]:
 
 def layout(title: str, xlabel: str, ylabel: str, height: int = 300, **extra) -> dict:
     height += 40  # room for the legend under the axis
-    lay = {"title": {"text": title, "font": {"size": 13}}, "height": height,
+    lay = {"title": {"text": title, "font": {"size": 13}, "x": 0.01, "xanchor": "left"}, "height": height,
            "margin": {"l": 60, "r": 20, "t": 40, "b": 80},
-           "xaxis": {"title": {"text": xlabel}, "zeroline": False},
+           # "~g": 46408.5 rather than plotly's SI "46.41k" on recordings with a large time base
+           "xaxis": {"title": {"text": xlabel}, "zeroline": False, "tickformat": "~g"},
            "yaxis": {"title": {"text": ylabel}, "zeroline": False},
            "legend": {"orientation": "h", "yanchor": "top", "y": -0.3, "font": {"size": 10}},
            "hovermode": "closest", "template": None, "paper_bgcolor": "white", "plot_bgcolor": "#fafafa"}
@@ -104,14 +117,24 @@ def histogram_vs_normal(values: np.ndarray, title: str) -> dict:
     c = 0.5 * (edges[1:] + edges[:-1])
     x = np.linspace(-lim, lim, 161)
     pdf = np.exp(-0.5 * x**2) / np.sqrt(2 * np.pi)
-    title = f"{title} ({len(v)} values; beyond ±{lim:g} in the end bins)"
+    title = f"{title}, {len(v)} values"
     data = [{"type": "bar", "x": num(c), "y": num(h), "name": "residuals",
              "marker": {"color": "#7fa7d1"}, "width": float(edges[1] - edges[0])},
             line(x, pdf, "unit normal", color="#d62728", width=1.6)]
-    return {"data": data, "layout": layout(title, "normalised residual [sigma]", "density", bargap=0)}
+    return {"data": data, "layout": layout(title, f"normalised residual [sigma] (beyond ±{lim:g}: end bins)", "density",
+                                           bargap=0)}
 
 
 def rgba(hex_color: str, alpha: float) -> str:
     """``#rrggbb`` with an opacity, as a CSS ``rgba()`` colour."""
     h = hex_color.lstrip("#")
     return f"rgba({int(h[0:2], 16)},{int(h[2:4], 16)},{int(h[4:6], 16)},{alpha})"
+
+
+def robust_range(*arrays, q: float = 99.0, pad: float = 1.3) -> list[float]:
+    """A symmetric y range holding the ``q`` percentile of ``|values|`` (a start-up transient, e.g. the
+    filter's 100 m prior, would otherwise flatten every other epoch; double-click shows everything)."""
+    v = np.abs(np.concatenate([np.asarray(a, float).ravel() for a in arrays]))
+    v = v[np.isfinite(v)]
+    m = float(np.percentile(v, q)) * pad if len(v) else 1.0
+    return [-m, m] if m > 0 else [-1.0, 1.0]

@@ -73,11 +73,15 @@ def plot_div(fig_id: str, css: str = "plot") -> str:
     return f'<div class="{css}" id="{esc(fig_id)}"></div>'
 
 
-def plotly_js() -> str:
-    """The plotly.js bundle that ships in the ``plotly`` Python package (about 4.8 MB)."""
+def plotly_js() -> bytes:
+    """The plotly.js bundle that ships in the ``plotly`` Python package (about 4.8 MB), as UTF-8 bytes
+    (copied, never decoded: decoding and encoding it again cost more than the rest of a short report)."""
     from importlib.resources import files
 
-    return (files("plotly") / "package_data" / "plotly.min.js").read_text(encoding="utf-8")
+    js = (files("plotly") / "package_data" / "plotly.min.js").read_bytes()
+    if b"</script" in js.lower():
+        raise ValueError("plotly.min.js contains '</script': it cannot be inlined")
+    return js
 
 
 _CSS = """
@@ -143,8 +147,8 @@ _SCRIPT = """
 """
 
 
-def render(title: str, subtitle: str, sections: list[Section], footer: str = "") -> str:
-    """The whole page as a string."""
+def render(title: str, subtitle: str, sections: list[Section], footer: str = "") -> bytes:
+    """The whole page, UTF-8."""
     figs = {}
     for s in sections:
         dup = set(figs) & set(s.figures)
@@ -159,20 +163,24 @@ def render(title: str, subtitle: str, sections: list[Section], footer: str = "")
     # "</" inside a script element would end it: JSON escapes it as "<\\/"
     fig_json = json.dumps(figs, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
     stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
-    return (
+    head = (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"
-        f"<title>{esc(title)}</title><style>{_CSS}</style>"
-        f"<script>{plotly_js()}</script></head><body>"
+        f"<title>{esc(title)}</title><style>{_CSS}</style><script>")
+    rest = (
+        "</script></head><body>"
         f"<header><h1>{esc(title)}</h1><div class=\"meta\">{esc(subtitle)} · report made {stamp}</div></header>"
         f"<nav>{nav}</nav><main>{body}<p class=\"note\">{esc(footer)}</p></main>"
         f"<script type=\"application/json\" id=\"fgnav-figures\">{fig_json}</script>"
         f"<script>{_SCRIPT}</script></body></html>\n"
     )
+    return head.encode() + plotly_js() + rest.encode()
 
 
-def write_page(path: Path, text: str) -> Path:
-    from ...io.atomic import write_text
+def write_page(path: Path, page: bytes) -> Path:
+    """Write the page atomically (a failed write never leaves half a report)."""
+    from ...io.atomic import atomic_path
 
-    write_text(path, text)
+    with atomic_path(path) as tmp:
+        Path(tmp).write_bytes(page)
     return path

@@ -12,6 +12,9 @@ from .page import Section, esc, fmt, plot_div, table, worst
 
 #: chi-square/dof of full-weight residuals above which a sensor's noise is called underestimated
 CHI2_WARN = 1.5
+#: ... and below which the stated noise is called pessimistic (or a modelled error state absorbs the
+#: measurements, e.g. the GNSS receiver bias): said, not a warning -- the sigmas err on the safe side
+CHI2_LOW = 0.1
 #: share of epochs whose separation must be within 3 combined sigma on every axis
 SEPARATION_OK_SHARE = 0.99
 
@@ -115,7 +118,7 @@ def _gnss_findings(rf: RunFolder) -> tuple[str, str, str]:
 
 
 def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None, sep: an.Separation | None,
-                    sensor_levels: list[str], report_s: float | None) -> Section:
+                    sensor_warnings: list[str]) -> Section:
     s = rf.summary
     d = s.get("dataset", {})
     t = rf.traj["t_s"].to_numpy(float)
@@ -136,8 +139,7 @@ def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None
     if tm:
         rtf = s.get("real_time_factor")
         facts.append(["run time", f"{tm.get('total_s', float('nan')):.2f} s"
-                      + (f" ({rtf:.0f}x real time)" if rtf else "")
-                      + (f"; report {report_s:.2f} s" if report_s is not None else "")])
+                      + (f" ({rtf:.0f}x real time)" if rtf else "")])
     claim = acc.claim
     acc_rows = [["horizontal (radius)", claim.get("horizontal_m"), acc.worst.get("horizontal_m", (None,))[0], "m"],
                 ["vertical", claim.get("vertical_m"), acc.worst.get("vertical_m", (None,))[0], "m"],
@@ -170,9 +172,11 @@ def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None
     if glevel == "warn":
         levels.append("warn")
         reasons.append(gline.split(" — ")[0])
-    if "warn" in sensor_levels:
+    for w in sensor_warnings:
+        if w.split(":")[0].startswith("gnss_pos") and glevel == "warn":
+            continue  # said already by the GNSS findings
         levels.append("warn")
-        reasons.append("a sensor's residuals exceed its stated noise (per-sensor section)")
+        reasons.append(w.split(": ", 1)[0] + ": " + w.split(" — ", 1)[-1])
     level = worst(*levels)
     head = {"ok": "Usable", "warn": "Usable with reservations", "fail": "Not usable"}[level]
     h = claim.get("horizontal_m")
@@ -198,7 +202,8 @@ def plan_section(rf: RunFolder, acc: an.Accuracy) -> Section:
     idx = fg.thin(len(tr))
     t = tr["t_s"].to_numpy(float)
     text = [f"t {t[i]:.1f} s, σh {sh[i]:.3f} m" for i in idx]
-    data = [fg.line(tr["e_m"].to_numpy()[idx], tr["n_m"].to_numpy()[idx], "trajectory", color="#999", width=1, sig=8,
+    data = _fix_traces(rf) + [
+            fg.line(tr["e_m"].to_numpy()[idx], tr["n_m"].to_numpy()[idx], "trajectory", color="#999", width=1, sig=8,
                     hoverinfo="skip"),
             fg.markers(tr["e_m"].to_numpy()[idx], tr["n_m"].to_numpy()[idx], "trajectory, coloured by horizontal σ",
                        size=4, text=text, sig=8,
@@ -215,11 +220,6 @@ def plan_section(rf: RunFolder, acc: an.Accuracy) -> Section:
     note = ""
     if rf.gnss is not None:
         g = rf.gnss.table
-        good = g[(g["weight"] >= an.DOWN_WEIGHTED) & ~g["withheld"]]
-        gi = fg.thin(len(good))
-        data.append(fg.markers(good["e_m"].to_numpy()[gi], good["n_m"].to_numpy()[gi], "GNSS fix (full weight)",
-                               color="rgba(31,119,180,0.35)", size=4, symbol="cross-thin", sig=8,
-                               marker={"size": 5, "symbol": "cross-thin", "line": {"width": 1, "color": "#1f77b4"}}))
         wh = g[g["withheld"]]
         if len(wh):
             data.append(fg.markers(wh["e_m"], wh["n_m"], "GNSS fix withheld", color="#ff7f0e", size=4, sig=8))
@@ -242,6 +242,17 @@ def plan_section(rf: RunFolder, acc: an.Accuracy) -> Section:
     lay["yaxis"].update(scaleanchor="x", scaleratio=1)
     body = plot_div("fig-plan", "plot tall") + note
     return Section("plan", "Plan view", level, verdict, body, {"fig-plan": {"data": data, "layout": lay}})
+
+
+def _fix_traces(rf: RunFolder) -> list[dict]:
+    """GNSS fixes used at full weight: drawn first, under the trajectory."""
+    if rf.gnss is None:
+        return []
+    g = rf.gnss.table
+    good = g[(g["weight"] >= an.DOWN_WEIGHTED) & ~g["withheld"]]
+    gi = fg.thin(len(good))
+    return [fg.markers(good["e_m"].to_numpy()[gi], good["n_m"].to_numpy()[gi], "GNSS fix (full weight)", sig=8,
+                       marker={"size": 6, "symbol": "cross-thin", "line": {"width": 1, "color": "rgba(31,119,180,0.5)"}})]
 
 
 def accuracy_section(rf: RunFolder, acc: an.Accuracy) -> Section:
@@ -288,6 +299,8 @@ def separation_section(rf: RunFolder, sep: an.Separation | None, absent_hint: st
               ("att", "attitude", "deg", an.AXES[6:9])]
     for key, name, unit, axes in groups:
         data = []
+        yr = fg.robust_range(*(sep.table[f"d_{c}"] for _, c, _, _ in axes),
+                             *(3 * sep.table[f"s_{c}"] for _, c, _, _ in axes))
         for i, (lab, c, _, _) in enumerate(axes):
             z = sep.table[f"z_{c}"].to_numpy(float)
             idx = fg.thin(len(t), np.abs(z) > 3)
@@ -299,8 +312,10 @@ def separation_section(rf: RunFolder, sep: an.Separation | None, absent_hint: st
             data.append(fg.line(t[idx], -s3, f"{lab}: −3σ", color=fg.COLORS[i], width=0.8, dash="dot",
                                 legendgroup=lab, showlegend=False))
         figs[f"fig-sep-{key}"] = {"data": data, "layout": fg.layout(
-            f"{name}: forward − smoothed with ±3 combined sigma", "t [s]", f"[{unit}]", height=280, shapes=_marks(rf))}
-    share_rows = [[lab, 100 * sep.share_within_3sigma[lab]] for lab, *_ in an.AXES if lab in sep.share_within_3sigma]
+            f"{name}: forward − smoothed with ±3 combined sigma", "t [s]", f"[{unit}]", height=280, shapes=_marks(rf),
+            yaxis={"title": {"text": f"[{unit}]"}, "range": yr, "zeroline": False})}
+    share_rows = [[lab, 100 * sep.share_within_3sigma[lab], 100 * sep.share_within_3sigma_difference.get(lab, np.nan)]
+                  for lab, *_ in an.AXES if lab in sep.share_within_3sigma]
     fl = sep.flagged
     level = "ok" if sep.share_all_axes >= SEPARATION_OK_SHARE else "warn"
     n_ep = fl["t_s"].nunique() if len(fl) else 0
@@ -316,7 +331,9 @@ def separation_section(rf: RunFolder, sep: an.Separation | None, absent_hint: st
               "data (docs/report.md), so an epoch beyond it is a strong sign that one of the two is wrong there.</p>"
             + _MARK_NOTE + "".join(plot_div(k) for k in figs)
             + '<div class="cols"><div><h3>Share within 3 sigma per axis [%]</h3>'
-            + table(["axis", "within 3σ [%]"], share_rows) + "</div>")
+            + table(["axis", "within 3 combined σ [%]", "within 3 sqrt(σf² − σs²) [%]"], share_rows)
+            + '<p class="note">The second column uses the exact sigma of the difference for a filter and a smoother on '
+              "the same linear-Gaussian data (epochs with σf ≤ σs left out): stricter, shown for reference.</p></div>")
     if len(fl):
         agg = [[a, b, n, ", ".join(sorted(set(fl[(fl["t_s"] >= a) & (fl["t_s"] <= b)]["axis"]))),
                 float(np.abs(fl[(fl["t_s"] >= a) & (fl["t_s"] <= b)]["z"]).max())] for a, b, n in epochs]

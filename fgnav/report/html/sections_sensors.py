@@ -8,7 +8,7 @@ from . import analysis as an
 from . import figures as fg
 from .folder import RunFolder
 from .page import Section, esc, plot_div, table, worst
-from .sections_nav import _MARK_NOTE, CHI2_WARN, _marks
+from .sections_nav import _MARK_NOTE, CHI2_LOW, CHI2_WARN, _marks
 
 #: estimability below which a calibration state is called poorly determined by the data
 MU_WEAK = 0.5
@@ -20,14 +20,20 @@ def sensor_verdict(s: an.SensorResiduals) -> tuple[str, str]:
     chi = s.chi2_per_dof(only_full_weight=True)
     dw = int(((s.weight < an.DOWN_WEIGHTED) & (s.weight >= an.REJECTED_WEIGHT)).sum())
     rej = int((s.weight < an.REJECTED_WEIGHT).sum())
-    level = "warn" if (np.isfinite(chi) and chi > CHI2_WARN) or (rej + dw) > 0.05 * n else "ok"
+    many = (rej + dw) > 0.05 * n
+    level = "warn" if (np.isfinite(chi) and chi > CHI2_WARN) or many else "ok"
     line = (f"{s.name}: {n} measurements, chi²/dof {chi:.2f} (full-weight), {dw} down-weighted, {rej} rejected")
+    if many:
+        line += f" — {100 * (rej + dw) / n:.1f} % not trusted (more than 5 %)"
     if np.isfinite(chi) and chi > CHI2_WARN:
         line += " — residuals larger than the stated noise"
+    elif np.isfinite(chi) and chi < CHI2_LOW:
+        line += " — residuals far below the stated noise (pessimistic sigma, or absorbed by a modelled error state)"
     return level, line
 
 
 def sensors_section(rf: RunFolder) -> tuple[Section, list[str]]:
+    """The section and the verdict lines of the sensors that warn (for the summary)."""
     groups = [g for stem, tab in rf.residual_tables.items() for g in an.sensor_residuals(stem, tab)]
     if not groups:
         return Section("sensors", "Per sensor", "absent", "section absent: no residual tables in the run folder",
@@ -53,7 +59,7 @@ def sensors_section(rf: RunFolder) -> tuple[Section, list[str]]:
         figs[fid] = {"data": data, "layout": fg.layout(f"{s.name}: normalised residuals", "t [s]", "[sigma]",
                                                        height=280, shapes=_marks(rf))}
         hid, wid = f"fig-hist-{k}", f"fig-w-{k}"
-        figs[hid] = fg.histogram_vs_normal(s.components.ravel(), f"{s.name}: histogram against N(0, 1)")
+        figs[hid] = fg.histogram_vs_normal(s.components.ravel(), f"{s.name} against N(0, 1)")
         widx = fg.thin(len(s.t_s), flagged)
         figs[wid] = {"data": [fg.markers(s.t_s[widx], s.weight[widx], "robust weight", color="#444", size=3, sig=4)],
                      "layout": fg.layout(f"{s.name}: robust weight", "t [s]", "weight", height=200,
@@ -76,9 +82,12 @@ def sensors_section(rf: RunFolder) -> tuple[Section, list[str]]:
             f"robust weight below 1; rejected: weight below {an.REJECTED_WEIGHT}.</p>")
     level = worst(*levels)
     bad = [ln for lv, ln in zip(levels, lines) if lv == "warn"]
-    verdict = "; ".join(bad) if bad else f"{len(groups)} sensor groups, all consistent with their stated noise"
+    low = [s.name for s in groups if s.chi2_per_dof(True) < CHI2_LOW]
+    verdict = "; ".join(bad) if bad else (
+        f"{len(groups)} sensor groups, none with residuals above the stated noise"
+        + (f"; far below it: {', '.join(low)}" if low else ""))
     return Section("sensors", "Per sensor", level, verdict, summary_tab + note + _MARK_NOTE + "".join(parts),
-                   figs), levels
+                   figs), bad
 
 
 def calibration_section(rf: RunFolder) -> Section:
