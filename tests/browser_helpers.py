@@ -55,6 +55,8 @@ class Browser:
         self.profile = Path(profile_dir)
         self.profile.mkdir(parents=True, exist_ok=True)
         self.width, self.height, self.timeout_s = width, height, timeout_s
+        self._timeout_exc = websocket.WebSocketTimeoutException
+        self.ws = None
         self.proc = subprocess.Popen([exe, *FLAGS, f"--user-data-dir={self.profile}", "--remote-debugging-port=0",
                                       f"--window-size={width},{height}", "about:blank"],
                                      stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
@@ -81,7 +83,7 @@ class Browser:
         self.close()
 
     def close(self) -> None:
-        if getattr(self, "ws", None) is not None:
+        if self.ws is not None:
             self.ws.close()
         if self.proc.poll() is None:
             self.proc.terminate()
@@ -113,7 +115,7 @@ class Browser:
                 msg = json.loads(self.ws.recv())
                 if "method" in msg:
                     self.events.append(msg)
-            except Exception:  # noqa: BLE001 - a receive timeout: poll again
+            except self._timeout_exc:  # nothing arrived: poll the condition again
                 pass
             finally:
                 self.ws.settimeout(self.timeout_s)

@@ -11,6 +11,7 @@ import pandas as pd
 import pytest
 
 from fgnav.cli import main
+from fgnav.errors import OutputError
 from fgnav.report.html import analysis as an
 from fgnav.report.html import build_report
 from fgnav.report.html.compare_report import build_compare_report
@@ -188,6 +189,8 @@ def test_report_with_truth_and_cli(run_folder, capsys):
     assert "ANEES" in text.split('id="truth"')[1][:2000]
     assert "truth" in capsys.readouterr().out
     assert main(["report", str(out / "nonexistent")]) == 2
+    with pytest.raises(OutputError, match="cannot write the report"):
+        build_report(out, path=out / "trajectory.csv" / "report.html")  # a file where a folder must be
 
 
 def test_compare_report_side_by_side(run_folder, tmp_path):

@@ -159,8 +159,11 @@ def _separation(trajs: dict, marks) -> Section:
             height=280, shapes=marks)}
     level = "warn" if "warn" in levels else "ok"
     head = ["pair", "epochs", "all axes [%]"] + [f"{lab} [%]" for lab, *_ in an.AXES] + ["flagged epochs"]
+    note = ('<p class="note">Causal: ekf (filtered) and online (the fixed-lag smoother\'s estimate at its lag, what '
+            "was available online); combined sigma sqrt(σ_causal² + σ_smoothed²), as in a run's report "
+            "(docs/report.md).</p>")
     return Section("separation", "Forward against smoothed", level, "; ".join(lines),
-                   table(head, rows) + "".join(plot_div(k) for k in figs), figs)
+                   note + table(head, rows) + "".join(plot_div(k) for k in figs), figs)
 
 
 def _errors(cmp: dict, trajs: dict, errs: dict, marks) -> Section:

@@ -110,7 +110,7 @@ def histogram_vs_normal(values: np.ndarray, title: str) -> dict:
     """Density histogram of normalised residuals with the unit normal density over it."""
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
-    lim = max(4.0, min(float(np.nanmax(np.abs(v))) if len(v) else 4.0, 10.0))
+    lim = float(np.ceil(max(4.0, min(float(np.nanmax(np.abs(v))) if len(v) else 4.0, 10.0))))
     edges = np.linspace(-lim, lim, 61)
     clipped = np.clip(v, -lim, lim)
     h, _ = np.histogram(clipped, bins=edges, density=True)

@@ -109,10 +109,7 @@ def _dataset_folder(rf: RunFolder, dataset) -> Path | None:
     src = rf.summary.get("dataset", {}).get("source")
     if not src:
         return None
-    p = Path(src)
-    if not p.is_absolute() and not p.exists():
-        p = rf.out / src  # a relative source written from another working directory
-    return p
+    return Path(src)  # as given to 'fgnav run': relative to the directory it was run from
 
 
 def _gnss_fixes(rf: RunFolder, dataset) -> tuple[GnssFixes | None, str]:

@@ -179,8 +179,12 @@ def render(title: str, subtitle: str, sections: list[Section], footer: str = "")
 
 def write_page(path: Path, page: bytes) -> Path:
     """Write the page atomically (a failed write never leaves half a report)."""
+    from ...errors import OutputError
     from ...io.atomic import atomic_path
 
-    with atomic_path(path) as tmp:
-        Path(tmp).write_bytes(page)
+    try:
+        with atomic_path(path) as tmp:
+            Path(tmp).write_bytes(page)
+    except OSError as exc:
+        raise OutputError(f"{path}: cannot write the report ({exc.strerror or exc})") from None
     return path
