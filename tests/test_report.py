@@ -163,6 +163,18 @@ def test_report_without_forward_says_how_to_get_it(run_folder, tmp_path):
     assert "fgnav run DATASET --out OUT --report" in path.read_text()
 
 
+def test_forward_table_of_an_earlier_run_is_not_used(run_folder, tmp_path):
+    _, out, _ = run_folder
+    cp = tmp_path / "run"
+    shutil.copytree(out, cp)
+    s = json.loads((cp / "summary.json").read_text())
+    s["timings_s"]["total_s"] += 1.0  # a later run into the same folder rewrote the summary
+    (cp / "summary.json").write_text(json.dumps(s))
+    path, info = build_report(cp)
+    assert info["levels"]["separation"] == "absent"
+    assert "from an earlier run" in info["verdicts"]["separation"]
+
+
 def test_integrity_block_is_rendered(run_folder, tmp_path):
     _, out, _ = run_folder
     cp = tmp_path / "run"

@@ -48,10 +48,20 @@ def write_forward(rec, options, out_dir) -> dict:
     seconds = time.perf_counter() - t0
     write_csv(out / FORWARD_CSV, sol.navigation_table(), float_format="%.10g")
     meta = {"written": True, "method": "ekf", "seconds": seconds, "sensors_left_out": left_out,
+            "summary_sha1": summary_fingerprint(out),
             "note": ("error-state EKF on the same problem" + (f", without {', '.join(left_out)} (no Kalman update)"
                                                              if left_out else ""))}
     write_json(out / FORWARD_JSON, meta)
     return meta
+
+
+def summary_fingerprint(out: Path) -> str | None:
+    """SHA-1 of the run's ``summary.json``: ties the forward table to the run it was computed with (a
+    later run into the same folder rewrites the summary, and the report then ignores a stale table)."""
+    import hashlib
+
+    p = Path(out) / "summary.json"
+    return hashlib.sha1(p.read_bytes()).hexdigest() if p.is_file() else None
 
 
 def _absent(out: Path, reason: str) -> dict:

@@ -80,14 +80,7 @@ def read_run_folder(out, dataset=None, truth=None, max_gap_s: float = 1.0) -> Ru
     except json.JSONDecodeError as exc:
         raise DataError(sp, f"not valid JSON ({exc.msg})", line=exc.lineno) from None
     rf = RunFolder(out=out, summary=summary, traj=_csv(tp))
-    for name, what in FORWARD_TABLES:
-        meta = out / (Path(name).stem + ".json")
-        if meta.is_file():
-            rf.forward_meta = json.loads(meta.read_text())
-        f = _csv(out / name)
-        if f is not None:
-            rf.forward, rf.forward_what = f, what
-            break
+    _forward(rf)
     rf.bias = _csv(out / "imu_bias.csv")
     rf.calibration = _csv(out / "calibration.csv")
     rf.gnss_qc = _csv(out / "gnss_qc.csv")
@@ -101,6 +94,27 @@ def read_run_folder(out, dataset=None, truth=None, max_gap_s: float = 1.0) -> Ru
     rf.gnss, rf.gnss_note = _gnss_fixes(rf, dataset)
     _truth(rf, truth, max_gap_s)
     return rf
+
+
+def _forward(rf: RunFolder) -> None:
+    """The causal table of this run: the EKF's when its fingerprint matches summary.json, else the online
+    mode's lag-0 table when the run was online; a table left by an earlier run is not used."""
+    from ..forward import FORWARD_CSV, FORWARD_JSON, summary_fingerprint
+
+    meta_path = rf.out / FORWARD_JSON
+    if meta_path.is_file():
+        rf.forward_meta = json.loads(meta_path.read_text())
+        f = _csv(rf.out / FORWARD_CSV)
+        if f is not None:
+            sha = rf.forward_meta.get("summary_sha1")
+            if sha is None or sha == summary_fingerprint(rf.out):  # tables of fgnav 0.1.0 have none
+                rf.forward, rf.forward_what = f, FORWARD_TABLES[0][1]
+                return
+            rf.forward_meta = {"reason": f"{FORWARD_CSV} is from an earlier run into this folder"}
+    if rf.summary.get("mode") == "online":
+        f = _csv(rf.out / FORWARD_TABLES[1][0])
+        if f is not None:
+            rf.forward, rf.forward_what = f, FORWARD_TABLES[1][1]
 
 
 def _dataset_folder(rf: RunFolder, dataset) -> Path | None:
