@@ -52,9 +52,12 @@ def add_parsers(sub) -> None:
         _report_flags(g, with_truth=False)
 
 
-def _print(path: Path, info: dict, run_s: float | None = None) -> None:
+def _print(path: Path, info: dict, run_s: float | None = None, run_cpu_s: float | None = None) -> None:
     share = f"; {100 * info['seconds'] / run_s:.1f} % of the run's {run_s:.1f} s" if run_s else ""
-    print(f"  report: {path} ({info['bytes'] / 1e6:.1f} MB, built in {info['seconds']:.2f} s{share})")
+    if run_cpu_s:  # CPU time: the ratio that does not depend on what else the machine runs
+        share += (f"; CPU {info['cpu_s']:.2f} s, {100 * info['cpu_s'] / run_cpu_s:.1f} % of the run's "
+                  f"{run_cpu_s:.1f} s")
+    print(f"  report: {path} ({info['bytes']} bytes, built in {info['seconds']:.2f} s{share})")
     print(f"  report verdict: {info['verdicts']['summary']}")
 
 
@@ -83,16 +86,18 @@ def report_after_run(args, rec, options, summary: dict) -> None:
     from .report.html import build_report
 
     out = Path(args.out)
+    run_cpu_s = time.process_time()  # this process so far: reading, solving, writing the run's outputs
     if options.mode != "online":
         meta = write_forward(rec, options, out)
         if meta["written"]:
             print(f"  forward solution: {meta['note']}, {meta['seconds']:.1f} s (trajectory_forward.csv)")
         else:
             print(f"  forward solution not computed: {meta['reason']}")
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     path, info = build_report(out, tolerance_h_m=args.tolerance_h, dataset=args.dataset)
-    info["seconds"] = time.perf_counter() - t0
-    _print(path, info, summary.get("timings_s", {}).get("total_s") or summary.get("timings_s", {}).get("processing_s"))
+    info["seconds"], info["cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
+    tm = summary.get("timings_s", {})
+    _print(path, info, tm.get("total_s") or tm.get("processing_s"), run_cpu_s)
 
 
 def report_after_compare(args) -> None:

@@ -114,7 +114,10 @@ def _forward(rf: RunFolder) -> None:
     if rf.summary.get("mode") == "online":
         f = _csv(rf.out / FORWARD_TABLES[1][0])
         if f is not None:
-            rf.forward, rf.forward_what = f, FORWARD_TABLES[1][1]
+            lag = rf.summary.get("online", {}).get("lag_s")
+            rf.forward = f
+            rf.forward_what = FORWARD_TABLES[1][1] + (f", against its estimate at lag {lag:g} s (trajectory.csv)"
+                                                      if lag is not None else "")
 
 
 def _dataset_folder(rf: RunFolder, dataset) -> Path | None:
