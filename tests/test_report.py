@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import json
 import shutil
-from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -127,7 +126,7 @@ def run_folder(tmp_path_factory):
 
 
 def test_run_report_writes_forward_table_and_page(run_folder):
-    ds, out, _ = run_folder
+    _ds, out, _ = run_folder
     assert (out / "report.html").is_file() and (out / "trajectory_forward.csv").is_file()
     fw, sm = pd.read_csv(out / "trajectory_forward.csv"), pd.read_csv(out / "trajectory.csv")
     assert np.allclose(fw["t_s"], sm["t_s"])  # the EKF at the smoother's keyframes
@@ -170,7 +169,7 @@ def test_forward_table_of_an_earlier_run_is_not_used(run_folder, tmp_path):
     s = json.loads((cp / "summary.json").read_text())
     s["timings_s"]["total_s"] += 1.0  # a later run into the same folder rewrote the summary
     (cp / "summary.json").write_text(json.dumps(s))
-    path, info = build_report(cp)
+    _path, info = build_report(cp)
     assert info["levels"]["separation"] == "absent"
     assert "from an earlier run" in info["verdicts"]["separation"]
 

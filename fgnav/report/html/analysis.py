@@ -67,8 +67,9 @@ def r95_horizontal(P_en: np.ndarray) -> np.ndarray:
     """95 % horizontal error radius [m] of 2-D Gaussian errors with covariances ``P_en`` (K,2,2).
 
     Exact for unequal axes (not the ``2.45 sigma`` of a circular error nor the ``2 DRMS`` rule):
-    ``r95 = sqrt(lambda_max) f(lambda_min / lambda_max)``, ``f`` tabulated once from the polar form of the CDF (:func:`_cdf_radius`), interpolated to 5e-6
-    (``f(1) = sqrt(chi2_2^-1(0.95)) = 2.4477``, ``f(0) = 1.95996``).
+    ``r95 = sqrt(lambda_max) f(lambda_min / lambda_max)``, ``f`` tabulated once from the polar form of
+    the CDF (:func:`_cdf_radius`) and interpolated (relative error 5e-6); ``f(1) = sqrt(-2 ln 0.05) =
+    2.44775``, ``f(0) = 1.95996``, both reproduced to 1e-11.
     """
     lam = np.linalg.eigvalsh(P_en)
     lam = np.maximum(lam, 0.0)
@@ -284,7 +285,7 @@ def sensor_residuals(stem: str, table: pd.DataFrame) -> list[SensorResiduals]:
     if "t_s" not in table:
         return []
     t = table["t_s"].to_numpy(float)
-    prefix = stem[: -len("_residuals")] if stem.endswith("_residuals") else stem
+    prefix = stem.removesuffix("_residuals")
     out = []
     if {"sensor", "residual_sigma", "weight"} <= set(table.columns):
         used = table["used"].astype(bool).to_numpy() if "used" in table else np.ones(len(table), bool)

@@ -5,6 +5,7 @@ from __future__ import annotations
 import datetime
 import html
 import json
+import math
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -48,7 +49,7 @@ def fmt(v, digits: int = 3) -> str:
     if isinstance(v, int):
         return str(v)
     if isinstance(v, float):
-        if v != v:
+        if math.isnan(v):
             return "–"
         if v == 0 or 1e-3 <= abs(v) < 1e5:
             return f"{v:.{digits}f}"
@@ -162,7 +163,7 @@ def render(title: str, subtitle: str, sections: list[Section], footer: str = "")
         f"{s.body}</section>" for s in sections)
     # "</" inside a script element would end it: JSON escapes it as "<\\/"
     fig_json = json.dumps(figs, separators=(",", ":"), allow_nan=False).replace("</", "<\\/")
-    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC")
+    stamp = datetime.datetime.now(datetime.UTC).strftime("%Y-%m-%d %H:%M UTC")
     head = (
         "<!DOCTYPE html>\n<html lang=\"en\"><head><meta charset=\"utf-8\">"
         "<meta name=\"viewport\" content=\"width=device-width, initial-scale=1\">"

@@ -187,7 +187,7 @@ def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None
     elif ilevel == "absent":
         verdict += " (integrity status not computed)"
     findings = (f"<p><b>{esc(gline)}</b></p>" if gline else "") + ghtml
-    body = (f'<div class="cols"><div><table class="kv"><tbody>'
+    body = ('<div class="cols"><div><table class="kv"><tbody>'
             + "".join(f"<tr><td>{esc(k)}</td><td>{esc(v)}</td></tr>" for k, v in facts)
             + f"</tbody></table><h3>Integrity</h3>{ihtml}</div>"
             f"<div>{acc_html}{tol_html}{findings}</div></div>" + _input_html(s))
@@ -370,8 +370,8 @@ def truth_section(rf: RunFolder) -> Section:
                 continue
             idx = fg.thin(len(t))
             s3 = 3 * tr[sc].to_numpy()[idx]
-            data = fg.band(t[idx], -s3, s3, "±3σ") + [fg.line(t[idx], e[ec].to_numpy()[idx], "error", color="#1f77b4",
-                                                             width=1)]
+            data = fg.band(t[idx], -s3, s3, "±3σ", color=fg.rgba(fg.COLORS[0], 0.2))
+            data.append(fg.line(t[idx], e[ec].to_numpy()[idx], "error", color=fg.COLORS[0], width=1))
             figs[f"fig-err-{g}-{lab}"] = {"data": data, "layout": fg.layout(
                 f"{lab} error [{unit}] with ±3σ", "t [s]", f"[{unit}]", height=230, shapes=_marks(rf),
                 showlegend=False)}
