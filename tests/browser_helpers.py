@@ -164,3 +164,9 @@ class Browser:
             self.call("Emulation.clearDeviceMetricsOverride")
         Path(path).write_bytes(base64.b64decode(r["data"]))
         return Path(path)
+
+    def pdf(self, path: Path) -> Path:
+        """Print the page (the print style sheet) to PDF."""
+        r = self.call("Page.printToPDF", printBackground=True, preferCSSPageSize=False)
+        Path(path).write_bytes(base64.b64decode(r["data"]))
+        return Path(path)

@@ -245,8 +245,15 @@ def test_report_in_headless_chromium(run_folder, tmp_path):
         dom = b.load(path)
         shot = b.screenshot(tmp_path / "report-first-screen.png")
         b.screenshot(tmp_path / "report-full.png", full_page=True)
+        pdf = b.pdf(tmp_path / "report.pdf")  # printable
         errors = b.console_errors()
+        # the harness sees what it must fail on: a console error and an uncaught exception
+        bad = tmp_path / "bad.html"
+        bad.write_text("<html><body><script>console.error('made to fail'); undefinedFunction();</script></body></html>")
+        b.load(bad)
+        seen = b.console_errors()[len(errors):]
     assert errors == []
+    assert any("made to fail" in e for e in seen) and any("undefinedFunction" in e for e in seen), seen
     assert [s["id"] for s in dom["sections"]] == ["summary", "plan", "accuracy", "separation", "sensors",
                                                   "calibration", "truth"]
     for s in dom["sections"]:
@@ -255,3 +262,4 @@ def test_report_in_headless_chromium(run_folder, tmp_path):
     for p in dom["plots"]:
         assert p["svg"] > 0 and p["points"] > 0 and p["height"] > 100, p
     assert shot.stat().st_size > 20_000
+    assert pdf.read_bytes()[:5] == b"%PDF-" and pdf.stat().st_size > 50_000
