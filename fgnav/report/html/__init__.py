@@ -33,9 +33,12 @@ def build_report(out_dir, tolerance_h_m: float | None = None, truth=None, datase
     if sep is not None and sep.matched == 0:
         sep = None
     sensors, sensor_warnings = sensors_section(rf)
+    truth = truth_section(rf)
+    if truth.level == "warn":  # errors against a reference outside their sigmas: the summary says so
+        sensor_warnings = [*sensor_warnings, f"against truth: {truth.verdict}"]
     secs = [summary_section(rf, acc, tolerance_h_m, sep, sensor_warnings), plan_section(rf, acc),
             accuracy_section(rf, acc), separation_section(rf, sep, ABSENT_FORWARD), sensors, calibration_section(rf),
-            truth_section(rf)]
+            truth]
     name = rf.summary.get("dataset", {}).get("name", Path(out_dir).name)
     text = render(f"fgnav quality-control report: {name}", f"run folder {Path(out_dir).resolve()}", secs,
                   footer=f"fgnav report; tables read from {Path(out_dir).resolve()}")

@@ -118,7 +118,8 @@ def _gnss_findings(rf: RunFolder) -> tuple[str, str, str]:
 
 
 def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None, sep: an.Separation | None,
-                    sensor_warnings: list[str]) -> Section:
+                    warnings: list[str]) -> Section:
+    """``warnings``: verdict lines of the sections that warn (sensors, truth), ``name: ... — why``."""
     s = rf.summary
     d = s.get("dataset", {})
     t = rf.traj["t_s"].to_numpy(float)
@@ -172,11 +173,11 @@ def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None
     if glevel == "warn":
         levels.append("warn")
         reasons.append(gline.split(" — ")[0])
-    for w in sensor_warnings:
+    for w in warnings:
         if w.split(":")[0].startswith("gnss_pos") and glevel == "warn":
             continue  # said already by the GNSS findings
         levels.append("warn")
-        reasons.append(w.split(": ", 1)[0] + ": " + w.split(" — ", 1)[-1])
+        reasons.append(w.split(": ", 1)[0] + ": " + w.split(" — ", 1)[1] if " — " in w else w)
     level = worst(*levels)
     head = {"ok": "Usable", "warn": "Usable with reservations", "fail": "Not usable"}[level]
     h = claim.get("horizontal_m")
