@@ -174,6 +174,22 @@ def test_forward_table_of_an_earlier_run_is_not_used(run_folder, tmp_path):
     assert "from an earlier run" in info["verdicts"]["separation"]
 
 
+def test_online_folder_uses_its_lag0_table_only_when_the_run_was_online(run_folder, tmp_path):
+    _, out, _ = run_folder
+    cp = tmp_path / "run"
+    shutil.copytree(out, cp)
+    (cp / "trajectory_forward.csv").rename(cp / "trajectory_filtered.csv")
+    (cp / "trajectory_forward.json").unlink()
+    _, info = build_report(cp)
+    assert info["levels"]["separation"] == "absent"  # an offline run: a lag-0 table would be stale
+    s = json.loads((cp / "summary.json").read_text())
+    s.update(mode="online", online={"lag_s": 10.0})
+    (cp / "summary.json").write_text(json.dumps(s))
+    path, info = build_report(cp)
+    assert info["levels"]["separation"] != "absent" and info["separation"]["matched"] > 100
+    assert "at lag 0 (causal), against its estimate at lag 10 s" in path.read_text()
+
+
 def test_integrity_block_is_rendered(run_folder, tmp_path):
     _, out, _ = run_folder
     cp = tmp_path / "run"
