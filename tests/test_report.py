@@ -190,6 +190,19 @@ def test_online_folder_uses_its_lag0_table_only_when_the_run_was_online(run_fold
     assert "at lag 0 (causal), against its estimate at lag 10 s" in path.read_text()
 
 
+def test_run_without_marginals_claims_no_accuracy(run_folder, tmp_path):
+    _, out, _ = run_folder
+    cp = tmp_path / "run"
+    shutil.copytree(out, cp)
+    tab = pd.read_csv(cp / "trajectory.csv")
+    tab[[c for c in tab.columns if c.startswith(("sigma_", "rho_"))]] = np.nan
+    tab.to_csv(cp / "trajectory.csv", index=False)
+    _, info = build_report(cp, tolerance_h_m=3.0)
+    assert info["levels"]["accuracy"] == "absent" and info["levels"]["separation"] == "absent"
+    assert info["levels"]["summary"] == "warn" and "no accuracy can be claimed" in info["verdicts"]["summary"]
+    assert "0.0 % of the run meets 3 m" in info["verdicts"]["summary"]
+
+
 def test_integrity_block_is_rendered(run_folder, tmp_path):
     _, out, _ = run_folder
     cp = tmp_path / "run"
@@ -257,11 +270,18 @@ def test_report_in_headless_chromium(run_folder, tmp_path):
     ds, out, _ = run_folder
     path, _ = build_report(out, tolerance_h_m=3.0, truth=ds / "truth.csv", dataset=ds,
                            path=tmp_path / "report.html")
+    bare = tmp_path / "bare"  # the same run without marginals: sections absent, plots without sigmas
+    shutil.copytree(out, bare)
+    tab = pd.read_csv(bare / "trajectory.csv")
+    tab[[c for c in tab.columns if c.startswith(("sigma_", "rho_"))]] = np.nan
+    tab.to_csv(bare / "trajectory.csv", index=False)
+    bare_path, _ = build_report(bare, dataset=ds)
     with Browser(tmp_path / "profile", timeout_s=120) as b:
         dom = b.load(path)
         shot = b.screenshot(tmp_path / "report-first-screen.png")
         b.screenshot(tmp_path / "report-full.png", full_page=True)
         pdf = b.pdf(tmp_path / "report.pdf")  # printable
+        b.load(bare_path)
         errors = b.console_errors()
         # the harness sees what it must fail on: a console error and an uncaught exception
         bad = tmp_path / "bad.html"

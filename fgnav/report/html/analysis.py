@@ -208,6 +208,7 @@ def separation(forward: pd.DataFrame, smoothed: pd.DataFrame, tol_s: float = 1e-
     out = {"t_s": m["t_s"].to_numpy(float)}
     share, share_diff, flagged = {}, {}, []
     ok_all = np.ones(len(m), bool)
+    any_fin = np.zeros(len(m), bool)
     for label, c, sc, angle in AXES:
         d = m[f"{c}_f"].to_numpy(float) - m[f"{c}_s"].to_numpy(float)
         if angle:
@@ -217,6 +218,7 @@ def separation(forward: pd.DataFrame, smoothed: pd.DataFrame, tol_s: float = 1e-
             z = d / sig
         out[f"d_{c}"], out[f"s_{c}"], out[f"z_{c}"] = d, sig, z
         fin = np.isfinite(z)
+        any_fin |= fin
         if not fin.any():
             continue
         within = np.abs(z) <= 3.0
@@ -233,8 +235,8 @@ def separation(forward: pd.DataFrame, smoothed: pd.DataFrame, tol_s: float = 1e-
     tab = pd.DataFrame(out)
     fl = (pd.concat(flagged, ignore_index=True).sort_values(["t_s", "axis"], kind="stable").reset_index(drop=True)
           if flagged else pd.DataFrame(columns=["t_s", "axis", "separation", "combined_sigma", "z"]))
-    return Separation(tab, share, float(ok_all.mean()) if len(m) else float("nan"), share_diff, fl, len(m),
-                      len(s) - len(m))
+    share_all = float(ok_all[any_fin].mean()) if any_fin.any() else float("nan")  # NaN: no sigmas to test with
+    return Separation(tab, share, share_all, share_diff, fl, len(m), len(s) - len(m))
 
 
 # ------------------------------------------------------------------ per-sensor residuals

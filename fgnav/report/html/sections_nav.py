@@ -153,6 +153,9 @@ def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None
                   '(exact for the east/north covariance), 1.96 sigma vertical and per angle; the first column is '
                   'the value met for 95 % of the run\'s duration.</p>')
     levels, reasons = [ilevel], []
+    if not np.isfinite(acc.h95_m).any():
+        levels.append("warn")
+        reasons.append("trajectory.csv holds no marginal covariances: no accuracy can be claimed")
     if ilevel in ("warn", "fail"):
         reasons.append(iline)
     tol_html = ""
@@ -167,7 +170,7 @@ def summary_section(rf: RunFolder, acc: an.Accuracy, tolerance_h_m: float | None
     else:
         tol_line = ""
         tol_html = '<p class="note">No tolerance given (fgnav report OUT --tolerance-h 0.1).</p>'
-    if sep is not None and sep.share_all_axes < SEPARATION_OK_SHARE:
+    if sep is not None and np.isfinite(sep.share_all_axes) and sep.share_all_axes < SEPARATION_OK_SHARE:
         levels.append("warn")
         reasons.append(f"forward/smoothed separation beyond 3 sigma at {100 * (1 - sep.share_all_axes):.1f} % of epochs")
     if glevel == "warn":
@@ -209,7 +212,10 @@ def plan_section(rf: RunFolder, acc: an.Accuracy) -> Section:
             fg.markers(tr["e_m"].to_numpy()[idx], tr["n_m"].to_numpy()[idx], "trajectory, coloured by horizontal σ",
                        size=4, text=text, sig=8,
                        marker={"size": 4, "color": fg.num(sh[idx]), "colorscale": "Viridis", "showscale": True,
-                               "colorbar": {"title": {"text": "σh [m]"}, "thickness": 12}})]
+                               "colorbar": {"title": {"text": "σh [m]"}, "thickness": 12}})
+            if np.isfinite(sh).any() else  # no marginals: nothing to colour by (an all-NaN colour bar breaks)
+            fg.markers(tr["e_m"].to_numpy()[idx], tr["n_m"].to_numpy()[idx], "trajectory (no sigmas)", color="#1f77b4",
+                       size=3, text=text, sig=8)]
     for a, b in rf.outages:
         m = (t >= a) & (t <= b)
         if m.any():
@@ -276,6 +282,10 @@ def accuracy_section(rf: RunFolder, acc: an.Accuracy) -> Section:
             fg.line(t[idx], acc.v95_m[idx], "vertical 95 %", color=fg.COLORS[2])]
     figs["fig-acc-95"] = {"data": data, "layout": fg.layout("95 % position accuracy", "t [s]", "[m]", height=260,
                                                             shapes=_marks(rf))}
+    if not np.isfinite(acc.h95_m).any():
+        return Section("accuracy", "Estimated accuracy over time", "absent",
+                       "section absent: trajectory.csv holds no marginal covariances",
+                       "<p>Run with marginal covariances (solver.marginals: true, the default).</p>")
     wh = acc.worst.get("horizontal_m")
     where = ""
     if wh is not None:
@@ -288,6 +298,10 @@ def accuracy_section(rf: RunFolder, acc: an.Accuracy) -> Section:
 
 
 def separation_section(rf: RunFolder, sep: an.Separation | None, absent_hint: str) -> Section:
+    if sep is not None and not np.isfinite(sep.share_all_axes):
+        return Section("separation", "Forward against smoothed", "absent",
+                       "section absent: the causal or the smoothed solution has no sigmas to test the separation with",
+                       "<p>Run with marginal covariances (solver.marginals: true, the default).</p>")
     if sep is None:
         why = rf.forward_meta.get("reason")
         return Section("separation", "Forward against smoothed", "absent",
