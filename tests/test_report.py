@@ -134,7 +134,8 @@ def test_run_report_writes_forward_table_and_page(run_folder):
     for key in ("summary", "plan", "accuracy", "separation", "sensors", "calibration", "truth"):
         assert f'data-verdict="{key}"' in text
     assert "https://" not in text.split("<script>", 1)[0]  # no stylesheet or font from the network
-    assert "integrity status not computed" in text
+    status = json.loads((out / "summary.json").read_text())["integrity"]["status"]
+    assert f"integrity {status}" in text  # the run's own integrity status (docs/integrity.md)
 
 
 def test_injected_gnss_errors_are_on_the_first_screen(run_folder):

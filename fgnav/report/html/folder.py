@@ -158,6 +158,10 @@ def _gnss_fixes(rf: RunFolder, dataset) -> tuple[GnssFixes | None, str]:
                           tolerance=1e-3)
         tab.loc[m["index"], "weight"] = m["pos_weight"].to_numpy()
         tab.loc[m["index"], "residual_norm_sigma"] = m["norm"].to_numpy()
+    screened = [r["t_s"] for r in rf.summary.get("input", {}).get("screened_gnss_epochs", [])]
+    if screened:  # rejected before the solve (docs/integrity.md): no residual, weight 0
+        at = np.isin(np.round(tab["t_s"].to_numpy(float), 6), np.round(np.asarray(screened, float), 6))
+        tab.loc[at, "weight"] = 0.0
     withheld = np.zeros(len(tab), bool)
     for a, b in rf.withheld:
         withheld |= (tab["t_s"] >= a) & (tab["t_s"] <= b)
