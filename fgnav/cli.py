@@ -481,6 +481,8 @@ def build_parser() -> argparse.ArgumentParser:
     mc.set_defaults(func=cmd_montecarlo)
     from .perception_cli import add_parsers as _add_perception_parsers  # camera, lidar, tracking (issue 7)
     _add_perception_parsers(sub)
+    from .export_cli import add_parsers as _add_export_parsers  # KML, GPX, GeoJSON, TUM, KITTI (docs/outputs.md)
+    _add_export_parsers(sub)
     return p
 
 

@@ -189,6 +189,9 @@ def evaluate(traj: pd.DataFrame, truth: Truth, outages=None, max_gap_s: float = 
         raise ValueError("the trajectory and the reference do not overlap in time")
     m = metrics(errors, outages)
     m["within_3sigma"] = within_3sigma(errors, traj)
+    from .evaluate_rpe import rpe_per_distance  # relative error per 100 m and 1 km, evo's RPE
+
+    m["rpe"] = rpe_per_distance(traj, truth, max_gap_s)
     return m, errors
 
 
@@ -209,6 +212,10 @@ def format_metrics(m: dict) -> str:
     w3 = m.get("within_3sigma") or {}
     if w3:
         lines.append("within own 3-sigma: " + ", ".join(f"{k} {100 * v:.1f}%" for k, v in w3.items()))
+    if "rpe" in m:
+        from .evaluate_rpe import format_rpe
+
+        lines.append(format_rpe(m["rpe"]))
     if m.get("outages"):
         lines.append(f"GNSS outages: {len(m['outages'])}, RMS of maximum horizontal drift {m['outage_horiz_drift_rms_m']:.3f} m")
         for o in m["outages"]:
