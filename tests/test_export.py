@@ -36,6 +36,22 @@ def demo_run(tmp_path_factory):
     return out
 
 
+@pytest.fixture(scope="module")
+def ramp_run(demo_run, tmp_path_factory):
+    """The demo run with its horizontal sigmas scaled from 0.05x to 10x over time, so that the track
+    crosses every colour class (the demo's own sigma hardly varies: the receiver's slow bias dominates)."""
+    import shutil
+
+    out = tmp_path_factory.mktemp("ramp") / "run"
+    shutil.copytree(demo_run, out)
+    tab = pd.read_csv(out / "trajectory.csv")
+    f = np.geomspace(0.05, 10.0, len(tab))
+    tab["sigma_e_m"] *= f
+    tab["sigma_n_m"] *= f
+    tab.to_csv(out / "trajectory.csv", index=False)
+    return out
+
+
 def _rot_angle(Ra, Rb):
     c = (np.trace(np.swapaxes(Ra, -1, -2) @ Rb, axis1=-2, axis2=-1) - 1) / 2
     return np.arccos(np.clip(c, -1, 1))
@@ -69,10 +85,12 @@ def test_kitti_poses_and_times(demo_run, tmp_path):
     np.testing.assert_allclose(times, t.timestamps, atol=1e-6)
 
 
-def test_kml_is_valid_ogc_kml_and_colours_follow_sigma(demo_run, tmp_path):
+@pytest.mark.parametrize("which", ["demo_run", "ramp_run"])
+def test_kml_is_valid_ogc_kml_and_colours_follow_sigma(which, request, tmp_path):
     """Written with simplekml, read back with fastkml validating against the OGC KML 2.2 schema it ships."""
     from fastkml import kml
 
+    demo_run = request.getfixturevalue(which)
     export(demo_run, tmp_path / "t.kml", "kml")
     doc = kml.KML.parse(str(tmp_path / "t.kml"), validate=True).features[0]
     r = read_run(demo_run)
@@ -99,6 +117,8 @@ def test_kml_is_valid_ogc_kml_and_colours_follow_sigma(demo_run, tmp_path):
     for _, k, _, url in pieces:
         styles.setdefault(k, set()).add(url)
     assert all(len(v) == 1 for v in styles.values()) and len({next(iter(v)) for v in styles.values()}) == len(styles)
+    if which == "ramp_run":
+        assert len(styles) == len(SIGMA_COLOURS_RGB)
     outs = folders["GNSS outages"].features
     assert len([p for p in outs if type(p.geometry).__name__ == "LineString"]) == len(r.outages_s)
     assert any(29.0 < b - a < 32.0 for a, b in r.outages_s) and any(19.0 < b - a < 22.0 for a, b in r.outages_s)
