@@ -7,9 +7,6 @@ import logging
 import sys
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from . import __version__
 from .errors import FgnavError
 
@@ -63,7 +60,7 @@ def _parse_outage(text: str) -> tuple[float, float]:
 
 def _parse_set(text: str):
     """``KEY=VALUE`` of ``fgnav simulate --set`` (the same parser as ``fgnav montecarlo --set``)."""
-    from .compare import parse_override
+    from .compare_args import parse_override
 
     return parse_override(text)
 
@@ -171,6 +168,9 @@ def cmd_run(args) -> int:
 
 def _run_online(args, rec, opt) -> int:
     """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md)."""
+    import numpy as np
+    import pandas as pd
+
     from .online import run_online, table_view
     from .report.plots import plot_solution
 
@@ -218,6 +218,8 @@ def _print_calibration(sol) -> None:
 
 
 def _print_run(summary, sol, out: Path) -> None:
+    import numpy as np
+
     d = summary["dataset"]
     tab = sol.navigation_table()
     med = tab.median(numeric_only=True)
@@ -248,6 +250,8 @@ def _listing(out: Path) -> str:
 
 
 def cmd_evaluate(args) -> int:
+    import pandas as pd
+
     from .evaluate import evaluate, format_metrics
     from .io.atomic import write_csv
     from .io.dataset import read_truth
@@ -290,11 +294,11 @@ def cmd_simulate(args) -> int:
 
 
 def _demo_dataset() -> Path:
-    for base in (Path.cwd(), Path(__file__).resolve().parents[1]):
-        p = base / "data" / "car-s1-demo"
-        if (p / "dataset.yaml").is_file():
-            return p
-    raise FgnavError("bundled demo dataset data/car-s1-demo not found (run from the fgnav source tree)")
+    """The demo drive shipped inside the package (fgnav/data/car-s1-demo; data/car-s1-demo links to it)."""
+    p = Path(__file__).resolve().parent / "data" / "car-s1-demo"
+    if not (p / "dataset.yaml").is_file():
+        raise FgnavError(f"the demo dataset is missing from the installation ({p}): reinstall fgnav")
+    return p
 
 
 def cmd_demo(args) -> int:
@@ -456,7 +460,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  fgnav compare sim/car-s1 --methods batch,ekf,rts --out out/cmp")
     k.add_argument("dataset", help="dataset folder with truth.csv")
     k.add_argument("--out", required=True, help="output folder: comparison.json, comparison.txt, <group>.png, <method>/")
-    from .compare import add_shared_arguments, parse_override
+    from .compare_args import add_shared_arguments, parse_override  # light: no fgnav.compare for --help
 
     add_shared_arguments(k, _parse_outage)
     k.add_argument("--in-process", action="store_true", help="run the methods in this process (no per-method peak memory)")

@@ -433,34 +433,5 @@ def plot_comparison(errors: dict, outages, out_dir) -> list[Path]:
 
 
 
-# ------------------------------------------------------------------ command-line helpers (fgnav compare / montecarlo)
-
-
-def add_shared_arguments(q, parse_outage) -> None:
-    """Arguments of ``fgnav run`` that set the RunOptions every compared method shares, plus the methods."""
-    q.add_argument("--options", help="YAML file with run options (see fgnav.options.RunOptions)")
-    q.add_argument("--keyframe-interval", type=float, metavar="S", help="largest interval between keyframes [s] (default 1)")
-    q.add_argument("--bias-interval", type=float, metavar="S", help="spacing of the graph's IMU bias nodes [s] (default 10)")
-    q.add_argument("--no-gnss-velocity", action="store_true", help="ignore GNSS velocity columns")
-    q.add_argument("--robust", choices=["none", "huber", "cauchy"],
-                   help="robust kernel on the graph's GNSS residuals (default huber); the EKF/RTS follow it with "
-                        "S2 gating unless --gating says otherwise")
-    q.add_argument("--robust-threshold", type=float, metavar="SIGMAS", help="kernel threshold in sigmas (default 5)")
-    q.add_argument("--outage", type=parse_outage, action="append", metavar="START:DURATION",
-                   help="withhold GNSS from START for DURATION seconds (repeatable)")
-    q.add_argument("--gating", choices=["auto", "none", "s2"], default="auto",
-                   help="GNSS innovation gating of the EKF/RTS (default auto: s2 when the graph uses a robust kernel)")
-    q.add_argument("--methods", default="batch,ekf,rts", help="comma-separated methods (batch, online, ekf, rts)")
-    q.add_argument("-q", "--quiet", action="store_true", help="no progress bars")
-
-
-def parse_override(text: str):
-    """``KEY=VALUE`` (VALUE parsed as YAML) -> ``(key, value)``, for ``fgnav montecarlo --set``."""
-    import argparse
-
-    import yaml
-
-    if "=" not in text:
-        raise argparse.ArgumentTypeError(f"override {text!r}: expected KEY=VALUE, e.g. gnss_rate_hz=10")
-    k, v = text.split("=", 1)
-    return k.strip(), yaml.safe_load(v)
+# command-line helpers (fgnav compare / montecarlo) live in fgnav.compare_args, re-exported here
+from .compare_args import add_shared_arguments, parse_override  # noqa: E402,F401

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from .earth import R_en, geodetic_to_ecef
 from .recording import Truth
@@ -139,6 +138,8 @@ def metrics(errors: pd.DataFrame, outages: list[tuple[float, float]] | None = No
         c = f"err_{a}_deg"
         m[f"{a}_rms_deg"] = _rms(e[c]) if c in e else None
         m[f"{a}_max_deg"] = _max(e[c]) if c in e else None
+    from scipy import stats  # lazy: scipy.stats takes seconds to import and fgnav run needs none of it
+
     for g in ("position", "velocity", "attitude"):
         c = f"nees_{g}"
         if c in e and np.isfinite(e[c]).any():
@@ -251,6 +252,8 @@ def anees_consistency(nees_runs: np.ndarray, dof: int, alpha: float = 0.05) -> d
     (errors of a smoother are positively correlated in time), so applying the same bounds to the
     run-and-time average is conservative: an estimator outside them is inconsistent.
     """
+    from scipy import stats
+
     x = np.asarray(nees_runs, dtype=float)
     m = x.shape[0]
     lo, hi = stats.chi2.ppf([alpha / 2, 1 - alpha / 2], m * dof) / (m * dof)

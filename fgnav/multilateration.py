@@ -30,7 +30,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from .graph.robust import RobustKernel
 
@@ -250,6 +249,8 @@ def raim_fix(points, z_m, sigma_m, dims: int = 3, clock: bool = False, alpha: fl
     nu = dims + (1 if clock else 0)
     keep = np.ones(len(z), bool)
     best = least_squares_fix(b, z, s, dims, clock, side=side)
+    from scipy import stats  # lazy: fgnav run reaches this module and needs no scipy.stats
+
     for _ in range(max_exclusions):
         if not best.ok or best.dof <= 0 or best.chi2 <= stats.chi2.ppf(1 - alpha, best.dof):
             break

@@ -14,11 +14,11 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 
 def cmd_lidar_odometry(args) -> int:
+    import numpy as np
+    import pandas as pd
+
     from .io.atomic import write_csv
     from .lidar.carmen import read_carmen
     from .lidar.odometry import LidarOdometry2D, LidarOdometryOptions, between2
@@ -51,6 +51,9 @@ def cmd_lidar_odometry(args) -> int:
 
 
 def cmd_track(args) -> int:
+    import numpy as np
+    import pandas as pd
+
     from .io.atomic import write_csv
     from .tracking.data import Rig
     from .tracking.track import read_tracking, track_errors, track_table, track_target

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from .registration import Registration, RegistrationOptions, Target2D, _compose2, register_2d
+from ..extras import require_extra
 
 
 def between2(a, b) -> np.ndarray:
@@ -145,7 +146,7 @@ class LidarOdometry2D:
 # ------------------------------------------------------------------------------------------- 3-D
 def voxel_down(points: np.ndarray, voxel_m: float) -> np.ndarray:
     """open3d voxel down-sampling of ``(N, 3)`` points (one point per voxel)."""
-    import open3d as o3d
+    o3d = require_extra("open3d")  # fgnav[lidar]
 
     if voxel_m <= 0 or len(points) == 0:
         return points

@@ -31,6 +31,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..transform import exp_so3, skew
+from ..extras import require_extra
 
 
 @dataclass(frozen=True)
@@ -266,7 +267,7 @@ def _result(T, r, w, J, scale, opt, converged, it) -> Registration:
 
 # ------------------------------------------------------------------------------------------- 3-D
 def _o3d_cloud(points, normals=None):
-    import open3d as o3d
+    o3d = require_extra("open3d")  # fgnav[lidar]
 
     pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(np.ascontiguousarray(points, dtype=float)))
     if normals is not None:
@@ -285,7 +286,7 @@ class Target3D:
     """
 
     def __init__(self, points: np.ndarray, opt: RegistrationOptions, normal_radius_m: float = 1.0):
-        import open3d as o3d
+        o3d = require_extra("open3d")  # fgnav[lidar]
 
         pts = np.asarray(points, float)
         pc = _o3d_cloud(pts)
@@ -314,7 +315,7 @@ def register_3d(source: np.ndarray, target, T0=None, opt: RegistrationOptions = 
     method : {"point_to_plane", "gicp"}
         open3d's point-to-plane ICP (Huber loss) or generalised ICP.
     """
-    import open3d as o3d
+    o3d = require_extra("open3d")  # fgnav[lidar]
 
     reg = o3d.pipelines.registration
     tgt = target if isinstance(target, Target3D) else Target3D(target, opt)

@@ -25,10 +25,11 @@ from ..transform import axes_to_R_bs
 from .camera import body_poses_w
 from .rng import stream
 from .sensors import SensorOutput, SensorSim
+from ..extras import require_extra
 
 
 def _box(center, size, yaw):
-    import open3d as o3d
+    o3d = require_extra("open3d")  # fgnav[lidar]
 
     m = o3d.geometry.TriangleMesh.create_box(*size)
     m.translate(-np.asarray(size) / 2)
@@ -47,7 +48,7 @@ def _route_samples(R_wb, p_w, v_w, dt, spacing_m):
 
 def street_mesh(R_wb, p_w, v_w, dt, rng, width_m=8.0, ground_z_m=-1.0):
     """Street along the route: ground, building blocks on both sides with gaps, kerb poles."""
-    import open3d as o3d
+    o3d = require_extra("open3d")  # fgnav[lidar]
 
     mesh = o3d.geometry.TriangleMesh()
     idx = _route_samples(R_wb, p_w, v_w, dt, 6.0)
@@ -74,7 +75,7 @@ def street_mesh(R_wb, p_w, v_w, dt, rng, width_m=8.0, ground_z_m=-1.0):
 
 def corridor_mesh(R_wb, p_w, v_w, dt, rng, half_width_m=1.5, ground_z_m=-1.0, height_m=3.0):
     """Two plain parallel walls with floor and ceiling along the route (degenerate along its axis)."""
-    import open3d as o3d
+    o3d = require_extra("open3d")  # fgnav[lidar]
 
     mesh = o3d.geometry.TriangleMesh()
     idx = _route_samples(R_wb, p_w, v_w, dt, 4.0)
@@ -130,7 +131,7 @@ class LidarSim(SensorSim):
         return make(R_wb, p_w, v_w, dt, rng)
 
     def simulate(self, sim, seed: int) -> SensorOutput:
-        import open3d as o3d
+        o3d = require_extra("open3d")  # fgnav[lidar]
 
         mesh = self.build_scene(sim, seed)
         scene = o3d.t.geometry.RaycastingScene()

@@ -12,10 +12,12 @@ Both return body-frame ground coordinates ``(x_b, y_b)`` [m] and the covariance 
 """
 from __future__ import annotations
 
-import cv2
 import numpy as np
 
+from ..extras import require_extra
 from ..vision.camera import CameraModel
+
+cv2 = require_extra("cv2")  # OpenCV: fgnav[camera]
 
 
 class _GroundMap:

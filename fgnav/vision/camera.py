@@ -27,12 +27,12 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-import cv2
 import numpy as np
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from ..errors import ConfigError
+from ..extras import require_extra
 from ..transform import axes_to_R_bs
 
 
@@ -165,6 +165,7 @@ class CameraModel:
             return xn @ self.K[:2, :2].T + self.K[:2, 2]
         pts = np.ascontiguousarray(np.column_stack([xn, np.ones(len(xn))]).reshape(-1, 1, 3))
         z = np.zeros(3)
+        cv2 = require_extra("cv2")  # OpenCV: fgnav[camera]
         if self.dist_model == "fisheye":
             out, _ = cv2.fisheye.projectPoints(pts, z, z, self.K, self.dist)
         else:
@@ -177,6 +178,7 @@ class CameraModel:
         if self.dist_model == "none" or len(uv) == 0:
             return uv.copy()
         src = np.ascontiguousarray(uv.reshape(-1, 1, 2))
+        cv2 = require_extra("cv2")  # OpenCV: fgnav[camera]
         if self.dist_model == "fisheye":
             out = cv2.fisheye.undistortPoints(src, self.K, self.dist, P=self.K)
         else:

@@ -18,12 +18,14 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 import pandas as pd
 
 from ..errors import DataError
+from ..extras import require_extra
 from .camera import CameraModel
+
+cv2 = require_extra("cv2")  # OpenCV: fgnav[camera]
 
 
 @dataclass(frozen=True)
