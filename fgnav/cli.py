@@ -87,7 +87,7 @@ def _options_from_args(args):
     _aiding_from_args(args, opt)
     _online_from_args(args, opt)
     _ranging_from_args(args, opt)
-    opt.progress = not args.quiet
+    opt.progress = not args.quiet and sys.stderr.isatty()  # no progress bars drawn into log files
     return opt
 
 
@@ -147,7 +147,7 @@ def _aiding_from_args(args, opt) -> None:
 def cmd_run(args) -> int:
     from .io.dataset import read_dataset
     from .pipeline import periodic_outages, run
-    from .report.plots import plot_solution
+    from .report.plots import gnss_fixes_w, plot_solution
 
     opt = _options_from_args(args)
     rec = read_dataset(args.dataset, with_truth=False)
@@ -160,7 +160,7 @@ def cmd_run(args) -> int:
     sol, summary = run(rec, args.out, opt)
     out = Path(args.out)
     if not args.no_plots:
-        plot_solution(sol, summary, out / "trajectory.png")
+        plot_solution(sol, summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec), tables=sol.tables)
     _print_run(summary, sol, out)
     _print_calibration(sol)
     return 0
@@ -172,13 +172,13 @@ def _run_online(args, rec, opt) -> int:
     import pandas as pd
 
     from .online import run_online, table_view
-    from .report.plots import plot_solution
+    from .report.plots import gnss_fixes_w, plot_solution
 
     _, summary = run_online(rec, args.out, opt, keep_solution=False)
     out = Path(args.out)
     traj = pd.read_csv(out / "trajectory.csv")
     if not args.no_plots:
-        plot_solution(table_view(traj), summary, out / "trajectory.png")
+        plot_solution(table_view(traj), summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec))
     d, on = summary["dataset"], summary["online"]
     lat = on["latency_ms"]
     print(f"fgnav {__version__}: {d['name']}: {d['duration_s']:.1f} s online, lag {on['lag_s']:g} s, "
@@ -337,7 +337,7 @@ def cmd_compare(args) -> int:
     opt = _options_from_args(args)
     opt.progress = False
     co = CompareOptions(run=opt, kalman=KalmanOptions(gating=args.gating), isolate=not args.in_process,
-                        plots=not args.no_plots)
+                        plots=not args.no_plots, progress=not args.quiet)
     summary = compare(args.dataset, args.methods, args.out, co)
     print(format_comparison(summary))
     print(f"comparison written to {Path(args.out) / 'comparison.json'} (plots: position.png, velocity.png, attitude.png)")
@@ -487,6 +487,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_perception_parsers(sub)
     from .export_cli import add_parsers as _add_export_parsers  # KML, GPX, GeoJSON, TUM, KITTI (docs/outputs.md)
     _add_export_parsers(sub)
+    from .options_cli import add_parsers as _add_options_parsers  # fgnav options --dump (docs/api.md)
+    _add_options_parsers(sub)
     return p
 
 

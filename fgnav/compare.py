@@ -238,6 +238,8 @@ class CompareOptions:
     plots : bool
     max_gap_s : float
         Never interpolate the reference across gaps longer than this.
+    progress : bool
+        A progress bar over the methods on stderr, drawn only when stderr is a terminal.
     """
 
     run: RunOptions = field(default_factory=lambda: RunOptions(progress=False))
@@ -245,9 +247,11 @@ class CompareOptions:
     isolate: bool = True
     plots: bool = True
     max_gap_s: float = 1.0
+    progress: bool = False
 
 
-def compare(dataset, methods, out_dir, options: CompareOptions | None = None) -> dict:
+def compare(dataset: str | Path, methods: str | list[str], out_dir: str | Path,
+            options: CompareOptions | None = None) -> dict:
     """Run ``methods`` on ``dataset`` and write the comparison into ``out_dir``.
 
     Parameters
@@ -267,6 +271,8 @@ def compare(dataset, methods, out_dir, options: CompareOptions | None = None) ->
         ``real_time_factor``, ``peak_rss_mb``, ``peak_rss_increase_mb`` or ``tracemalloc_peak_mb``,
         or ``error``), ``gnss_outages``, ``options``.
     """
+    from tqdm.auto import tqdm
+
     from .io.dataset import read_dataset
 
     o = options or CompareOptions()
@@ -278,12 +284,15 @@ def compare(dataset, methods, out_dir, options: CompareOptions | None = None) ->
         raise FgnavError(f"{dataset}: no truth.csv; a comparison needs a reference trajectory")
     duration = rec.t_end_s - rec.t_start_s
     run_opt, left_out = like_for_like(rec, names, o.run)
-    o = CompareOptions(run=run_opt, kalman=o.kalman, isolate=o.isolate, plots=o.plots, max_gap_s=o.max_gap_s)
+    o = CompareOptions(run=run_opt, kalman=o.kalman, isolate=o.isolate, plots=o.plots, max_gap_s=o.max_gap_s,
+                       progress=o.progress)
     outages = gnss_outages(used_gnss_epochs(rec, o.run))
     results = {}
+    bar = tqdm(names, desc="compare", unit="method", disable=None if o.progress else True)  # None: TTY only
     if o.isolate:
         ctx = multiprocessing.get_context("spawn")
-        for name in names:
+        for name in bar:
+            bar.set_postfix_str(name)
             with concurrent.futures.ProcessPoolExecutor(max_workers=1, mp_context=ctx) as ex:
                 fut = ex.submit(_isolated, str(dataset), name, o.run.model_dump_json(), o.kalman.model_dump_json())
                 try:
@@ -291,7 +300,8 @@ def compare(dataset, methods, out_dir, options: CompareOptions | None = None) ->
                 except Exception as exc:  # noqa: BLE001 - a failing method is reported, the others still run
                     results[name] = {"error": f"{type(exc).__name__}: {exc}"}
     else:
-        for name in names:
+        for name in bar:
+            bar.set_postfix_str(name)
             tracemalloc.start()
             r = solve_in_process(rec, [name], o.run, o.kalman)[name]
             peak = tracemalloc.get_traced_memory()[1]
@@ -393,35 +403,68 @@ _GROUPS = {
 }
 
 
+def _axis_for_methods(ax, scales, unit: str) -> None:
+    """y range from the methods' 99th percentiles of max(|error|, 3 sigma), so that one filter's start-up
+    envelope (30 deg of heading before it has aligned) does not flatten every other curve; what lies
+    beyond the axis is named in the panel. Methods more than 20x apart get a symlog axis, linear within
+    the smallest one's range."""
+    p99 = np.array([p for _, p, _, _ in scales])
+    lim = 1.2 * float(np.nanmax(p99))
+    if not np.isfinite(lim) or lim <= 0:
+        return
+    small = float(np.nanmin(p99))
+    if small > 0 and lim > 24 * small:
+        ax.set_yscale("symlog", linthresh=1.2 * small)
+    ax.set_ylim(-lim, lim)
+    beyond = [f"{n} up to {m:.3g} {unit} (at {tm:.0f} s)" for n, _, m, tm in scales if m > lim]
+    if beyond:
+        ax.text(0.01, 0.03, "beyond the axis: " + "; ".join(beyond), transform=ax.transAxes, fontsize=7,
+                color="0.3", va="bottom")
+
+
 def plot_comparison(errors: dict, outages, out_dir) -> list[Path]:
-    """One figure per state group: each method's error (line) and its own +-3-sigma envelope (band)."""
+    """One figure per state group, one panel per component: each method's error (solid line) and its own
+    +-3-sigma envelope (dashed lines of the same colour, so that the envelopes of several methods stay
+    apart where bands would blend); the y range is set by :func:`_axis_for_methods`."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from .report.plots import gapped
+
     colors = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    t0 = min(float(err["t_s"].iloc[0]) for err, _ in errors.values()) if errors else 0.0
     paths = []
     for group, (unit, comps) in _GROUPS.items():
         if not any(comps[0][0] in e for e, _ in errors.values()):
             continue
-        fig, axes = plt.subplots(3, 1, figsize=(12, 8), sharex=True)
+        fig, axes = plt.subplots(3, 1, figsize=(12, 9), sharex=True)
         for ax, (ec, sc, lab) in zip(axes, comps):
+            scales = []
             for k, (name, (err, tab)) in enumerate(errors.items()):
                 if ec not in err:
                     continue
                 c = colors[k % len(colors)]
                 t = err["t_s"].to_numpy()
                 s3 = 3 * tab.set_index("t_s").loc[t, sc].to_numpy()
-                ax.fill_between(t, -s3, s3, color=c, alpha=0.15, lw=0)
-                ax.plot(t, err[ec], lw=0.8, color=c, label=f"{name} error (band: its 3σ)")
+                tg, e, s3g = gapped(t, err[ec].to_numpy(), s3)
+                ax.plot(tg - t0, s3g, "--", lw=0.9, color=c)
+                ax.plot(tg - t0, -s3g, "--", lw=0.9, color=c)
+                lw = max(1.8 - 0.4 * k, 0.8)  # earlier methods wider: identical curves (batch, RTS) both show
+                ax.plot(tg - t0, e, "-", lw=lw, color=c, label=f"{name}: error (solid), ±3σ (dashed)")
+                both = np.fmax(np.abs(err[ec].to_numpy()), s3)
+                scales.append((name, np.nanpercentile(both, 99), np.nanmax(both), t[np.nanargmax(both)] - t0))
+            if scales:
+                _axis_for_methods(ax, scales, unit)
             for a, b in outages or []:
-                ax.axvspan(a, b, color="tab:red", alpha=0.10, lw=0)
+                ax.axvspan(a - t0, b - t0, color="tab:red", alpha=0.10, lw=0)
+            ax.axhline(0.0, color="k", lw=0.5)
             ax.set_ylabel(f"{lab} [{unit}]")
             ax.grid(True, alpha=0.3)
-        axes[0].legend(fontsize=8, loc="upper right")
-        axes[0].set_title(f"{group} error against the reference, ±3σ of each method (GNSS outages shaded)")
-        axes[-1].set_xlabel("t [s]")
+        axes[0].legend(fontsize=8, loc="upper right", ncol=min(len(errors), 3))
+        axes[0].set_title(f"{group} error against the reference and each method's ±3σ (GNSS outages shaded)")
+        axes[-1].set_xlabel(f"time from start [s]  (start: t = {t0:.2f} s on the dataset's time base)")
         fig.tight_layout()
         path = Path(out_dir) / f"{group}.png"
         with atomic_path(path) as tmp:
@@ -429,8 +472,6 @@ def plot_comparison(errors: dict, outages, out_dir) -> list[Path]:
         plt.close(fig)
         paths.append(path)
     return paths
-
-
 
 
 # command-line helpers (fgnav compare / montecarlo) live in fgnav.compare_args, re-exported here

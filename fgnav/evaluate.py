@@ -183,7 +183,8 @@ def _outage_drift(e: pd.DataFrame, outages) -> list[dict]:
     return rows
 
 
-def evaluate(traj: pd.DataFrame, truth: Truth, outages=None, max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
+def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]] | None = None,
+             max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
     """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``."""
     errors = error_table(traj, truth, max_gap_s)
     if len(errors) == 0:

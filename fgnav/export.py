@@ -13,6 +13,7 @@ position covariance, ``sqrt(sigma_e^2 + sigma_n^2)`` (what fgnav prints as "hori
 from __future__ import annotations
 
 import json
+import os
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from pathlib import Path
@@ -24,6 +25,8 @@ from .earth import LocalFrame
 from .errors import ConfigError, DataError
 from .io import atomic
 from .transform import euler_to_R_nb
+
+PathLike = str | os.PathLike
 
 FORMATS = ("kml", "gpx", "geojson", "tum", "kitti", "csv")
 
@@ -78,7 +81,7 @@ class RunOutput:
         return self.traj[["e_m", "n_m", "u_m"]].to_numpy(float)
 
 
-def read_run(folder) -> RunOutput:
+def read_run(folder: PathLike) -> RunOutput:
     """Read ``trajectory.csv`` and ``summary.json`` of a run's output folder."""
     folder = Path(folder)
     tp, sp = folder / "trajectory.csv", folder / "summary.json"
@@ -146,7 +149,7 @@ def _time(origin: datetime | None, t_s: float) -> datetime | None:
 
 # --- writers -----------------------------------------------------------------------------------------
 
-def write_kml(run: RunOutput, path, time_origin: datetime | None = None) -> None:
+def write_kml(run: RunOutput, path: PathLike, time_origin: datetime | None = None) -> None:
     """Google Earth KML: the track coloured by horizontal sigma (one folder per class), the GNSS outages
     as thick red pieces with a start marker each, and the start and end points.
 
@@ -244,7 +247,7 @@ def _valid_ids(kml_text: str) -> str:
     return etree.tostring(root, xml_declaration=True, encoding="UTF-8", pretty_print=True).decode("utf-8")
 
 
-def write_gpx(run: RunOutput, path, time_origin: datetime | None = None) -> None:
+def write_gpx(run: RunOutput, path: PathLike, time_origin: datetime | None = None) -> None:
     """GPX 1.1 track, one segment per unbroken piece; each point carries its ellipsoidal height as
     ``ele`` and, as extension elements in :data:`GPX_NAMESPACE`, ``t_s`` (dataset time), ``sigma_h_m``
     (horizontal 1-sigma, the metric counterpart of a receiver's HDOP), ``sigma_u_m`` and ``gnss_outage``.
@@ -314,7 +317,7 @@ def geojson_dict(run: RunOutput) -> dict:
     return {"type": "FeatureCollection", "name": run.name, "features": feats}
 
 
-def write_geojson(run: RunOutput, path) -> None:
+def write_geojson(run: RunOutput, path: PathLike) -> None:
     """Write :func:`geojson_dict` as JSON."""
     atomic.write_text(path, json.dumps(geojson_dict(run), separators=(",", ":"), allow_nan=False) + "\n")
 
@@ -328,7 +331,7 @@ def _pose_trajectory(t_s, p_w, R_wb):
                             timestamps=np.asarray(t_s, float))
 
 
-def write_tum_poses(path, t_s, p_w, R_wb) -> None:
+def write_tum_poses(path: PathLike, t_s: np.ndarray, p_w: np.ndarray, R_wb: np.ndarray) -> None:
     """TUM file ``t x y z qx qy qz qw`` (evo's writer)."""
     from evo.tools import file_interface
 
@@ -336,7 +339,7 @@ def write_tum_poses(path, t_s, p_w, R_wb) -> None:
         file_interface.write_tum_trajectory_file(str(tmp), _pose_trajectory(t_s, p_w, R_wb))
 
 
-def write_kitti_poses(path, t_s, p_w, R_wb) -> Path:
+def write_kitti_poses(path: PathLike, t_s: np.ndarray, p_w: np.ndarray, R_wb: np.ndarray) -> Path:
     """KITTI odometry file (one row-major 3x4 ``[R | p]`` per line, evo's writer) and, beside it,
     ``<stem>.times.txt`` with the time of each line [s] (KITTI's ``times.txt``). Returns the times file."""
     from evo.tools import file_interface
@@ -349,7 +352,7 @@ def write_kitti_poses(path, t_s, p_w, R_wb) -> Path:
     return times
 
 
-def write_csv(run: RunOutput, path) -> None:
+def write_csv(run: RunOutput, path: PathLike) -> None:
     """Plain CSV: ``t_s, lat_deg, lon_deg, h_m, e_m, n_m, u_m``, velocity, attitude, the 1-sigmas,
     ``sigma_h_m`` and ``gnss_outage`` (0/1), for spreadsheets and tools that read one table."""
     tr = run.traj
@@ -360,7 +363,7 @@ def write_csv(run: RunOutput, path) -> None:
     atomic.write_csv(path, tab, float_format="%.10g")
 
 
-def export(run_dir, out, fmt: str, time_origin: datetime | None = None) -> list[Path]:
+def export(run_dir: PathLike, out: PathLike, fmt: str, time_origin: datetime | None = None) -> list[Path]:
     """Export the run in ``run_dir`` to ``out`` in format ``fmt`` (one of :data:`FORMATS`); returns the
     files written."""
     if fmt not in FORMATS:
@@ -384,7 +387,8 @@ def export(run_dir, out, fmt: str, time_origin: datetime | None = None) -> list[
     return [out]
 
 
-def truth_poses(dataset, at_run=None, max_gap_s: float = 1.0):
+def truth_poses(dataset: PathLike, at_run: PathLike | None = None, max_gap_s: float = 1.0
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, LocalFrame]:
     """The reference trajectory of a dataset as poses of the IMU in a working frame: ``(t_s, p_w, R_wb, frame)``.
 
     Without ``at_run``: at the reference's own samples, in the dataset's working frame (the frame
@@ -419,7 +423,8 @@ def truth_poses(dataset, at_run=None, max_gap_s: float = 1.0):
     return t, p_w, frame.R_wn(lat, lon) @ R_nb, frame
 
 
-def export_truth(dataset, out, fmt: str = "tum", at_run=None, max_gap_s: float = 1.0) -> list[Path]:
+def export_truth(dataset: PathLike, out: PathLike, fmt: str = "tum", at_run: PathLike | None = None,
+                 max_gap_s: float = 1.0) -> list[Path]:
     """Write the dataset's reference poses (:func:`truth_poses`) as TUM or KITTI; returns the files."""
     t, p_w, R_wb, _ = truth_poses(dataset, at_run, max_gap_s)
     out = Path(out)

@@ -192,7 +192,7 @@ def montecarlo(scenario: str, runs: int, methods, out_dir, options: MonteCarloOp
                                     pure=False, key=f"fgnav-seed-{s}-{time.time_ns()}")
                    for s in seeds]
         results = []
-        bar = tqdm(total=len(futures), desc=f"{scenario} x {runs}", unit="run", disable=not o.progress)
+        bar = tqdm(total=len(futures), desc=f"{scenario} x {runs}", unit="run", disable=None if o.progress else True)  # None: off unless stderr is a terminal
         for fut in as_completed(futures):
             try:
                 res = fut.result()

@@ -32,6 +32,7 @@ class KeyframeOptions(_Strict):
 class GnssOptions(_Strict):
     """How GNSS enters the graph."""
 
+    #: use the receiver's velocity columns when the file has them
     use_velocity: bool = True
     #: robust kernel on the GNSS position residual (norm of the whitened 3-vector)
     robust: Literal["none", "huber", "cauchy", "tukey", "gm"] = "huber"
@@ -46,6 +47,7 @@ class GnssOptions(_Strict):
 class ZuptOptions(_Strict):
     """Zero-velocity and heading-hold constraints while stationary (see :mod:`fgnav.graph.zupt_block`)."""
 
+    #: detect stops from GNSS and odometer speed and constrain velocity, attitude and position there
     enabled: bool = True
     #: velocity while standing [m/s] (suspension sway)
     sigma_velocity_mps: float = Field(default=0.02, gt=0)
@@ -56,7 +58,9 @@ class ZuptOptions(_Strict):
     sigma_translation_m: float = Field(default=0.02, gt=0)
     #: detector: window length [s], speed above which a window moves [m/s], shortest stop [s]
     window_s: float = Field(default=0.5, gt=0)
+    #: a window whose speed exceeds this moves [m/s]
     max_speed_mps: float = Field(default=0.2, gt=0)
+    #: shortest stop that gets constraints [s]
     min_duration_s: float = Field(default=2.0, gt=0)
     #: keyframes closer than this to the start or end of a stop get no constraint [s]
     edge_margin_s: float = Field(default=0.5, ge=0)
@@ -65,12 +69,15 @@ class ZuptOptions(_Strict):
 class SolverOptions(_Strict):
     """Batch solver settings."""
 
+    #: Levenberg-Marquardt iterations per outer pass, at most
     max_iterations: int = Field(default=100, ge=1)
+    #: LM stops when the relative decrease of the error is below this
     relative_error_tol: float = Field(default=1e-6, gt=0)
     #: outer relinearisation of the linearised factors (lever arms, robust weights, gravity)
     max_outer_iterations: int = Field(default=6, ge=1)
     #: stop the outer loop when relinearising moves no GNSS prediction by more than this many sigmas
     outer_tol_sigma: float = Field(default=0.01, gt=0)
+    #: compute the marginal covariances (the sigmas of every output); off saves time
     marginals: bool = True
 
 
@@ -81,7 +88,9 @@ class InitOptions(_Strict):
     min_course_speed_mps: float = Field(default=3.0, gt=0)
     #: prior sigmas on the first state (loose: they only regularise)
     prior_attitude_deg: float = Field(default=10.0, gt=0)
+    #: prior sigma of the first position [m]
     prior_position_m: float = Field(default=100.0, gt=0)
+    #: prior sigma of the first velocity [m/s]
     prior_velocity_mps: float = Field(default=10.0, gt=0)
 
 
@@ -95,11 +104,14 @@ class BaselineOptions(_Strict):
     use: Literal["angles", "phases"] = "angles"
     #: robust kernel on each epoch's whitened residual (2-D norm; per satellite for phases)
     robust: Literal["none", "huber", "cauchy"] = "huber"
+    #: threshold of that kernel [sigmas]
     robust_threshold: float = Field(default=4.0, gt=0)
     #: heading jumps: a centred window of this length [s] whose weighted mean azimuth residual is more
     #: than jump_threshold_sigma of its own sigma (and at least jump_min_deg) away from zero is a jump
     jump_window_s: float = Field(default=4.0, gt=0)
+    #: jump test threshold (see jump_window_s) [sigmas]
     jump_threshold_sigma: float = Field(default=5.0, gt=0)
+    #: smallest azimuth offset that counts as a jump [deg]
     jump_min_deg: float = Field(default=0.3, ge=0)
 
 
@@ -151,6 +163,7 @@ class KinematicOptions(_Strict):
 
     #: white-noise acceleration density, horizontal and vertical [m/s^2/sqrt(Hz)]
     accel_h_mps2_per_sqrt_hz: float = Field(default=0.5, gt=0)
+    #: white-noise acceleration density, vertical [m/s^2/sqrt(Hz)]
     accel_v_mps2_per_sqrt_hz: float = Field(default=0.1, gt=0)
     #: attitude random walk when nothing measures rotation [deg/sqrt(s)]
     attitude_rw_deg_per_sqrt_s: float = Field(default=5.0, gt=0)
@@ -158,6 +171,7 @@ class KinematicOptions(_Strict):
     planar: Literal["auto", "yes", "no"] = "auto"
     #: sigmas of the planar constraint on height [m] and on roll and pitch [deg] at each keyframe
     planar_sigma_m: float = Field(default=0.01, gt=0)
+    #: sigma of the planar constraint on roll and pitch at each keyframe [deg]
     planar_sigma_deg: float = Field(default=0.1, gt=0)
     #: keyframes at every range / odometry epoch plus fill so that no interval exceeds this [s]
     max_interval_s: float = Field(default=1.0, gt=0)
@@ -171,7 +185,9 @@ class WheelOptions(_Strict):
     #: motion the wheels do not measure, per metre travelled: sideways slip [m/m], height [m/m], roll and
     #: pitch [deg/m] (a planar vehicle; large values free them)
     sigma_lateral_m_per_m: float = Field(default=0.01, gt=0)
+    #: height change the wheels do not measure, per metre travelled [m/m]
     sigma_vertical_m_per_m: float = Field(default=0.01, gt=0)
+    #: roll and pitch change the wheels do not measure, per metre travelled [deg/m]
     sigma_tilt_deg_per_m: float = Field(default=0.5, gt=0)
     #: floor of those sigmas for an interval without motion
     sigma_floor_m: float = Field(default=1e-4, gt=0)
@@ -200,6 +216,7 @@ class OdometerOptions(_Strict):
     min_samples: int = Field(default=3, ge=2)
     #: robust kernel on the whitened speed residual (wheel slip, skids) and its threshold in sigmas
     robust: Literal["none", "huber", "cauchy"] = "huber"
+    #: threshold of that kernel [sigmas]
     robust_threshold: float = Field(default=5.0, gt=0)
     #: spacing of the calibration nodes (scale factor and mounting angles) [s]
     calibration_interval_s: float = Field(default=60.0, gt=0)
@@ -215,14 +232,18 @@ class OdometerOptions(_Strict):
 class NhcOptions(_Strict):
     """Non-holonomic constraint: no lateral or vertical velocity of the vehicle (:mod:`fgnav.graph.nhc_block`)."""
 
+    #: sigma of the lateral velocity of the non-slipping point [m/s]
     sigma_lateral_mps: float = Field(default=0.1, gt=0)
+    #: sigma of its vertical velocity [m/s]
     sigma_vertical_mps: float = Field(default=0.1, gt=0)
     #: the point that does not slip, body frame [m]; default: odometer.nhc_point_b_m, else the odometer's
     #: measurement point, else the body origin
     point_b_m: tuple[float, float, float] | None = None
     #: prior sigma of the mounting angles when there is no odometer section [deg]
     mounting_sigma_deg: float = Field(default=2.0, gt=0)
+    #: robust kernel on the whitened NHC residual
     robust: Literal["none", "huber", "cauchy"] = "huber"
+    #: threshold of that kernel [sigmas]
     robust_threshold: float = Field(default=5.0, gt=0)
 
 
@@ -231,6 +252,7 @@ class GnssQcOptions(_Strict):
 
     #: after the first pass, reject every window whose normalised GNSS-minus-solution scatter is too large
     two_pass: bool = False
+    #: length of the screening windows [s]
     window_s: float = Field(default=5.0, gt=0)
     #: threshold on the standard deviation of the normalised position residuals in a window [sigmas]
     threshold_sigma: float = Field(default=3.0, gt=0)
@@ -239,6 +261,7 @@ class GnssQcOptions(_Strict):
 class LeverArmOptions(_Strict):
     """GNSS antenna lever arm as a state (off by default)."""
 
+    #: estimate the antenna lever arm as a state (also: fgnav run --estimate-lever-arm)
     estimate: bool = False
     #: prior sigma per axis around dataset.yaml's gnss.lever_arm_b_m [m]
     sigma_m: float = Field(default=0.3, gt=0)
@@ -278,6 +301,7 @@ class CameraOptions(_Strict):
     outlier_sigma: float = Field(default=5.0, gt=0)
     #: Huber kernel on a track's RMS reprojection error [sigmas]
     robust: Literal["none", "huber", "cauchy"] = "huber"
+    #: threshold of that kernel [sigmas]
     robust_threshold: float = Field(default=2.0, gt=0)
     #: landmarks farther than this from a camera are not used [m]
     max_range_m: float = Field(default=150.0, gt=0)
@@ -290,11 +314,17 @@ class LidarOptions(_Strict):
     scan_interval_s: float = Field(default=0.5, ge=0)
     #: "map": against the last map_scans scans; "scan": against the previous scan
     mode: Literal["map", "scan"] = "map"
+    #: number of previous scans in the local map (mode map)
     map_scans: int = Field(default=4, ge=1)
+    #: registration: open3d point-to-plane ICP or generalised ICP
     method: Literal["point_to_plane", "gicp"] = "point_to_plane"
+    #: voxel size of the down-sampling before registration [m]; 0: none
     voxel_m: float = Field(default=0.3, ge=0)
+    #: largest point-to-point distance of an ICP correspondence [m]
     max_correspondence_m: float = Field(default=1.0, gt=0)
+    #: Huber loss width inside ICP [m]
     huber_m: float = Field(default=0.1, gt=0)
+    #: ICP iterations, at most
     max_iterations: int = Field(default=30, ge=1)
     #: Huber kernel of the relative-pose factors [sigmas]
     robust_threshold: float = Field(default=3.0, gt=0)
@@ -324,6 +354,7 @@ class OnlineOptions(_Strict):
     irls_iterations: int = Field(default=2, ge=0)
     #: ... when a new factor is further than this from the new estimate [sigma], and every this many updates
     irls_trigger_sigma: float = Field(default=3.0, gt=0)
+    #: ... and every this many updates
     irls_every: int = Field(default=10, ge=1)
     #: keyframes are marginalised this many at a time (the cost of one marginalisation hardly depends on it)
     marginalize_every: int = Field(default=10, ge=1)
@@ -339,21 +370,29 @@ class OnlineOptions(_Strict):
     context_s: float = Field(default=5.0, ge=0)
     #: "gtsam-ifls": GTSAM's IncrementalFixedLagSmoother; "isam2": fgnav's own marginalisation on iSAM2
     engine: Literal["gtsam-ifls", "isam2"] = "gtsam-ifls"
+    #: linear solver of the online smoother
     factorization: Literal["QR", "CHOLESKY"] = "QR"
     #: iSAM2 relinearises a variable whose update exceeds these: attitude [rad], position [m],
     #: velocity [m/s], IMU biases (SI), the blocks' variables (SI).  The IMU factor is linear in
     #: position, velocity and (to first order) bias up to the attitude, so attitude is what matters;
     #: the linearised sensor factors are relinearised by the online mode itself.
     relinearize_rotation_rad: float = Field(default=5e-3, gt=0)
+    #: iSAM2 relinearisation threshold of position [m]
     relinearize_position_m: float = Field(default=1.0, gt=0)
+    #: iSAM2 relinearisation threshold of velocity [m/s]
     relinearize_velocity_mps: float = Field(default=0.2, gt=0)
+    #: iSAM2 relinearisation threshold of the IMU biases (SI units)
     relinearize_other: float = Field(default=0.1, gt=0)
+    #: iSAM2 relinearisation threshold of the blocks' variables (SI units)
     relinearize_block: float = Field(default=1.0, gt=0)
     #: start-up: at least this much data [s]; at most this much buffered while waiting for motion [s];
     #: start this long after the GNSS speed first exceeds init.min_course_speed_mps [s]; retry every [s]
     init_min_s: float = Field(default=10.0, gt=0)
+    #: start-up: most data buffered while waiting for motion [s]
     init_max_s: float = Field(default=900.0, gt=0)
+    #: start-up: start this long after the GNSS speed first exceeds init.min_course_speed_mps [s]
     init_after_motion_s: float = Field(default=10.0, ge=0)
+    #: start-up: retry every [s]
     init_retry_s: float = Field(default=60.0, gt=0)
     #: keyframe spacing of the start-up batch (the stretch before the vehicle first moves can be long) [s]
     startup_keyframe_interval_s: float = Field(default=1.0, gt=0)
@@ -372,6 +411,7 @@ class OnlineOptions(_Strict):
     quarantine_s: float = Field(default=60.0, ge=0)
     #: growth of the attitude [rad/s] and velocity [m/s^2] uncertainty across a bridged IMU gap
     gap_rate_radps: float = Field(default=0.05, gt=0)
+    #: growth of the velocity uncertainty across a bridged IMU gap [m/s^2]
     gap_accel_mps2: float = Field(default=2.0, gt=0)
     #: replay at the recording's pace instead of as fast as possible
     realtime: bool = False
@@ -382,6 +422,7 @@ class OnlineOptions(_Strict):
 class RunOptions(_Strict):
     """All options of ``fgnav run``."""
 
+    #: offline: smooth the whole recording at once; online: replay it through the fixed-lag smoother (docs/online.md)
     mode: Literal["offline", "online"] = "offline"
     #: aiding sensors to leave out (ablations), e.g. ["odometer"]
     without: list[str] = Field(default_factory=list)
@@ -396,10 +437,11 @@ class RunOptions(_Strict):
     ranging: RangingOptions = Field(default_factory=RangingOptions)  # ranges, no-IMU backbone, wheels (issue 8)
     aiding: AidingOptions = Field(default_factory=AidingOptions)  # odometer, NHC, calibration, GNSS QC (issue 3)
     online: OnlineOptions = Field(default_factory=OnlineOptions)  # fixed-lag smoother over a stream (issue 6)
+    #: progress bars on stderr (drawn only when stderr is a terminal)
     progress: bool = True
 
 
-def load_options(path) -> RunOptions:
+def load_options(path: str | Path) -> RunOptions:
     """Read run options from a YAML file (unknown keys are errors)."""
     path = Path(path)
     try:

@@ -96,7 +96,7 @@ class Solution:
         return len(self.t_s)
 
     # ---------------------------------------------------------------- derived quantities
-    def geodetic(self):
+    def geodetic(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """``(lat_deg, lon_deg, h_m)`` of the IMU at each keyframe."""
         return self.frame.w_to_geodetic(self.p_w)
 
