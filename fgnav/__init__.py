@@ -5,12 +5,15 @@ The Python API mirrors the command line (docs/api.md)::
     import fgnav
     rec = fgnav.read_dataset("data/car-s1-demo")
     solution, summary = fgnav.run(rec, out_dir="out/demo")          # offline batch smoother
-    metrics, errors = fgnav.evaluate(solution.navigation_table(), rec.truth)
-    fgnav.export("out/demo", "out/demo/track.kml", "kml")
+    metrics, errors = fgnav.evaluate.evaluate(solution.navigation_table(), rec.truth)
+    fgnav.export.export("out/demo", "out/demo/track.kml", "kml")
 
-Every name here is imported on first use (PEP 562 module ``__getattr__`` over the fixed table
-:data:`_LAZY`), so that ``import fgnav`` -- and ``fgnav --help`` -- do not pay for GTSAM, pandas or
-scipy. The package is typed (``py.typed``).
+Every name here is imported on first use (PEP 562 module ``__getattr__`` over the fixed tables
+:data:`_LAZY` and :data:`_SUBMODULES`), so that ``import fgnav`` -- and ``fgnav --help`` -- do not pay
+for GTSAM, pandas or scipy. ``evaluate``, ``compare`` and ``export`` are the modules (their functions of
+the same name are ``fgnav.evaluate.evaluate`` ...): Python binds a package's attribute to its submodule
+once that is imported, so a function of the same name could not stay there. The package is typed
+(``py.typed``).
 """
 from __future__ import annotations
 
@@ -25,19 +28,21 @@ __version__ = "0.1.0"
 _LAZY = {
     "RunOptions": "fgnav.options", "load_options": "fgnav.options",
     "Recording": "fgnav.recording", "Truth": "fgnav.recording", "Solution": "fgnav.solution",
-    "evaluate": "fgnav.evaluate", "compare": "fgnav.compare", "CompareOptions": "fgnav.compare",
-    "export": "fgnav.export", "export_truth": "fgnav.export", "read_run": "fgnav.export",
+    "CompareOptions": "fgnav.compare", "export_truth": "fgnav.export", "read_run": "fgnav.export",
     "FgnavError": "fgnav.errors", "DataError": "fgnav.errors", "ConfigError": "fgnav.errors",
     "OutputError": "fgnav.errors", "SolveError": "fgnav.errors", "IntegrityFailure": "fgnav.errors",
 }
 
-__all__ = ["__version__", "read_dataset", "read_truth", "run", "run_online", "simulate", *_LAZY]
+#: submodules that are part of the API: ``fgnav.evaluate.evaluate``, ``fgnav.compare.compare``, ``fgnav.export.export``
+_SUBMODULES = ("evaluate", "compare", "export")
+
+__all__ = ["__version__", "read_dataset", "read_truth", "run", "run_online", "simulate", *_LAZY, *_SUBMODULES]
 
 if TYPE_CHECKING:  # what type checkers and IDEs see for the lazy names
-    from .compare import CompareOptions, compare
+    from . import compare, evaluate, export
+    from .compare import CompareOptions
     from .errors import ConfigError, DataError, FgnavError, IntegrityFailure, OutputError, SolveError
-    from .evaluate import evaluate
-    from .export import export, export_truth, read_run
+    from .export import export_truth, read_run
     from .options import RunOptions, load_options
     from .recording import Recording, Truth
     from .solution import Solution
@@ -46,8 +51,10 @@ PathLike = str | os.PathLike
 
 
 def __getattr__(name: str) -> Any:
+    if name in _SUBMODULES:
+        return importlib.import_module(f"fgnav.{name}")  # the import binds it as an attribute
     if name in _LAZY:
-        value = getattr(importlib.import_module(_LAZY[name]), name)
+        value = vars(importlib.import_module(_LAZY[name]))[name]
         globals()[name] = value
         return value
     raise AttributeError(f"module 'fgnav' has no attribute {name!r}")

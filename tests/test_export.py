@@ -251,3 +251,14 @@ def test_export_cli_default_paths_and_errors(demo_run, tmp_path, capsys):
     assert (demo_run / "export" / "trajectory.geojson").is_file()
     assert main(["export", str(tmp_path), "--format", "kml"]) != 0  # no run there: a message, no traceback
     assert "trajectory.csv" in capsys.readouterr().err
+
+
+def test_plot_lines_break_at_gaps_only():
+    from fgnav.report.plots import gapped
+
+    t = np.array([0.0, 1.0, 2.0, 40.0, 41.0])
+    tt, y = gapped(t, t * 2)
+    assert np.isnan(tt[3]) and np.isnan(y[3]) and len(tt) == 6  # one NaN, at the 38 s gap
+    np.testing.assert_array_equal(tt[[0, 1, 2, 4, 5]], t)
+    tt, = gapped(np.arange(0.0, 10.0, 0.1))
+    assert np.isfinite(tt).all()

@@ -107,6 +107,8 @@ def test_public_api_is_annotated():
         if name == "__version__":
             continue
         obj = getattr(fgnav, name)
+        if inspect.ismodule(obj):  # fgnav.evaluate.evaluate, fgnav.compare.compare, fgnav.export.export
+            obj = vars(obj)[name]
         fns = [obj] if inspect.isfunction(obj) else [m for n, m in vars(obj).items() if inspect.isfunction(m)
                                                       and not n.startswith("_")]
         for fn in fns:
