@@ -147,7 +147,6 @@ def _aiding_from_args(args, opt) -> None:
 def cmd_run(args) -> int:
     from .io.dataset import read_dataset
     from .pipeline import periodic_outages, run
-    from .report.plots import gnss_fixes_w, plot_solution
 
     opt = _options_from_args(args)
     rec = read_dataset(args.dataset, with_truth=False)
@@ -160,6 +159,8 @@ def cmd_run(args) -> int:
     sol, summary = run(rec, args.out, opt)
     out = Path(args.out)
     if not args.no_plots:
+        from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
+
         plot_solution(sol, summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec), tables=sol.tables)
     _print_run(summary, sol, out)
     _print_calibration(sol)
@@ -172,12 +173,13 @@ def _run_online(args, rec, opt) -> int:
     import pandas as pd
 
     from .online import run_online, table_view
-    from .report.plots import gnss_fixes_w, plot_solution
 
     _, summary = run_online(rec, args.out, opt, keep_solution=False)
     out = Path(args.out)
     traj = pd.read_csv(out / "trajectory.csv")
     if not args.no_plots:
+        from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
+
         plot_solution(table_view(traj), summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec))
     d, on = summary["dataset"], summary["online"]
     lat = on["latency_ms"]

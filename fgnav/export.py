@@ -175,7 +175,9 @@ def write_kml(run: RunOutput, path: PathLike, time_origin: datetime | None = Non
     folders = {}
     for s, e in _runs(cls, breaks):
         k = int(cls[s])
-        f = folders.get(k) or folders.setdefault(k, kml.newfolder(name=class_label(k)))
+        if k not in folders:
+            folders[k] = kml.newfolder(name=class_label(k))
+        f = folders[k]
         ls = f.newlinestring(name=f"t {t[s]:.2f}-{t[e - 1]:.2f} s",
                              coords=list(zip(lon[s:e].tolist(), lat[s:e].tolist())))
         ls.altitudemode = simplekml.AltitudeMode.clamptoground
