@@ -178,10 +178,14 @@ def write_kml(run: RunOutput, path: PathLike, time_origin: datetime | None = Non
         if k not in folders:
             folders[k] = kml.newfolder(name=class_label(k))
         f = folders[k]
-        ls = f.newlinestring(name=f"t {t[s]:.2f}-{t[e - 1]:.2f} s",
-                             coords=list(zip(lon[s:e].tolist(), lat[s:e].tolist())))
+        coords = list(zip(lon[s:e].tolist(), lat[s:e].tolist()))
+        name = f"t {t[s]:.2f}-{t[e - 1]:.2f} s"
+        if len(coords) >= 2:
+            ls = f.newlinestring(name=name, coords=coords)
+            ls.tessellate = 1
+        else:  # a lone keyframe between two gaps: a LineString needs two points
+            ls = f.newpoint(name=name, coords=coords)
         ls.altitudemode = simplekml.AltitudeMode.clamptoground
-        ls.tessellate = 1
         ls.style = styles[k]
         ls.description = f"horizontal 1-sigma {np.nanmin(sig[s:e]):.3f}-{np.nanmax(sig[s:e]):.3f} m"
         if time_origin is not None:
