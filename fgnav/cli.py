@@ -7,9 +7,6 @@ import logging
 import sys
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from . import __version__
 from .errors import FgnavError
 
@@ -63,7 +60,7 @@ def _parse_outage(text: str) -> tuple[float, float]:
 
 def _parse_set(text: str):
     """``KEY=VALUE`` of ``fgnav simulate --set`` (the same parser as ``fgnav montecarlo --set``)."""
-    from .compare import parse_override
+    from .compare_args import parse_override
 
     return parse_override(text)
 
@@ -94,7 +91,7 @@ def _options_from_args(args):
         opt.integrity.fail_on = args.fail_on
     if getattr(args, "no_sigma_inflation", False):
         opt.integrity.inflate_sigmas = False
-    opt.progress = not args.quiet
+    opt.progress = not args.quiet and sys.stderr.isatty()  # no progress bars drawn into log files
     return opt
 
 
@@ -178,7 +175,6 @@ def _aiding_from_args(args, opt) -> None:
 def cmd_run(args) -> int:
     from .io.dataset import read_dataset
     from .pipeline import periodic_outages, run
-    from .report.plots import plot_solution
 
     opt = _options_from_args(args)
     rec = read_dataset(args.dataset, with_truth=False)
@@ -191,7 +187,9 @@ def cmd_run(args) -> int:
     sol, summary = run(rec, args.out, opt)
     out = Path(args.out)
     if not args.no_plots:
-        plot_solution(sol, summary, out / "trajectory.png")
+        from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
+
+        plot_solution(sol, summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec), tables=sol.tables)
     _print_run(summary, sol, out)
     _print_calibration(sol)
     if args.report:  # quality-control report (docs/report.md)
@@ -202,16 +200,20 @@ def cmd_run(args) -> int:
 
 def _run_online(args, rec, opt) -> int:
     """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md)."""
+    import numpy as np
+    import pandas as pd
+
     from .integrity.batch import check_conventions
     from .online import run_online, table_view
-    from .report.plots import plot_solution
 
     check_conventions(rec, opt)  # a slip of the whole file stops the replay before it starts (docs/integrity.md)
     _, summary = run_online(rec, args.out, opt, keep_solution=False)
     out = Path(args.out)
     traj = pd.read_csv(out / "trajectory.csv")
     if not args.no_plots:
-        plot_solution(table_view(traj), summary, out / "trajectory.png")
+        from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
+
+        plot_solution(table_view(traj), summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec))
     d, on = summary["dataset"], summary["online"]
     lat = on["latency_ms"]
     print(f"fgnav {__version__}: {d['name']}: {d['duration_s']:.1f} s online, lag {on['lag_s']:g} s, "
@@ -255,6 +257,8 @@ def _print_calibration(sol) -> None:
 
 
 def _print_run(summary, sol, out: Path) -> None:
+    import numpy as np
+
     d = summary["dataset"]
     tab = sol.navigation_table()
     med = tab.median(numeric_only=True)
@@ -286,6 +290,8 @@ def _listing(out: Path) -> str:
 
 
 def cmd_evaluate(args) -> int:
+    import pandas as pd
+
     from .evaluate import evaluate, format_metrics
     from .io.atomic import write_csv
     from .io.dataset import read_truth
@@ -328,11 +334,11 @@ def cmd_simulate(args) -> int:
 
 
 def _demo_dataset() -> Path:
-    for base in (Path.cwd(), Path(__file__).resolve().parents[1]):
-        p = base / "data" / "car-s1-demo"
-        if (p / "dataset.yaml").is_file():
-            return p
-    raise FgnavError("bundled demo dataset data/car-s1-demo not found (run from the fgnav source tree)")
+    """The demo drive shipped inside the package (fgnav/data/car-s1-demo; data/car-s1-demo links to it)."""
+    p = Path(__file__).resolve().parent / "data" / "car-s1-demo"
+    if not (p / "dataset.yaml").is_file():
+        raise FgnavError(f"the demo dataset is missing from the installation ({p}): reinstall fgnav")
+    return p
 
 
 def cmd_demo(args) -> int:
@@ -355,7 +361,7 @@ def cmd_compare(args) -> int:
     opt = _options_from_args(args)
     opt.progress = False
     co = CompareOptions(run=opt, kalman=KalmanOptions(gating=args.gating), isolate=not args.in_process,
-                        plots=not args.no_plots)
+                        plots=not args.no_plots, progress=not args.quiet)
     summary = compare(args.dataset, args.methods, args.out, co)
     print(format_comparison(summary))
     print(f"comparison written to {Path(args.out) / 'comparison.json'} (plots: position.png, velocity.png, attitude.png)")
@@ -480,7 +486,7 @@ def build_parser() -> argparse.ArgumentParser:
                        epilog="example:\n  fgnav compare sim/car-s1 --methods batch,ekf,rts --out out/cmp")
     k.add_argument("dataset", help="dataset folder with truth.csv")
     k.add_argument("--out", required=True, help="output folder: comparison.json, comparison.txt, <group>.png, <method>/")
-    from .compare import add_shared_arguments, parse_override
+    from .compare_args import add_shared_arguments, parse_override  # light: no fgnav.compare for --help
 
     add_shared_arguments(k, _parse_outage)
     k.add_argument("--in-process", action="store_true", help="run the methods in this process (no per-method peak memory)")
@@ -509,6 +515,10 @@ def build_parser() -> argparse.ArgumentParser:
     _add_convert_parsers(sub)
     from .report_cli import add_parsers as _add_report_parsers  # fgnav report, run/compare --report
     _add_report_parsers(sub)
+    from .export_cli import add_parsers as _add_export_parsers  # KML, GPX, GeoJSON, TUM, KITTI (docs/outputs.md)
+    _add_export_parsers(sub)
+    from .options_cli import add_parsers as _add_options_parsers  # fgnav options --dump (docs/api.md)
+    _add_options_parsers(sub)
     return p
 
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import numpy as np
 import pandas as pd
-from scipy import stats
 
 from .earth import R_en, geodetic_to_ecef
 from .recording import Truth
@@ -139,6 +138,8 @@ def metrics(errors: pd.DataFrame, outages: list[tuple[float, float]] | None = No
         c = f"err_{a}_deg"
         m[f"{a}_rms_deg"] = _rms(e[c]) if c in e else None
         m[f"{a}_max_deg"] = _max(e[c]) if c in e else None
+    from scipy import stats  # lazy: scipy.stats takes seconds to import and fgnav run needs none of it
+
     for g in ("position", "velocity", "attitude"):
         c = f"nees_{g}"
         if c in e and np.isfinite(e[c]).any():
@@ -182,13 +183,17 @@ def _outage_drift(e: pd.DataFrame, outages) -> list[dict]:
     return rows
 
 
-def evaluate(traj: pd.DataFrame, truth: Truth, outages=None, max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
+def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]] | None = None,
+             max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
     """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``."""
     errors = error_table(traj, truth, max_gap_s)
     if len(errors) == 0:
         raise ValueError("the trajectory and the reference do not overlap in time")
     m = metrics(errors, outages)
     m["within_3sigma"] = within_3sigma(errors, traj)
+    from .evaluate_rpe import rpe_per_distance  # relative error per 100 m and 1 km, evo's RPE
+
+    m["rpe"] = rpe_per_distance(traj, truth, max_gap_s)
     return m, errors
 
 
@@ -209,6 +214,10 @@ def format_metrics(m: dict) -> str:
     w3 = m.get("within_3sigma") or {}
     if w3:
         lines.append("within own 3-sigma: " + ", ".join(f"{k} {100 * v:.1f}%" for k, v in w3.items()))
+    if "rpe" in m:
+        from .evaluate_rpe import format_rpe
+
+        lines.append(format_rpe(m["rpe"]))
     if m.get("outages"):
         lines.append(f"GNSS outages: {len(m['outages'])}, RMS of maximum horizontal drift {m['outage_horiz_drift_rms_m']:.3f} m")
         for o in m["outages"]:
@@ -244,6 +253,8 @@ def anees_consistency(nees_runs: np.ndarray, dof: int, alpha: float = 0.05) -> d
     (errors of a smoother are positively correlated in time), so applying the same bounds to the
     run-and-time average is conservative: an estimator outside them is inconsistent.
     """
+    from scipy import stats
+
     x = np.asarray(nees_runs, dtype=float)
     m = x.shape[0]
     lo, hi = stats.chi2.ppf([alpha / 2, 1 - alpha / 2], m * dof) / (m * dof)
