@@ -46,8 +46,12 @@ class ScreeningOptions:
     max_origin_distance_m: float = 1.0e6
     #: speed bound when the file has no velocities [m/s]
     max_speed_mps: float = 100.0
-    #: change of acceleration allowed between two epochs' velocities [m/s^2]
-    max_accel_change_mps2: float = 4.0
+    #: jerk bound of the vehicle [m/s^3]: the mean of two epochs' velocities predicts their
+    #: displacement to within ``jerk dt^3 / 12`` (the trapezoid rule's error)
+    max_jerk_mps3: float = 2.0
+    #: with velocities, only epoch pairs at most this far apart vote [s] (beyond, the jerk slack
+    #: hides offsets of tens of metres)
+    max_pair_dt_s: float = 3.0
     #: neighbours on each side an epoch is checked against
     neighbours: int = 5
     #: an epoch consistent with fewer than this share of its neighbours is an outlier
@@ -108,24 +112,27 @@ def check_origin(g: GnssStream, lat0: float, lon0: float, path, lines=None, opt:
 
 
 def _velocity_agreement(p, t, v):
-    """Slope of position differences against the mean of their velocities, per horizontal axis.
+    """Share of epoch pairs whose position difference has the sign of the mean of their velocities, per
+    horizontal axis, and crossed (east displacement against north velocity and the reverse).
 
-    Returns ``(slope_e, slope_n, cross_en, cross_ne, n)``: about 1, 1, 0, 0 for a consistent file; the
-    cross slopes ~1 when east and north are exchanged.
+    Returns ``(east, north, east_on_vn, north_on_ve, n)``: about 1, 1, 0.5, 0.5 for a consistent file.
+    Signs, not a regression: a share is not moved by gross errors in a minority of the epochs.  Only
+    pairs whose predicted displacement on the axis is above 1 m count.
     """
     dt = np.diff(t)
     ok = (dt > 0) & (dt <= 2.0) & np.all(np.isfinite(v[:-1, :2]), axis=1) & np.all(np.isfinite(v[1:, :2]), axis=1)
     dp = np.diff(p[:, :2], axis=0)[ok]
     dv = (0.5 * (v[:-1, :2] + v[1:, :2]) * dt[:, None])[ok]
-    if len(dp) < 10 or float(np.sum(dv ** 2)) < 1e2:
+
+    def share(a, b):
+        m = np.abs(b) > 1.0
+        return (float(np.mean(np.sign(a[m]) == np.sign(b[m]))), int(m.sum())) if m.sum() >= 10 else (np.nan, 0)
+
+    (se, ne), (sn, nn), (sen, _), (sne, _) = (share(dp[:, 0], dv[:, 0]), share(dp[:, 1], dv[:, 1]),
+                                               share(dp[:, 0], dv[:, 1]), share(dp[:, 1], dv[:, 0]))
+    if ne + nn < 20:
         return None
-
-    def slope(a, b):
-        den = float(np.sum(b ** 2))
-        return float(np.sum(a * b) / den) if den > 0 else np.nan
-
-    return (slope(dp[:, 0], dv[:, 0]), slope(dp[:, 1], dv[:, 1]), slope(dp[:, 0], dv[:, 1]), slope(dp[:, 1], dv[:, 0]),
-            len(dp))
+    return se, sn, sen, sne, ne + nn
 
 
 def check_velocities(g: GnssStream, path) -> str | None:
@@ -137,21 +144,22 @@ def check_velocities(g: GnssStream, path) -> str | None:
     if res is None:
         return None
     se, sn, sen, sne, n = res
-    if abs(se - 1) < 0.3 and abs(sn - 1) < 0.3:
-        return f"position differences agree with the velocities (slopes east {se:.2f}, north {sn:.2f}, {n} pairs)"
-    guess = None
-    if se < -0.5 and abs(sn - 1) < 0.3:
-        guess = "the longitude sign is flipped"
-    elif sn < -0.5 and abs(se - 1) < 0.3:
-        guess = "the latitude sign is flipped"
-    elif abs(sen) > 0.3 and abs(sne) > 0.3:
-        guess = "latitude and longitude are swapped (or the velocity columns ve_mps and vn_mps)"
-    if guess is None and (abs(se - 1) < 0.6 and abs(sn - 1) < 0.6):
-        return None  # scale-like disagreement (heavily filtered velocities): not a convention slip
-    raise DataError(path, f"the fixes move against the file's own velocities (slope of position differences on "
-                          f"velocity: east {se:.2f}, north {sn:.2f}; 1.00 expected over {n} epoch pairs); "
-                          + (f"{guess} in the whole file?" if guess else "check the velocity columns' axes and units"),
-                    field="lat_deg/lon_deg")
+    good = lambda x: not np.isfinite(x) or x > 0.6  # noqa: E731
+    bad = lambda x: np.isfinite(x) and x < 0.4  # noqa: E731
+    if good(se) and good(sn):
+        return f"position differences agree with the velocities in sign ({100 * np.nanmin([se, sn]):.0f} % of {n} pairs)"
+    if not (bad(se) or bad(sn)):
+        return None  # part of the file only: the epoch screening finds where it starts
+    guess = "check the velocity columns' axes and signs"
+    if bad(se) and good(sn) and not (np.isfinite(sen) and sen > 0.6 and np.isfinite(sne) and sne > 0.6):
+        guess = "the longitude sign is flipped in the whole file?"
+    elif bad(sn) and good(se) and not (np.isfinite(sen) and sen > 0.6 and np.isfinite(sne) and sne > 0.6):
+        guess = "the latitude sign is flipped in the whole file?"
+    elif np.isfinite(sen) and np.isfinite(sne) and (sen > 0.6 or sen < 0.4) and (sne > 0.6 or sne < 0.4):
+        guess = "latitude and longitude are swapped in the whole file (or the velocity columns ve_mps and vn_mps)?"
+    raise DataError(path, f"the fixes move against the file's own velocities (east displacement has the east "
+                          f"velocity's sign in {100 * se:.0f} % of the epoch pairs, north in {100 * sn:.0f} %; about "
+                          f"100 % expected): {guess}", field="lat_deg/lon_deg")
 
 
 def check_turns(g: GnssStream, imu: ImuStream | None, path) -> str | None:
@@ -196,7 +204,9 @@ def check_turns(g: GnssStream, imu: ImuStream | None, path) -> str | None:
                               f"(slope {slope:.2f}, correlation {corr:.2f}; +1 expected): the track is a mirror image -- "
                               "a longitude or latitude sign flipped, or latitude and longitude swapped? "
                               "(or an IMU axis convention other than the one declared)", field="lat_deg/lon_deg")
-    return f"track turns agree with the gyro (slope {slope:.2f}, correlation {corr:.2f}, {len(a)} pairs)"
+    if slope > 0.5 and corr > 0.5:
+        return f"track turns agree with the gyro (slope {slope:.2f}, correlation {corr:.2f}, {len(a)} pairs)"
+    return f"track turns against the gyro inconclusive (slope {slope:.2f}, correlation {corr:.2f}, {len(a)} pairs)"
 
 
 def _pair_consistency(p, t, sig, v, sig_v, k: int, opt: ScreeningOptions):
@@ -215,16 +225,18 @@ def _pair_consistency(p, t, sig, v, sig_v, k: int, opt: ScreeningOptions):
             fin = np.isfinite(vv)
             pred = np.where(fin, vv * dt[:, None], 0.0)
             sv2 = np.where(fin, (0.5 * (sig_v[i] + sig_v[j]) * dt[:, None]) ** 2, 0.0)
-            slack = np.where(fin, 0.5 * opt.max_accel_change_mps2 * dt[:, None] ** 2, opt.max_speed_mps * dt[:, None])
+            slack = np.where(fin, opt.max_jerk_mps3 * dt[:, None] ** 3 / 12.0, opt.max_speed_mps * dt[:, None])
             miss = np.abs(dp - pred) - slack
             thr = 4.0 * np.sqrt(var + sv2) + 3.0
             good = np.all(miss <= thr, axis=1)
+            informative = ~np.all(fin, axis=1) | (dt <= opt.max_pair_dt_s)
         else:
             d = np.linalg.norm(dp[:, :2], axis=1)
             good = d <= opt.max_speed_mps * dt + 4.0 * np.sqrt(var[:, 0] + var[:, 1]) + 3.0
             good &= np.abs(dp[:, 2]) <= 0.5 * opt.max_speed_mps * dt + 4.0 * np.sqrt(var[:, 2]) + 3.0
+            informative = np.ones(len(i), bool)
         ok[i, m - 1] = good
-        valid[i, m - 1] = True
+        valid[i, m - 1] = informative
     return ok, valid
 
 
@@ -301,22 +313,30 @@ def _chain(p, t, sig, v, sig_v, starts, ends, opt) -> np.ndarray:
     on = np.zeros(nb, bool)
     on[main] = True
 
-    def consistent(i, j):
-        sl = [i, j]
-        ok, _ = _pair_consistency(p[sl], t[sl], sig[sl], None if v is None else v[sl],
-                                  None if sig_v is None else sig_v[sl], 1, opt)
-        return bool(ok[0, 0])
+    def consistent(track_end, block_start, block_end):
+        """Most pairs across the junction agree: up to 3 epochs either side, so that one bad epoch
+        at the junction does not cut the track."""
+        a = list(range(max(track_end - 2, 0), track_end + 1))
+        b = list(range(block_start, min(block_start + 3, block_end)))
+        votes = []
+        for i in a:
+            for j in b:
+                sl = [i, j]
+                ok, _ = _pair_consistency(p[sl], t[sl], sig[sl], None if v is None else v[sl],
+                                          None if sig_v is None else sig_v[sl], 1, opt)
+                votes.append(bool(ok[0, 0]))
+        return np.mean(votes) >= 0.5
 
     end = ends[main] - 1
     for b in range(main + 1, nb):
-        if consistent(end, starts[b]):
+        if consistent(end, starts[b], ends[b]):
             on[b] = True
             end = ends[b] - 1
-    first = starts[main]
-    for b in range(main - 1, -1, -1):
-        if consistent(ends[b] - 1, first):
+    first, first_end = starts[main], ends[main]
+    for b in range(main - 1, -1, -1):  # backwards: the block's end against the track's start
+        if consistent(ends[b] - 1, first, first_end):
             on[b] = True
-            first = starts[b]
+            first, first_end = starts[b], ends[b]
     return on
 
 
@@ -337,7 +357,9 @@ def scatter_factor(p, t, sig, v, sig_v, opt: ScreeningOptions) -> np.ndarray:
         dp = np.diff(p, 2, axis=0)[ok2]
         var = (sig[:-2] ** 2 + 4 * sig[1:-1] ** 2 + sig[2:] ** 2)[ok2]
     r = np.abs(dp) / np.sqrt(var)
-    return np.median(r, axis=0) / 0.6745
+    # the lower quartile, not the median: with 30 % of the epochs gross errors, half the consecutive
+    # pairs hold one; 0.3186 is the lower quartile of |N(0, 1)|
+    return np.percentile(r, 25, axis=0) / 0.3186
 
 
 def _rejection(g, i, lines, reason) -> dict:
@@ -405,19 +427,18 @@ def screen(g: GnssStream, imu: ImuStream | None, path, origin_latlon=None, lines
     rep = ScreeningReport()
     if origin_latlon is not None:
         rep.checks.append(check_origin(g, origin_latlon[0], origin_latlon[1], path, lines, opt))
+    msg = check_velocities(g, path)  # whole-file slips first: sign shares are not moved by a minority of gross errors
+    if msg:
+        rep.checks.append(msg)
     keep, rejected = screen_epochs(g, path, lines, opt)
     share_bad = float(np.mean(~keep)) if len(keep) else 0.0
     if share_bad > 0.2:
         _explain_by_slip(g, ~keep, path, lines, opt)
         if share_bad > 0.5:
-            check_velocities(g, path)  # raises with the likely cause when the velocities say so
             raise DataError(path, f"{100 * share_bad:.0f} % of the GNSS epochs disagree with their neighbours in time "
                                   "(position jumps their velocities or a speed bound cannot explain): the track cannot "
                                   "be trusted; check the file", field="lat_deg/lon_deg")
     kept = g.select(keep)
-    msg = check_velocities(kept, path)
-    if msg:
-        rep.checks.append(msg)
     msg = check_turns(kept, imu, path)
     if msg:
         rep.checks.append(msg)
