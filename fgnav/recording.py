@@ -132,6 +132,9 @@ class Recording:
     source: str = ""
     #: human-readable notes from the readers (warnings already shown to the user)
     notes: tuple[str, ...] = field(default_factory=tuple)
+    #: the input rows the readers dropped, each a dict ``file, line, field, reason`` (``summary.json``'s
+    #: ``input.dropped_rows``; docs/dataset-format.md, "Bad rows")
+    input_report: tuple[dict, ...] = field(default_factory=tuple)
 
     @property
     def t_start_s(self) -> float:

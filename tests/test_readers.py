@@ -42,11 +42,24 @@ def test_unknown_column_with_unit_hint(ds):
 
 
 def test_nan_value_names_line_and_field(ds):
+    # one NaN in the IMU: the row is dropped and the lost sample bridged (interpolated) - the stream
+    # keeps its 2000 samples at 100 Hz and the report names file, line and field
+    df = pd.read_csv(ds / "imu.csv")
     def f(d):
         d.loc[41, "ay_mps2"] = np.nan
         return d
     _edit_csv(ds / "imu.csv", f)
-    with pytest.raises(DataError, match=r"imu.csv, line 43, field 'ay_mps2': value is empty or NaN"):
+    rec = read_dataset(ds)
+    assert len(rec.imu) == 2000 and np.allclose(np.diff(rec.imu.t_s), 0.01)
+    assert rec.input_report == ({"file": "imu.csv", "line": 43, "field": "ay_mps2", "reason": "value is empty or NaN"},)
+    # the bridged sample lies on the straight line between its neighbours
+    assert rec.imu.accel_mps2[41, 1] == pytest.approx(0.5 * (df.ay_mps2[40] + df.ay_mps2[42]))
+    # NaNs on more than 1 % of the rows: the stream is not trusted, the first bad line is named
+    def g(d):
+        d.loc[41:70, "ay_mps2"] = np.nan
+        return d
+    _edit_csv(ds / "imu.csv", g)
+    with pytest.raises(DataError, match=r"imu.csv, line 43, field 'ay_mps2': value is empty or NaN \(30 bad row"):
         read_dataset(ds)
 
 

@@ -5,6 +5,7 @@ Readers validate and convert to SI units and fgnav's frames; they know nothing o
 from __future__ import annotations
 
 import logging
+import os
 from pathlib import Path
 
 import numpy as np
@@ -16,7 +17,8 @@ from ..errors import ConfigError, DataError
 from ..recording import GnssStream, ImuStream, Recording, Truth
 from . import atomic
 from .streams import STREAM_READERS
-from .tables import TableSpec, check_positive, check_rate, read_table
+from .imu_plausibility import Evidence, bridge_gaps, check_imu
+from .tables import DroppedRows, TableSpec, check_rate, read_rows, read_text
 
 log = logging.getLogger("fgnav")
 
@@ -36,94 +38,87 @@ TRUTH_SPEC = TableSpec(
 
 #: full scale of the fastest common MEMS gyros (2000 deg/s) [rad/s]
 _GYRO_MAX_RADPS = 35.0
-_G0 = 9.80665
+#: full scale of high-g accelerometers (200 g) [m/s^2]: beyond it a value is a glitch or a unit error
+_ACCEL_MAX_MPS2 = 2000.0
+#: civil GNSS receivers stop reporting above 1000 knots (the COCOM limit, 515 m/s)
+_GNSS_MAX_SPEED_MPS = 515.0
 
 
 def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     """Read ``imu.csv`` (rates or increments, per ``cfg.format``), rotate into the body frame.
 
-    Checks units: a gyro above 2000 deg/s means degrees were given for radians; a median specific
-    force near 1 means g were given for m/s^2.
+    Rows that are bad on their own (a glitch beyond any sensor's full scale, a non-number, a line cut
+    off) are dropped and the gap they leave is bridged like a lost sample (:func:`bridge_gaps`).
+    The physics checks (units, axes) need the origin and the other streams:
+    :func:`fgnav.io.imu_plausibility.check_imu`, called by :func:`read_dataset`.
     """
     path = Path(path)
     cols = IMU_RATE_COLUMNS if cfg.format == "rate" else IMU_INCREMENT_COLUMNS
     other = IMU_INCREMENT_COLUMNS if cfg.format == "rate" else IMU_RATE_COLUMNS
-    try:
-        tab = read_table(path, TableSpec(required=cols), "imu")
-    except DataError as err:
-        if "missing required column" in err.message and all(c in _header(path) for c in other[1:]):
-            raise DataError(
-                path,
-                f"the file holds {'increments' if cfg.format == 'rate' else 'rates'} but dataset.yaml says "
-                f"imu.format: {cfg.format}; set imu.format: {'increment' if cfg.format == 'rate' else 'rate'}",
-                line=1,
-            ) from None
-        raise
-    if len(tab["t_s"]) < 2:
+    text = read_text(path, "imu")
+    header = [c.strip() for c in text.split("\n", 1)[0].strip().split(",")]
+    if all(c in header for c in other[1:]) and not all(c in header for c in cols[1:]):
+        raise DataError(
+            path,
+            f"the file holds {'increments' if cfg.format == 'rate' else 'rates'} but dataset.yaml says "
+            f"imu.format: {cfg.format}; set imu.format: {'increment' if cfg.format == 'rate' else 'rate'}",
+            line=1,
+        )
+    rows = read_rows(path, TableSpec(required=cols), "imu", text=text)
+    per = 1.0 / cfg.rate_hz if cfg.format == "increment" else 1.0  # increments to rates, for the limits
+    for i, c in enumerate(cols[1:4]):
+        rows.flag_spikes(c, rows[c] / per, _GYRO_MAX_RADPS, lambda k, c=c: (
+            f"angular rate {rows[c][k] / per:.4g} rad/s exceeds any gyro's range (2000 deg/s); "
+            "the data look like deg/s - convert to rad/s"))
+    for c in cols[4:7]:
+        rows.flag_spikes(c, rows[c] / per, _ACCEL_MAX_MPS2, lambda k, c=c: (
+            f"specific force {rows[c][k] / per:.4g} m/s^2 exceeds any accelerometer's range (200 g)"))
+    dropped = rows.settle()
+    notes: list[str] = [dropped] if dropped else []
+    t = rows["t_s"]
+    if len(t) < 2:
         raise DataError(path, "need at least two IMU samples")
-    notes = check_rate(path, tab["t_s"], cfg.rate_hz, "imu")
-    t = tab["t_s"]
+    notes += check_rate(path, t, cfg.rate_hz, "imu", warn_gaps=False)
     dt = np.empty_like(t)
     dt[1:] = np.diff(t)
     dt[0] = 1.0 / cfg.rate_hz
-    a = np.column_stack([tab[c] for c in cols[1:4]])
-    b = np.column_stack([tab[c] for c in cols[4:7]])
+    a = np.column_stack([rows[c] for c in cols[1:4]])
+    b = np.column_stack([rows[c] for c in cols[4:7]])
     if cfg.format == "increment":
-        gyro, accel = a / dt[:, None], b / dt[:, None]
-        fmag = np.median(np.linalg.norm(b, axis=1))
-        if fmag > 3.0 * _G0 / cfg.rate_hz and fmag > 0.5:
-            raise DataError(
-                path,
-                f"velocity increments have median magnitude {fmag:.3g} m/s, about g: these look like rates "
-                "(m/s^2), not increments; set imu.format: rate and use the *_radps/*_mps2 columns",
-                field="dvx_mps",
-            )
-    else:
-        gyro, accel = a, b
-    wmax = np.abs(gyro).max(axis=0)
-    for i in range(3):
-        if wmax[i] > _GYRO_MAX_RADPS:
-            k = int(np.argmax(np.abs(gyro[:, i])))
-            raise DataError(
-                path,
-                f"angular rate {gyro[k, i]:.4g} rad/s exceeds any gyro's range (2000 deg/s); "
-                "the data look like deg/s - convert to rad/s",
-                line=k + 2, field=cols[1 + i],
-            )
-    fmed = float(np.median(np.linalg.norm(accel, axis=1)))
-    if 0.3 < fmed < 3.0:
-        raise DataError(
-            path,
-            f"median specific force is {fmed:.3g}, about 1: the accelerometer looks like it is in g; "
-            f"multiply by {_G0} to get m/s^2",
-            field=cols[4],
-        )
-    if not 5.0 < fmed < 15.0:
-        msg = f"{path}: median specific force {fmed:.3g} m/s^2 is far from g (9.8): check accelerometer units"
-        log.warning(msg)
-        notes.append(msg)
+        # an increment covers its own sample period; after lost samples (a gap) it is still one period's
+        nominal = 1.0 / cfg.rate_hz
+        span = np.where(dt > 1.5 * nominal, nominal, dt)
+        a, b = a / span[:, None], b / span[:, None]
+    t, a, b, n2 = bridge_gaps(path, t, a, b, rows.lines, cfg.rate_hz)
+    notes += n2
+    dt = np.empty_like(t)
+    dt[1:] = np.diff(t)
+    dt[0] = 1.0 / cfg.rate_hz
     R = cfg.R_bs
-    return ImuStream(t, dt, gyro @ R.T, accel @ R.T), notes
-
-
-def _header(path) -> list[str]:
-    try:
-        with open(path) as f:
-            return [c.strip() for c in f.readline().strip().split(",")]
-    except OSError:
-        return []
+    return ImuStream(t, dt, a @ R.T, b @ R.T), notes
 
 
 def read_gnss(path, cfg=None) -> tuple[GnssStream, list[str]]:
-    """Read ``gnss.csv`` and check ranges (latitude, longitude, height, positive sigmas)."""
+    """Read ``gnss.csv``; rows with a position or speed no receiver reports, or a sigma <= 0, are dropped
+    (a stream with more than 1 % such rows fails)."""
     path = Path(path)
-    tab = read_table(path, GNSS_SPEC, "gnss")
-    notes: list[str] = []
-    _check_range(path, tab, "lat_deg", -90, 90)
-    _check_range(path, tab, "lon_deg", -180, 180)
-    _check_range(path, tab, "h_m", -1000, 100000)
-    check_positive(path, tab, ("sigma_e_m", "sigma_n_m", "sigma_u_m", "sigma_v_mps", "sigma_vu_mps"),
-                   hint=" (a zero sigma claims a perfect fix)")
+    rows = read_rows(path, GNSS_SPEC, "gnss")
+    rows.flag_outside("lat_deg", -90, 90)
+    rows.flag_outside("lon_deg", -180, 180)
+    rows.flag_outside("h_m", -1000, 100000, " (no receiver on or near the Earth reports it)")
+    rows.flag_nonpositive(("sigma_e_m", "sigma_n_m", "sigma_u_m", "sigma_v_mps", "sigma_vu_mps"),
+                          hint=" (a zero sigma claims a perfect fix)")
+    if "ve_mps" in rows:
+        sp = np.hypot(rows["ve_mps"], rows["vn_mps"])
+        rows.flag(sp > _GNSS_MAX_SPEED_MPS, "ve_mps",
+                  lambda i: f"speed {sp[i]:.4g} m/s is above the {_GNSS_MAX_SPEED_MPS:g} m/s any civil receiver reports")
+    if "vu_mps" in rows:
+        vu = rows["vu_mps"]
+        rows.flag(np.abs(vu) > _GNSS_MAX_SPEED_MPS, "vu_mps",
+                  lambda i: f"vertical speed {vu[i]:.4g} m/s is above the {_GNSS_MAX_SPEED_MPS:g} m/s any civil receiver reports")
+    dropped = rows.settle()
+    tab = rows
+    notes: list[str] = [dropped] if dropped else []
     if cfg is not None and cfg.rate_hz is not None:
         notes += check_rate(path, tab["t_s"], cfg.rate_hz, "gnss", tolerance=0.25)
     sig = np.column_stack([tab["sigma_e_m"], tab["sigma_n_m"], tab["sigma_u_m"]])
@@ -142,22 +137,17 @@ def read_gnss(path, cfg=None) -> tuple[GnssStream, list[str]]:
 
 
 def read_truth(path) -> Truth:
-    """Read ``truth.csv``; velocity and attitude column groups are optional."""
+    """Read ``truth.csv``; velocity and attitude column groups are optional. Bad rows are dropped (with a
+    warning) as in the aiding streams."""
     path = Path(path)
-    tab = read_table(path, TRUTH_SPEC, "truth")
-    _check_range(path, tab, "lat_deg", -90, 90)
-    _check_range(path, tab, "lon_deg", -180, 180)
+    rows = read_rows(path, TRUTH_SPEC, "truth")
+    rows.flag_outside("lat_deg", -90, 90)
+    rows.flag_outside("lon_deg", -180, 180)
+    rows.settle()
+    tab = rows
     vel = np.column_stack([tab["ve_mps"], tab["vn_mps"], tab["vu_mps"]]) if "ve_mps" in tab else None
     rph = np.column_stack([tab["roll_deg"], tab["pitch_deg"], tab["heading_deg"]]) if "roll_deg" in tab else None
     return Truth(tab["t_s"], tab["lat_deg"], tab["lon_deg"], tab["h_m"], vel, rph)
-
-
-def _check_range(path, tab, col, lo, hi):
-    a = tab[col]
-    bad = np.flatnonzero((a < lo) | (a > hi))
-    if len(bad):
-        i = int(bad[0])
-        raise DataError(path, f"value {a[i]} outside [{lo}, {hi}]", line=i + 2, field=col)
 
 
 def read_dataset(folder, with_truth: bool = True) -> Recording:
@@ -169,10 +159,16 @@ def read_dataset(folder, with_truth: bool = True) -> Recording:
         Folder holding ``dataset.yaml`` and the CSV files it names.
     with_truth : bool
         Also read the truth file when the dataset has one.
+
+    Every stream is validated by its reader (bad rows dropped and listed in
+    ``Recording.input_report``, see :class:`fgnav.io.tables.Rows`); the IMU is then checked against
+    physics (:mod:`fgnav.io.imu_plausibility`).
     """
     folder = Path(folder)
     if not folder.is_dir():
         raise DataError(folder, "dataset folder not found")
+    if os.path.lexists(folder / "dataset.yaml"):
+        read_text(folder / "dataset.yaml", "dataset.yaml")  # unreadable, binary or not UTF-8: a DataError
     cfg = load_dataset_config(folder / "dataset.yaml")
     if cfg.imu is None and cfg.ranges is None and cfg.wheels is None:  # no IMU: only a range / wheel vehicle (issue 8)
         raise ConfigError(f"{folder / 'dataset.yaml'}: field 'imu': required key is missing "
@@ -211,7 +207,43 @@ def read_dataset(folder, with_truth: bool = True) -> Recording:
         frame = LocalFrame(float(truth.lat_deg[0]), float(truth.lon_deg[0]), float(truth.h_m[0]))
     else:
         raise DataError(folder / "dataset.yaml", "no GNSS and no origin: add origin: {lat_deg, lon_deg, h_m}", field="origin")
-    return Recording(cfg, frame, imu, gnss, truth, streams=streams, source=str(folder), notes=tuple(notes))
+    if imu is not None:
+        notes += check_imu(folder / cfg.imu.file, imu, cfg.imu, frame.lat0_deg, frame.h0_m,
+                           motion_evidence(frame, gnss, streams))
+    report = tuple(r for n in notes if isinstance(n, DroppedRows) for r in n.records)
+    return Recording(cfg, frame, imu, gnss, truth, streams=streams, source=str(folder),
+                     notes=tuple(str(n) for n in notes), input_report=report)
+
+
+def motion_evidence(frame: LocalFrame, gnss: GnssStream | None, streams: dict) -> Evidence:
+    """Speeds (GNSS, odometer, wheels) and the GNSS course, for the IMU's plausibility checks."""
+    ts, vs = [], []
+    course = (np.empty(0), np.empty(0), np.empty(0))
+    if gnss is not None and len(gnss) >= 3:
+        if gnss.has_velocity:
+            v_en = gnss.vel_enu_mps[:, :2]
+            t_c = gnss.t_s
+        else:  # central differences of the positions
+            p = frame.geodetic_to_w(gnss.lat_deg, gnss.lon_deg, gnss.h_m)
+            t_c = 0.5 * (gnss.t_s[1:] + gnss.t_s[:-1])
+            v_en = np.diff(p[:, :2], axis=0) / np.diff(gnss.t_s)[:, None]
+        speed = np.hypot(v_en[:, 0], v_en[:, 1])
+        course = (t_c, np.arctan2(v_en[:, 0], v_en[:, 1]), speed)
+        if gnss.has_velocity:  # positions differenced at 1 Hz are too noisy to say "stopped"
+            ts.append(t_c)
+            vs.append(speed)
+    odo = streams.get("odometer")
+    if odo is not None:
+        t, v = odo.speeds()
+        ts.append(t)
+        vs.append(np.abs(v))
+    wh = streams.get("wheels")
+    if wh is not None:
+        ts.append(wh.t_s)
+        vs.append(np.abs(wh.speed_mps))
+    if ts:
+        return Evidence(np.concatenate(ts), np.concatenate(vs), *course)
+    return Evidence(np.empty(0), np.empty(0), *course)
 
 
 # --- writing ---------------------------------------------------------------------------------------

@@ -5,7 +5,10 @@ line 1) and the column, or a logged warning that says the same.
 """
 from __future__ import annotations
 
+import io
 import logging
+import os
+import stat
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -64,41 +67,263 @@ def _hint_for(name: str) -> str:
     return ""
 
 
-def read_table(path, spec: TableSpec, stream: str) -> dict[str, np.ndarray]:
-    """Read a CSV file and check it against ``spec``.
+def read_text(path, what: str) -> str:
+    """The text of a data file, or a :class:`DataError` that says why it cannot be read.
 
-    Parameters
-    ----------
-    path : path-like
-        CSV file with a header row.
-    spec : TableSpec
-        Expected columns.
-    stream : str
-        Name of the stream for messages (``"imu"``, ``"gnss"``, ...).
-
-    Returns
-    -------
-    dict of str to ndarray
-        One float array per present column (integers for ``spec.integer_columns``).
-
-    Raises
-    ------
-    DataError
-        Missing file, empty file, missing or unknown columns, non-numeric, NaN or infinite values,
-        times not strictly increasing or duplicated.
+    Only regular files are read: a directory, a FIFO (which would block), a device (``/dev/zero`` never
+    ends) or a kernel file under ``/proc`` or ``/sys`` (whose size and content are not data) are
+    refused by name, before any byte is read. The bytes must be UTF-8 text (a byte-order mark is
+    allowed) without NUL bytes.
     """
     path = Path(path)
-    if not path.is_file():
-        raise DataError(path, f"{stream} file not found")
     try:
-        df = pd.read_csv(path, skipinitialspace=True, comment=None)
-    except pd.errors.EmptyDataError:
-        raise DataError(path, f"{stream} file is empty (expected a header row with {', '.join(spec.required)})") from None
-    except pd.errors.ParserError as exc:
-        raise DataError(path, f"not a valid CSV file: {exc}") from None
-    df.columns = [str(c).strip() for c in df.columns]
+        st = os.stat(path)
+    except FileNotFoundError:
+        raise DataError(path, f"{what} file not found") from None
+    except PermissionError:
+        raise DataError(path, f"permission denied: the {what} file cannot be opened (check its permissions)") from None
+    except OSError as exc:
+        raise DataError(path, f"the {what} file cannot be opened: {exc.strerror}") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise DataError(path, f"is a directory, not a {what} file (check the file name in dataset.yaml)")
+    if not stat.S_ISREG(st.st_mode):
+        kind = "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else "a device or socket"
+        raise DataError(path, f"is {kind}, not a regular file: fgnav reads {what} data only from files on disk")
+    real = path.resolve()
+    if real.parts[:2] in (("/", "proc"), ("/", "sys")):
+        raise DataError(path, f"is a kernel file under /{real.parts[1]}, not a {what} data file "
+                              "(check the file name in dataset.yaml)")
+    try:
+        data = path.read_bytes()
+    except PermissionError:
+        raise DataError(path, f"permission denied: the {what} file cannot be read (check its permissions)") from None
+    except OSError as exc:
+        raise DataError(path, f"the {what} file cannot be read: {exc.strerror}") from None
+    nul = data.find(b"\x00")
+    if nul >= 0:
+        raise DataError(path, f"is a binary file (a NUL byte at offset {nul}), not {what} text",
+                        line=data.count(b"\n", 0, nul) + 1)
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        bad = data[exc.start:exc.start + 1].hex()
+        raise DataError(path, f"is not UTF-8 text (byte 0x{bad} at offset {exc.start}); save the file as UTF-8",
+                        line=data.count(b"\n", 0, exc.start) + 1) from None
 
-    cols = list(df.columns)
+
+class DroppedRows(str):
+    """A reader's note that it dropped bad rows: the warning text (a ``str``, shown to the user and kept
+    in ``Recording.notes``) carrying the rows themselves as ``records`` -- dicts ``file, line, field,
+    reason`` -- which :func:`fgnav.io.dataset.read_dataset` gathers into ``Recording.input_report``."""
+
+    records: tuple
+
+    def __new__(cls, text: str, records):
+        obj = super().__new__(cls, text)
+        obj.records = tuple(records)
+        return obj
+
+
+class Rows:
+    """The rows of one CSV stream, each with its line in the file, some of which may be flagged bad.
+
+    Readers flag rows that cannot be true on their own (:meth:`flag`), then call :meth:`settle`: when
+    no more than ``MAX_BAD_SHARE`` of the rows are bad they are dropped (a warning names file and
+    lines), otherwise the stream fails with the first bad line. Columns are read as ``rows[name]``.
+    """
+
+    def __init__(self, path: Path, stream: str, spec: TableSpec, columns: dict, lines: np.ndarray, malformed: list):
+        self.path, self.stream, self.spec = path, stream, spec
+        self.columns = columns
+        self.lines = lines  #: 1-based file line of each row
+        self.bad = np.zeros(len(lines), bool)  #: rows flagged bad
+        self._bad_field = np.full(len(lines), None, object)
+        self._bad_reason = np.full(len(lines), None, object)
+        self.malformed = malformed  #: (line, reason) of lines that did not parse at all
+        self.dropped: list[dict] = []
+
+    def __len__(self) -> int:
+        return len(self.lines)
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        return self.columns[name]
+
+    def __contains__(self, name: str) -> bool:
+        return name in self.columns
+
+    def get(self, name: str, default=None):
+        return self.columns.get(name, default)
+
+    def line(self, i: int) -> int:
+        return int(self.lines[i])
+
+    def flag(self, mask, field: str, reason) -> None:
+        """Mark rows where ``mask`` holds as bad (the first reason of a row is kept); ``reason`` is a
+        string or a function of the row index giving one."""
+        idx = np.flatnonzero(np.asarray(mask, bool) & ~self.bad)
+        self.bad[idx] = True
+        for i in idx:
+            self._bad_field[i] = field
+            self._bad_reason[i] = reason(int(i)) if callable(reason) else reason
+
+    def flag_outside(self, col: str, lo: float, hi: float, why: str = "") -> None:
+        if col in self.columns:
+            a = self.columns[col]
+            self.flag((a < lo) | (a > hi), col, lambda i: f"value {a[i]} outside [{lo}, {hi}]{why}")
+
+    def flag_nonpositive(self, cols, hint: str = "") -> None:
+        """Sigmas must be positive: a zero sigma claims a perfect measurement."""
+        for c in cols:
+            if c in self.columns:
+                a = self.columns[c]
+                self.flag(a <= 0, c, lambda i, a=a: f"sigma must be positive, got {a[i]}{hint}")
+
+    def flag_spikes(self, col: str, values: np.ndarray, limit: float, reason) -> None:
+        """Flag isolated values beyond ``limit`` (a glitch: the jump to it from each neighbour is itself
+        beyond ``limit``, i.e. faster than anything physical); raise on the first value beyond ``limit``
+        that its neighbours follow (a unit error of the whole stream, not one bad row)."""
+        big = np.abs(values) > limit
+        if not big.any():
+            return
+        ok = np.isfinite(values) & ~big
+        prev_ok = np.concatenate([[False], ok[:-1]])
+        next_ok = np.concatenate([ok[1:], [False]])
+        jump_prev = np.abs(values - np.concatenate([[np.nan], values[:-1]])) > limit
+        jump_next = np.abs(values - np.concatenate([values[1:], [np.nan]])) > limit
+        # a glitch stands alone: every neighbour that exists is plausible and far from it
+        first, last = np.arange(len(values)) == 0, np.arange(len(values)) == len(values) - 1
+        alone = big & (first | (prev_ok & jump_prev)) & (last | (next_ok & jump_next)) & ~(first & last)
+        steady = np.flatnonzero(big & ~alone & ~self.bad)
+        if len(steady):
+            i = int(steady[0])
+            raise DataError(self.path, reason(i), line=self.line(i), field=col)
+        self.flag(alone, col, reason)
+
+    def settle(self, max_share: float | None = None) -> DroppedRows | None:
+        """Drop the bad rows, or raise when they are more than ``max_share`` of all rows.
+
+        Returns the warning note (with the dropped rows as records), or None when every row is good.
+        """
+        max_share = MAX_BAD_SHARE if max_share is None else max_share
+        bad = self.bad
+        records = [(line, None, reason) for line, reason in self.malformed]
+        records += [(self.line(i), self._bad_field[i], self._bad_reason[i]) for i in np.flatnonzero(bad)]
+        if not records:
+            return None
+        records.sort(key=lambda r: r[0])
+        total = len(self.lines) + len(self.malformed)
+        lines = ", ".join(str(r[0]) for r in records[:5]) + (", ..." if len(records) > 5 else "")
+        line0, field0, reason0 = records[0]
+        if len(records) > max_share * total:
+            raise DataError(
+                self.path,
+                f"{reason0} ({len(records)} bad row(s) of {total}, on line(s) {lines}; more than "
+                f"{100 * max_share:g} % of the rows are bad, so the {self.stream} stream is not trusted: fix the file)",
+                line=line0, field=field0)
+        keep = ~bad
+        self.columns = {c: a[keep] for c, a in self.columns.items()}
+        self.lines = self.lines[keep]
+        self.bad = self.bad[keep]
+        self._bad_field, self._bad_reason = self._bad_field[keep], self._bad_reason[keep]
+        self._to_integers()
+        name = self.path.name
+        self.dropped = [{"file": name, "line": int(ln), "field": f, "reason": r} for ln, f, r in records]
+        where = f"field '{field0}': " if field0 else ""
+        text = (f"{self.path}: {len(records)} bad row(s) of {total} dropped (line(s) {lines}; "
+                f"first, line {line0}: {where}{reason0})")
+        log.warning(text)
+        return DroppedRows(text, self.dropped)
+
+    def strict(self) -> dict[str, np.ndarray]:
+        """The columns, raising on the first bad row (streams that keep no bad rows at all)."""
+        self.settle(max_share=0.0)
+        return dict(self.columns)
+
+    def _to_integers(self) -> None:
+        for c in self.spec.integer_columns:
+            if c in self.columns and self.columns[c].dtype.kind == "f":
+                self.columns[c] = self.columns[c].astype(np.int64)
+
+
+#: largest share of bad rows a stream may have and still be used, the bad rows dropped (1 %): a
+#: logger that loses a row now and then is normal; more than one row in a hundred means the file (or
+#: its units, or its layout) is wrong, and dropping would hide it
+MAX_BAD_SHARE = 0.01
+
+
+def read_rows(path, spec: TableSpec, stream: str, text: str | None = None) -> Rows:
+    """Read a CSV file and check it against ``spec``, flagging the rows that are bad on their own.
+
+    The header, the columns and the time order are structural and raise a :class:`DataError` at
+    once: missing or unknown columns, an unreadable or empty file, times going backwards or
+    duplicated. Bad rows are flagged (see :class:`Rows`): a line with another number of fields than
+    the header (a logger cut off mid-write), a value that is not a number, NaN or infinite, a
+    non-integer in an integer column. ``text``: the file's content when already read (by
+    :func:`read_text`).
+    """
+    path = Path(path)
+    text = read_text(path, stream) if text is None else text
+    raw = text.split("\n")
+    first = next((k for k, ln in enumerate(raw) if ln.strip()), None)
+    if first is None:
+        raise DataError(path, f"{stream} file is empty (expected a header row with {', '.join(spec.required)})")
+    cols = [c.strip() for c in raw[first].rstrip("\r").split(",")]
+    _check_header(path, spec, cols)
+    ncol = len(cols)
+    good: list[str] = []
+    good_lines: list[int] = []
+    malformed: list[tuple[int, str]] = []
+    last = next(k for k in range(len(raw) - 1, -1, -1) if raw[k].strip())
+    for k in range(first + 1, len(raw)):
+        ln = raw[k]
+        if not ln.strip():
+            continue
+        nf = ln.count(",") + 1
+        if nf != ncol:
+            cut = " (the last line, cut off mid-write?)" if k == last and nf < ncol else ""
+            malformed.append((k + 1, f"line has {nf} field(s) but the header has {ncol}{cut}"))
+            continue
+        good.append(ln)
+        good_lines.append(k + 1)
+    if not good and not malformed:
+        raise DataError(path, f"{stream} file has a header but no data rows")
+    if good:
+        df = pd.read_csv(io.StringIO("\n".join(good)), header=None, names=cols, skipinitialspace=True, comment=None)
+    else:
+        df = pd.DataFrame({c: np.empty(0) for c in cols})
+    lines = np.asarray(good_lines, dtype=np.int64)
+    columns, text_of = {}, {}
+    for c in cols:
+        col = df[c]
+        if not pd.api.types.is_numeric_dtype(col.dtype):  # some cell is not a number
+            text_of[c] = col.astype(str).str.strip().to_numpy()
+            col = pd.to_numeric(col.str.strip() if col.dtype == object else col, errors="coerce")
+            not_number = col.isna().to_numpy() & df[c].notna().to_numpy()
+            text_of[c] = (text_of[c], not_number)
+        columns[c] = col.to_numpy(dtype=float)
+    rows = Rows(path, stream, spec, columns, lines, malformed)
+    for c in cols:
+        a = columns[c]
+        if c in text_of:
+            txt, not_number = text_of[c]
+            rows.flag(not_number, c, lambda i, txt=txt: f"value {txt[i]!r} is not a number")
+        rows.flag(np.isnan(a), c, "value is empty or NaN")
+        rows.flag(np.isinf(a), c, "value is infinite")
+        if c in spec.integer_columns:
+            rows.flag(np.isfinite(a) & (a != np.round(a)), c, lambda i, a=a: f"value {a[i]} must be an integer")
+    _check_time_order(rows, spec)
+    return rows
+
+
+def read_table(path, spec: TableSpec, stream: str) -> dict[str, np.ndarray]:
+    """Read a CSV file and check it against ``spec``; any bad row is an error (see :func:`read_rows`).
+
+    Returns one float array per present column (integers for ``spec.integer_columns``).
+    """
+    return read_rows(path, spec, stream).strict()
+
+
+def _check_header(path, spec: TableSpec, cols: list[str]) -> None:
     dup = sorted({c for c in cols if cols.count(c) > 1})
     if dup:
         raise DataError(path, f"duplicated column(s) {dup} in the header", line=1)
@@ -119,50 +344,29 @@ def read_table(path, spec: TableSpec, stream: str) -> dict[str, np.ndarray]:
             raise DataError(path, f"column(s) {present} need {absent} as well", line=1)
         if present and group[0] not in present:
             raise DataError(path, f"column(s) {present} given without {group[0]}", line=1)
-    if len(df) == 0:
-        raise DataError(path, f"{stream} file has a header but no data rows")
 
-    out: dict[str, np.ndarray] = {}
-    for c in cols:
-        s = df[c]
-        if not pd.api.types.is_numeric_dtype(s.dtype):
-            num = pd.to_numeric(s, errors="coerce")
-            bad = np.flatnonzero(num.isna().to_numpy() & s.notna().to_numpy())
-            if len(bad):
-                i = int(bad[0])
-                raise DataError(path, f"value {s.iloc[i]!r} is not a number", line=i + 2, field=c)
-            s = num
-        a = s.to_numpy(dtype=float)
-        nonfinite = np.flatnonzero(~np.isfinite(a))
-        if len(nonfinite):
-            i = int(nonfinite[0])
-            what = "empty or NaN" if np.isnan(a[i]) else "infinite"
-            more = f" ({len(nonfinite)} such values in this column)" if len(nonfinite) > 1 else ""
-            raise DataError(path, f"value is {what}{more}", line=i + 2, field=c)
-        if c in spec.integer_columns:
-            if np.any(a != np.round(a)):
-                i = int(np.flatnonzero(a != np.round(a))[0])
-                raise DataError(path, f"value {a[i]} must be an integer", line=i + 2, field=c)
-            a = a.astype(np.int64)
-        out[c] = a
 
-    t = out[spec.required[0]]
+def _check_time_order(rows: Rows, spec: TableSpec) -> None:
+    """Times must increase (or, for several rows per epoch, never decrease), over the rows whose time
+    is a number: a structural error, since no single row can be blamed."""
+    name = spec.required[0]
+    t_all = rows[name]
+    ok = np.flatnonzero(np.isfinite(t_all))
+    t = t_all[ok]
     d = np.diff(t)
     back = np.flatnonzero(d < 0)
     if len(back):
         i = int(back[0]) + 1
         raise DataError(
-            path, f"time goes backwards: {float(t[i])!r} after {float(t[i - 1])!r} (times must {'strictly increase' if spec.strictly_increasing else 'not decrease'})",
-            line=i + 2, field=spec.required[0],
-        )
+            rows.path, f"time goes backwards: {float(t[i])!r} after {float(t[i - 1])!r} (times must "
+                       f"{'strictly increase' if spec.strictly_increasing else 'not decrease'})",
+            line=rows.line(ok[i]), field=name)
     same = np.flatnonzero(d == 0) if spec.strictly_increasing else np.empty(0, int)
     if len(same):
         i = int(same[0]) + 1
         raise DataError(
-            path, f"duplicated time stamp {float(t[i])!r} (also on line {i + 1}; {len(same)} duplicate(s) in all)",
-            line=i + 2, field=spec.required[0],
-        )
-    return out
+            rows.path, f"duplicated time stamp {float(t[i])!r} (also on line {rows.line(ok[i - 1])}; "
+                       f"{len(same)} duplicate(s) in all)", line=rows.line(ok[i]), field=name)
 
 
 def check_positive(path, tab: dict, cols, hint: str = "") -> None:
@@ -176,7 +380,8 @@ def check_positive(path, tab: dict, cols, hint: str = "") -> None:
                 raise DataError(path, f"sigma must be positive, got {tab[c][i]}{hint}", line=i + 2, field=c)
 
 
-def check_rate(path, t_s: np.ndarray, rate_hz: float, stream: str, tolerance: float = 0.1) -> list[str]:
+def check_rate(path, t_s: np.ndarray, rate_hz: float, stream: str, tolerance: float = 0.1,
+               warn_gaps: bool = True) -> list[str]:
     """Compare the sampling of ``t_s`` with a declared rate.
 
     Raises :class:`DataError` when the median interval differs from ``1/rate_hz`` by more than
@@ -196,7 +401,7 @@ def check_rate(path, t_s: np.ndarray, rate_hz: float, stream: str, tolerance: fl
             f"{rate_hz:g} Hz; fix rate_hz in dataset.yaml or the time column",
             field="t_s",
         )
-    gaps = np.flatnonzero(d > 5.0 * nominal)
+    gaps = np.flatnonzero(d > 5.0 * nominal) if warn_gaps else np.empty(0, int)
     if len(gaps):
         first = ", ".join(f"{d[i]:.3g} s before line {i + 3}" for i in gaps[:3])
         msg = f"{path}: {len(gaps)} gap(s) longer than 5 sample periods in {stream} data: {first}" + (
