@@ -59,6 +59,7 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         "diagnostics": sol.diagnostics,
         "notes": list(rec.notes),
     }
+    summary.setdefault("input", {})["dropped_rows"] = list(rec.input_report)  # docs/dataset-format.md, bad rows
     if out_dir is not None:
         write_solution(sol, out_dir, summary)
     return sol, summary

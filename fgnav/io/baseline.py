@@ -27,7 +27,7 @@ import pandas as pd
 
 from ..errors import DataError
 from ..sensors.baseline import azimuth_elevation, tangent_basis_enu
-from .tables import TableSpec, check_positive, check_rate, read_table
+from .tables import TableSpec, check_rate, read_rows, read_text
 
 log = logging.getLogger("fgnav")
 
@@ -119,22 +119,6 @@ class PhaseStream:
         return len(self.epoch)
 
 
-def _header(path: Path) -> list[str]:
-    try:
-        with open(path) as f:
-            return [c.strip() for c in f.readline().strip().split(",")]
-    except OSError:
-        return []
-
-
-def _in_range(path, tab, col, lo, hi):
-    a = tab[col]
-    bad = np.flatnonzero((a < lo) | (a > hi))
-    if len(bad):
-        i = int(bad[0])
-        raise DataError(path, f"value {a[i]} outside [{lo}, {hi}]", line=i + 2, field=col)
-
-
 def read_baseline(path, cfg) -> tuple[BaselineStream, list[str]]:
     """Read ``baseline.csv`` (and ``cfg.phase.file`` beside it when configured).
 
@@ -145,23 +129,32 @@ def read_baseline(path, cfg) -> tuple[BaselineStream, list[str]]:
     cfg : fgnav.config.BaselineConfig
     """
     path = Path(path)
-    header = _header(path)
+    text = read_text(path, "baseline")
+    header = [c.strip() for c in text.split("\n", 1)[0].strip().split(",")]
     vector = "de_m" in header and "azimuth_deg" not in header
-    tab = read_table(path, VECTOR_SPEC if vector else ANGLE_SPEC, "baseline")
-    notes: list[str] = []
+    tab = read_rows(path, VECTOR_SPEC if vector else ANGLE_SPEC, "baseline", text=text)
+    if vector:
+        tab.flag_nonpositive(("sigma_de_m", "sigma_dn_m", "sigma_du_m"))
+        length = np.linalg.norm(np.column_stack([tab["de_m"], tab["dn_m"], tab["du_m"]]), axis=1)
+        tab.flag(length < 1e-3, "de_m", lambda i: f"baseline vector of length {length[i]:.3g} m has no direction")
+        for c in ("rho_de_dn", "rho_de_du", "rho_dn_du"):
+            if c in tab:
+                r = tab[c]
+                tab.flag(np.abs(r) >= 1.0, c, lambda i, r=r: f"correlation {r[i]} must lie in (-1, 1)")
+    else:
+        tab.flag_nonpositive(("sigma_az_deg", "sigma_el_deg"))
+        tab.flag_outside("azimuth_deg", -360.0, 360.0)
+        tab.flag_outside("elevation_deg", -90.0, 90.0)
+    dropped = tab.settle()
+    notes: list[str] = [dropped] if dropped else []
     if cfg.rate_hz is not None:
         notes += check_rate(path, tab["t_s"], cfg.rate_hz, "baseline", tolerance=0.25)
     L = cfg.length_m
     sig_rule = np.radians(cfg.default_sigma_deg_m / L)
     n = len(tab["t_s"])
     if vector:
-        check_positive(path, tab, ("sigma_de_m", "sigma_dn_m", "sigma_du_m"))
         d = np.column_stack([tab["de_m"], tab["dn_m"], tab["du_m"]])
         length = np.linalg.norm(d, axis=1)
-        bad = np.flatnonzero(length < 1e-3)
-        if len(bad):
-            i = int(bad[0])
-            raise DataError(path, f"baseline vector of length {length[i]:.3g} m has no direction", line=i + 2, field="de_m")
         az, el = azimuth_elevation(d)
         E = tangent_basis_enu(az, el)
         if "sigma_de_m" in tab:
@@ -170,10 +163,6 @@ def read_baseline(path, cfg) -> tuple[BaselineStream, list[str]]:
             if "rho_de_dn" in tab:
                 for (a, b), c in zip(((0, 1), (0, 2), (1, 2)), ("rho_de_dn", "rho_de_du", "rho_dn_du"), strict=True):
                     r = tab[c]
-                    badr = np.flatnonzero(np.abs(r) >= 1.0)
-                    if len(badr):
-                        i = int(badr[0])
-                        raise DataError(path, f"correlation {r[i]} must lie in (-1, 1)", line=i + 2, field=c)
                     P[:, a, b] *= r
                     P[:, b, a] *= r
             else:
@@ -187,13 +176,10 @@ def read_baseline(path, cfg) -> tuple[BaselineStream, list[str]]:
         if off.any():
             i = int(np.flatnonzero(off)[0])
             msg = (f"{path}: {int(off.sum())} baseline vector(s) differ from the configured length {L:.3f} m by more "
-                   f"than {0.05 + 0.1 * L:.3f} m (first on line {i + 2}: {length[i]:.3f} m); check baseline_b_m")
+                   f"than {0.05 + 0.1 * L:.3f} m (first on line {tab.line(i)}: {length[i]:.3f} m); check baseline_b_m")
             log.warning(msg)
             notes.append(msg)
     else:
-        check_positive(path, tab, ("sigma_az_deg", "sigma_el_deg"))
-        _in_range(path, tab, "azimuth_deg", -360.0, 360.0)
-        _in_range(path, tab, "elevation_deg", -90.0, 90.0)
         az = np.mod(np.radians(tab["azimuth_deg"]), 2 * np.pi)
         el = np.radians(tab["elevation_deg"])
         if "sigma_az_deg" in tab:
@@ -217,7 +203,11 @@ def read_phases(path) -> tuple[PhaseStream, list[str]]:
     """Read ``baseline_phase.csv`` (long layout: rows of one epoch share ``t_s``)."""
     path = Path(path)
     # rows of one epoch share t_s (several satellites): times only never decrease
-    tab = read_table(path, PHASE_SPEC, "baseline phase")
+    tab = read_rows(path, PHASE_SPEC, "baseline phase")
+    tab.flag_outside("az_deg", -360.0, 360.0)
+    tab.flag_outside("el_deg", -90.0, 90.0)
+    tab.flag_nonpositive(("sigma_cycles",))
+    dropped = tab.settle()
     t, sat = tab["t_s"], tab["sat"]
     t_ep, epoch = np.unique(t, return_inverse=True)
     key = epoch.astype(np.int64) * 100000 + sat
@@ -225,14 +215,10 @@ def read_phases(path) -> tuple[PhaseStream, list[str]]:
     if np.any(counts > 1):
         k = int(np.flatnonzero(counts > 1)[0])
         i = int(np.flatnonzero(key == key[first[k]])[1])
-        raise DataError(path, f"satellite {sat[i]} appears twice at t = {t[i]:g} s", line=i + 2, field="sat")
-    _in_range(path, tab, "az_deg", -360.0, 360.0)
-    _in_range(path, tab, "el_deg", -90.0, 90.0)
+        raise DataError(path, f"satellite {sat[i]} appears twice at t = {t[i]:g} s", line=tab.line(i), field="sat")
     sig = tab.get("sigma_cycles")
-    if sig is not None:
-        check_positive(path, tab, ("sigma_cycles",))
     return PhaseStream(t_ep, epoch.astype(np.int64), sat, np.radians(tab["az_deg"]), np.radians(tab["el_deg"]),
-                       tab["phase_cycles"], sig), []
+                       tab["phase_cycles"], sig), [dropped] if dropped else []
 
 
 def baseline_frame(s: BaselineStream) -> pd.DataFrame:

@@ -8,9 +8,11 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import DataError
-from .tables import TableSpec, check_positive, check_rate, read_table
+from .tables import TableSpec, check_rate, read_rows
 
 DEPTH_SPEC = TableSpec(required=("t_s", "depth_m"), optional=("sigma_m",))
+#: deeper than the deepest ocean (11 km): a pressure (Pa, dbar) given for metres, or a glitch [m]
+_MAX_DEPTH_M = 12000.0
 
 
 @dataclass(frozen=True)
@@ -28,18 +30,20 @@ class DepthStream:
 
 
 def read_depth(path, cfg) -> tuple[DepthStream, list[str]]:
-    """Read ``depth.csv``; check sigmas and plausible depths (a pressure in Pa or dbar shows up here)."""
+    """Read ``depth.csv``; check sigmas and plausible depths (a pressure in Pa or dbar shows up here); single
+    bad rows are dropped (:class:`fgnav.io.tables.Rows`)."""
     path = Path(path)
-    tab = read_table(path, DEPTH_SPEC, "depth")
+    tab = read_rows(path, DEPTH_SPEC, "depth")
+    z = tab["depth_m"]
+    tab.flag_spikes("depth_m", z, _MAX_DEPTH_M, lambda i: f"depth {z[i]:.6g} m is deeper than any ocean: the data look "
+                                                          "like a pressure; give metres below the datum")
+    tab.flag_nonpositive(("sigma_m",))
+    dropped = tab.settle()
     n = len(tab["t_s"])
-    notes = check_rate(path, tab["t_s"], cfg.rate_hz, "depth", tolerance=0.25) if cfg.rate_hz is not None else []
-    bad = np.flatnonzero(np.abs(tab["depth_m"]) > 12000.0)
-    if len(bad):
-        i = int(bad[0])
-        raise DataError(path, f"depth {tab['depth_m'][i]:.6g} m is deeper than any ocean: the data look like a pressure; "
-                              "give metres below the datum", line=i + 2, field="depth_m")
+    notes = [dropped] if dropped else []
+    if cfg.rate_hz is not None:
+        notes += check_rate(path, tab["t_s"], cfg.rate_hz, "depth", tolerance=0.25)
     if "sigma_m" in tab:
-        check_positive(path, tab, ("sigma_m",))
         s = tab["sigma_m"]
     elif cfg.sigma_m is not None:
         s = np.full(n, cfg.sigma_m)

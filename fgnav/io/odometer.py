@@ -18,7 +18,7 @@ import numpy as np
 
 from ..errors import DataError
 from ..sensors.odometer import OdometerStream
-from .tables import TableSpec, check_rate, read_table
+from .tables import TableSpec, check_rate, read_rows
 
 log = logging.getLogger("fgnav")
 
@@ -47,11 +47,11 @@ def _form(tab: dict, use: str, path: Path) -> str:
     return use
 
 
-def _check_speed(path, a, col):
-    k = int(np.argmax(np.abs(a)))
-    if abs(a[k]) > _MAX_SPEED_MPS:
-        raise DataError(path, f"speed {a[k]:.4g} m/s is faster than any road vehicle: the data look like km/h "
-                              "(divide by 3.6) or mph (multiply by 0.44704)", line=k + 2, field=col)
+def _flag_speed(rows, col):
+    a = rows[col]
+    rows.flag_spikes(col, a, _MAX_SPEED_MPS, lambda k: (
+        f"speed {a[k]:.4g} m/s is faster than any road vehicle: the data look like km/h (divide by 3.6) or mph "
+        "(multiply by 0.44704)"))
 
 
 def read_odometer(path, cfg) -> tuple[OdometerStream, list[str]]:
@@ -72,22 +72,40 @@ def read_odometer(path, cfg) -> tuple[OdometerStream, list[str]]:
         speeds that look like km/h, a wheel set that lacks a wheel, a rate far from ``rate_hz``.
     """
     path = Path(path)
-    tab = read_table(path, ODOMETER_SPEC, "odometer")
-    notes: list[str] = []
+    tab = read_rows(path, ODOMETER_SPEC, "odometer")
+    form = _form(tab, cfg.use, path)
+    for c in WHEEL_COLUMNS + ("speed_mps",):
+        if c in tab:
+            _flag_speed(tab, c)
+    if "pulses" in tab:
+        p = tab["pulses"]
+        tab.flag(p < 0, "pulses", lambda i: f"pulse count {p[i]:g} is negative")
+    if form in ("distance", "pulses"):
+        if form == "pulses" and cfg.metres_per_pulse is None:
+            raise DataError(path, "pulse counts need odometer.metres_per_pulse in dataset.yaml (nominal distance "
+                                  "per pulse; its error is the estimated scale factor)", field="pulses")
+        src = "pulses" if form == "pulses" else "distance_m"
+        inc_all = tab[src] * (cfg.metres_per_pulse if form == "pulses" else 1.0)
+        t_all = tab["t_s"] + cfg.time_offset_s
+        v_all = np.concatenate([[0.0], inc_all[1:] / np.diff(t_all)])
+        tab.flag(np.abs(v_all) > _MAX_SPEED_MPS, src, lambda k: (
+            f"increment {inc_all[k]:.4g} m in {t_all[k] - t_all[k - 1]:.4g} s is {v_all[k]:.4g} m/s, faster than any "
+            "road vehicle: check the unit of the increments (or metres_per_pulse)"))
+        # an increment cannot be dropped without losing its distance from every later cumulative value:
+        # only a last line (a logger cut off) may go
+        if tab.bad_lines() and tab.bad_lines()[0] < tab.last_line():
+            tab.settle(max_share=0.0)
+    dropped = tab.settle()
+    notes: list[str] = [dropped] if dropped else []
     t = tab["t_s"] + cfg.time_offset_s
     if len(t) < 2:
         raise DataError(path, "need at least two odometer samples")
     if cfg.rate_hz is not None:
         notes += check_rate(path, tab["t_s"], cfg.rate_hz, "odometer", tolerance=0.25)
-    form = _form(tab, cfg.use, path)
     wheels = None
     if any(c in tab for c in WHEEL_COLUMNS):
         wheels = np.column_stack([tab.get(c, np.full(len(t), np.nan)) for c in WHEEL_COLUMNS])
-        for c in WHEEL_COLUMNS:
-            if c in tab:
-                _check_speed(path, tab[c], c)
     if form == "speed":
-        _check_speed(path, tab["speed_mps"], "speed_mps")
         stream = OdometerStream(t, "speed", tab["speed_mps"], None, cfg.speed_sigma_mps, "speed_mps", wheels,
                                 corr_time_s=cfg.speed_corr_time_s)
     elif form == "wheels":
@@ -103,27 +121,12 @@ def read_odometer(path, cfg) -> tuple[OdometerStream, list[str]]:
                                 "wheels " + ", ".join(c[:2] for c in have), wheels, corr_time_s=cfg.speed_corr_time_s)
     else:
         if form == "pulses":
-            if cfg.metres_per_pulse is None:
-                raise DataError(path, "pulse counts need odometer.metres_per_pulse in dataset.yaml (nominal distance "
-                                      "per pulse; its error is the estimated scale factor)", field="pulses")
-            p = tab["pulses"]
-            bad = np.flatnonzero(p < 0)
-            if len(bad):
-                raise DataError(path, f"pulse count {p[bad[0]]} is negative", line=int(bad[0]) + 2, field="pulses")
-            inc = p * cfg.metres_per_pulse
+            inc = tab["pulses"] * cfg.metres_per_pulse
             sigma = float(np.hypot(cfg.metres_per_pulse / np.sqrt(12.0), cfg.distance_sigma_m))
             src = "pulses"
         else:
             inc = tab["distance_m"]
             sigma = max(cfg.distance_sigma_m, 1e-6)
             src = "distance_m"
-        dt = np.diff(t)
-        v = inc[1:] / dt
-        if len(v):
-            k = int(np.argmax(np.abs(v)))
-            if abs(v[k]) > _MAX_SPEED_MPS:
-                raise DataError(path, f"increment {inc[k + 1]:.4g} m in {dt[k]:.4g} s is {v[k]:.4g} m/s, faster than any "
-                                      "road vehicle: check the unit of the increments (or metres_per_pulse)",
-                                line=k + 3, field=src)
         stream = OdometerStream(t, "distance", None, np.cumsum(inc), sigma, src, wheels, cfg.metres_per_pulse)
     return stream, notes

@@ -31,7 +31,7 @@ from pydantic import ValidationError
 
 from ..config import BeaconsFile, RangesConfig, _format_validation_error
 from ..errors import ConfigError, DataError
-from .tables import TableSpec, check_positive, read_table
+from .tables import TableSpec, read_rows, read_text
 
 log = logging.getLogger("fgnav")
 
@@ -135,7 +135,7 @@ def read_beacons(path, dims: int = 3) -> tuple[list[Beacon], np.ndarray]:
     if not path.is_file():
         raise ConfigError(f"{path}: beacons file not found (ranges.beacons_file in dataset.yaml names it)")
     try:
-        raw = yaml.safe_load(path.read_text())
+        raw = yaml.safe_load(read_text(path, "beacons"))
     except yaml.YAMLError as exc:
         raise ConfigError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(raw, dict):
@@ -181,53 +181,44 @@ def read_ranges(path, cfg: RangesConfig) -> tuple[RangeStream, list[str]]:
         beacons, lever = beacons_from_spec(cfg.beacons, cfg.dimensions, str(path.parent / "dataset.yaml"), "ranges.beacons.beacons")
     else:
         beacons, lever = read_beacons(path.parent / cfg.beacons_file, cfg.dimensions)
-    tab = read_table(path, RANGE_SPEC, "ranges")
-    n = len(tab["t_s"])
+    tab = read_rows(path, RANGE_SPEC, "ranges")
     ids = np.array([b.id for b in beacons], dtype=np.int64)
     order = np.argsort(ids)
 
     def index_of(col):
+        """Index into ``beacons`` of each row's id (0 where unknown, those rows flagged)."""
         v = tab[col]
-        pos = np.searchsorted(ids[order], v)
-        pos = np.clip(pos, 0, len(ids) - 1)
+        pos = np.clip(np.searchsorted(ids[order], v), 0, len(ids) - 1)
         found = ids[order][pos] == v
-        if not found.all():
-            i = int(np.flatnonzero(~found)[0])
-            raise DataError(path, f"beacon id {int(v[i])} is not in {cfg.beacons_file} (known ids: {sorted(ids.tolist())})",
-                            line=i + 2, field=col)
+        tab.flag(~found, col, lambda i: f"beacon id {v[i]:g} is not in {cfg.beacons_file} (known ids: {sorted(ids.tolist())})")
         return order[pos]
 
-    beacon = index_of("beacon_id")
+    index_of("beacon_id")
     z = tab["range_m"]
-    if "sigma_m" in tab:
-        check_positive(path, tab, ("sigma_m",))
-        sigma = tab["sigma_m"]
-    elif cfg.sigma_m is not None:
-        sigma = np.full(n, cfg.sigma_m)
-    else:
+    if "sigma_m" not in tab and cfg.sigma_m is None:
         raise DataError(path, "no sigma_m column and no ranges.sigma_m default in dataset.yaml", line=1)
+    tab.flag_nonpositive(("sigma_m",))
     if cfg.measurement == "tdoa":
         if "ref_beacon_id" not in tab:
             raise DataError(path, "measurement: tdoa needs the column ref_beacon_id (the reference beacon)", line=1)
-        ref = index_of("ref_beacon_id")
-        same = np.flatnonzero(ref == beacon)
-        if len(same):
-            i = int(same[0])
-            raise DataError(path, "a range difference needs two different beacons", line=i + 2, field="ref_beacon_id")
+        index_of("ref_beacon_id")
+        tab.flag(tab["ref_beacon_id"] == tab["beacon_id"], "ref_beacon_id", "a range difference needs two different beacons")
     else:
         if "ref_beacon_id" in tab:
             raise DataError(path, f"column ref_beacon_id belongs to measurement: tdoa, but dataset.yaml says "
                                   f"measurement: {cfg.measurement}", line=1)
-        ref = np.full(n, -1, dtype=np.int64)
-        bad = np.flatnonzero(z <= 0) if cfg.measurement == "range" else np.empty(0, int)
-        if len(bad):
-            i = int(bad[0])
-            raise DataError(path, f"range must be positive, got {z[i]}", line=i + 2, field="range_m")
-    big = np.flatnonzero(np.abs(z) > _MAX_RANGE_M)
-    if len(big):
-        i = int(big[0])
-        raise DataError(path, f"range {z[i]:.6g} m is implausible (more than 1e9 m): check the unit (metres)",
-                        line=i + 2, field="range_m")
+        if cfg.measurement == "range":
+            tab.flag(z <= 0, "range_m", lambda i: f"range must be positive, got {z[i]}")
+    tab.flag(np.abs(z) > _MAX_RANGE_M, "range_m",
+             lambda i: f"range {z[i]:.6g} m is implausible (more than 1e9 m): check the unit (metres)")
+    dropped = tab.settle()
+    if dropped:
+        notes.append(dropped)
+    n = len(tab["t_s"])
+    z = tab["range_m"]
+    beacon = index_of("beacon_id")
+    sigma = tab["sigma_m"] if "sigma_m" in tab else np.full(n, cfg.sigma_m)
+    ref = index_of("ref_beacon_id") if cfg.measurement == "tdoa" else np.full(n, -1, dtype=np.int64)
     used = np.zeros(len(beacons), bool)
     used[beacon] = True
     used[ref[ref >= 0]] = True

@@ -157,6 +157,14 @@ class Rows:
     def line(self, i: int) -> int:
         return int(self.lines[i])
 
+    def bad_lines(self) -> list[int]:
+        """File lines of the bad rows so far (flagged or not parsed), in order."""
+        return sorted([ln for ln, _ in self.malformed] + [self.line(i) for i in np.flatnonzero(self.bad)])
+
+    def last_line(self) -> int:
+        """The last data line of the file."""
+        return max([ln for ln, _ in self.malformed] + [int(self.lines[-1]) if len(self.lines) else 0])
+
     def flag(self, mask, field: str, reason) -> None:
         """Mark rows where ``mask`` holds as bad (the first reason of a row is kept); ``reason`` is a
         string or a function of the row index giving one."""
@@ -209,6 +217,7 @@ class Rows:
         records = [(line, None, reason) for line, reason in self.malformed]
         records += [(self.line(i), self._bad_field[i], self._bad_reason[i]) for i in np.flatnonzero(bad)]
         if not records:
+            self._to_integers()
             return None
         records.sort(key=lambda r: r[0])
         total = len(self.lines) + len(self.malformed)

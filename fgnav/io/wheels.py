@@ -21,7 +21,7 @@ import pandas as pd
 
 from ..config import WheelOdometryConfig
 from ..errors import DataError
-from .tables import TableSpec, check_positive, check_rate, read_table
+from .tables import TableSpec, check_rate, read_rows
 
 WHEEL_SPEC = TableSpec(
     required=("t_s", "v_left_mps", "v_right_mps"),
@@ -75,18 +75,19 @@ class WheelStream:
 def read_wheels(path, cfg: WheelOdometryConfig) -> tuple[WheelStream, list[str]]:
     """Read ``odometer.csv`` (differential drive) and check sigmas, speeds and rate."""
     path = Path(path)
-    tab = read_table(path, WHEEL_SPEC, "wheel odometry")
+    tab = read_rows(path, WHEEL_SPEC, "wheel odometry")
+    for c in ("v_left_mps", "v_right_mps"):
+        v = tab[c]
+        tab.flag_spikes(c, v, _MAX_WHEEL_SPEED_MPS, lambda i, v=v: (
+            f"wheel speed {v[i]:.6g} m/s is implausible: the data look like mm/s or rpm; give m/s"))
+    tab.flag_nonpositive(("sigma_v_left_mps", "sigma_v_right_mps"))
+    dropped = tab.settle()
     t = tab["t_s"]
     n = len(t)
-    notes = check_rate(path, t, cfg.rate_hz, "wheel odometry", tolerance=0.25) if cfg.rate_hz is not None else []
-    for c in ("v_left_mps", "v_right_mps"):
-        bad = np.flatnonzero(np.abs(tab[c]) > _MAX_WHEEL_SPEED_MPS)
-        if len(bad):
-            i = int(bad[0])
-            raise DataError(path, f"wheel speed {tab[c][i]:.6g} m/s is implausible: the data look like mm/s or rpm; "
-                                  "give m/s", line=i + 2, field=c)
+    notes = [dropped] if dropped else []
+    if cfg.rate_hz is not None:
+        notes += check_rate(path, t, cfg.rate_hz, "wheel odometry", tolerance=0.25)
     if "sigma_v_left_mps" in tab:
-        check_positive(path, tab, ("sigma_v_left_mps", "sigma_v_right_mps"))
         sl, sr = tab["sigma_v_left_mps"], tab["sigma_v_right_mps"]
     elif cfg.sigma_wheel_mps is not None:
         sl = sr = np.full(n, cfg.sigma_wheel_mps)
