@@ -229,9 +229,9 @@ def motion_evidence(frame: LocalFrame, gnss: GnssStream | None, streams: dict) -
             v_en = np.diff(p[:, :2], axis=0) / np.diff(gnss.t_s)[:, None]
         speed = np.hypot(v_en[:, 0], v_en[:, 1])
         course = (t_c, np.arctan2(v_en[:, 0], v_en[:, 1]), speed)
-        if gnss.has_velocity:  # positions differenced at 1 Hz are too noisy to say "stopped"
-            ts.append(t_c)
-            vs.append(speed)
+        # (noisy differenced positions only ever say "moving": they hide stops, never invent one)
+        ts.append(t_c)
+        vs.append(speed)
     odo = streams.get("odometer")
     if odo is not None:
         t, v = odo.speeds()

@@ -8,7 +8,8 @@ that holds for every vehicle fgnav navigates (cars, carts, ships, AUVs, robots, 
 - **At rest** the specific force is normal gravity (WGS84, at the dataset's origin) pointing up,
   and the gyro sees the Earth rate (15 deg/h) plus its bias. Rest is found from the data: windows
   whose mean rates and specific force do not change (:class:`fgnav.motion.StationaryDetector`),
-  confirmed by the speed sensors (GNSS velocity, odometer) where the recording has any.
+  confirmed by a speed sensor (GNSS velocity or positions, odometer); without one, the gravity
+  and axis checks use the whole recording and the gyro is checked in motion only.
 - **In motion** a gyro integrated about the up direction (measured by the accelerometer) turns
   with the GNSS course over ground, one for one; and no vehicle turns a full revolution per second
   for a second.
@@ -195,7 +196,9 @@ def _axes_suggestion(j: int, up: bool, declared) -> str:
                 axes_to_R_bs(letters)
             except ValueError:
                 continue
-            best.append((-sum(a == b for a, b in zip(letters, dec, strict=True)), letters))
+            same = sum(a == b for a, b in zip(letters, dec, strict=True))
+            keeps_forward = "F" in dec and letters.find("F") == dec.find("F")  # forward matters most
+            best.append((-(same + 0.5 * keeps_forward), letters))
     best.sort()
     return " or ".join(b[1] for b in best[:2])
 
@@ -285,7 +288,13 @@ _DETECTOR = StationaryDetector()
 
 
 def _rest_windows(imu, cfg, ev: Evidence) -> np.ndarray:
-    """Stationary flag per window of :data:`_DETECTOR` (speed sensors decide where they exist)."""
+    """Stationary flag per window of :data:`_DETECTOR`, only where a speed sensor confirms the stop.
+
+    Without any speed sensor no window counts as rest: an IMU on a vehicle cruising smoothly (and any
+    simulated one) looks as still as a parked one, and a rest check there would raise false alarms
+    (a converter's synthetic drive turning at 11 deg/s at constant speed did)."""
+    if len(ev.speed_t_s) == 0:
+        return np.zeros(len(imu.t_s) // _window_shape(imu)[0], bool)
     _, still = _DETECTOR.windows(imu, cfg.noise, ev.speed_t_s, ev.speed_mps)
     return still
 
