@@ -58,6 +58,8 @@ MIN_COURSE_SPEED_MPS = 3.0
 #: each turn by more than TURN_MIN_BLOCK_DEG (far above the course noise of a few degrees)
 MIN_TOTAL_TURN_DEG = 60.0
 TURN_BLOCK_S = 5.0
+#: a course change between two GNSS epochs larger than this is not used (wrap-around ambiguity) [deg]
+MAX_COURSE_STEP_DEG = 45.0
 TURN_MIN_BLOCK_DEG = 15.0
 
 
@@ -254,6 +256,9 @@ def _check_turns(path, imu, up_b, ev: Evidence, cols) -> None:
     ok = (v[:-1] > MIN_COURSE_SPEED_MPS) & (v[1:] > MIN_COURSE_SPEED_MPS) & (dt <= 2.0)
     d_c = np.angle(np.exp(1j * np.diff(c)))  # clockwise, wrapped per interval
     d_g = -np.diff(psi)  # clockwise, as the course
+    # a course change near 180 deg between epochs is ambiguous (a U-turn at 160 deg/s in a compressed
+    # simulation read as -200 deg): only intervals the GNSS resolves count
+    ok &= np.abs(d_c) < np.radians(MAX_COURSE_STEP_DEG)
     # blocks of TURN_BLOCK_S of consecutive good intervals: the course noise of one epoch (degrees at a
     # few m/s) averages out, and only blocks that turn by TURN_MIN_BLOCK_DEG count
     bin_ = np.floor((t[:-1] - t[0]) / TURN_BLOCK_S)  # of each interval
