@@ -85,14 +85,14 @@ def read_text(path, what: str) -> str:
     except OSError as exc:
         raise DataError(path, f"the {what} file cannot be opened: {exc.strerror}") from None
     if stat.S_ISDIR(st.st_mode):
-        raise DataError(path, f"is a directory, not a {what} file (check the file name in dataset.yaml)")
+        raise DataError(path, f"is a directory, not a file: check the {what} file name in dataset.yaml")
     if not stat.S_ISREG(st.st_mode):
         kind = "a FIFO (named pipe)" if stat.S_ISFIFO(st.st_mode) else "a device or socket"
         raise DataError(path, f"is {kind}, not a regular file: fgnav reads {what} data only from files on disk")
     real = path.resolve()
     if real.parts[:2] in (("/", "proc"), ("/", "sys")):
-        raise DataError(path, f"is a kernel file under /{real.parts[1]}, not a {what} data file "
-                              "(check the file name in dataset.yaml)")
+        raise DataError(path, f"is a kernel file under /{real.parts[1]}, not a data file: check the {what} file "
+                              "name in dataset.yaml")
     try:
         data = path.read_bytes()
     except PermissionError:
