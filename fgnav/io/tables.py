@@ -124,6 +124,17 @@ class DroppedRows(str):
         return obj
 
 
+class _Reason:
+    """Why rows are bad: a text, or a function of the row index that words it (called only for the
+    rows that are reported, so that flagging a million rows stays vectorised)."""
+
+    def __init__(self, reason):
+        self.reason = reason
+
+    def text(self, i: int) -> str:
+        return self.reason(i) if callable(self.reason) else self.reason
+
+
 class Rows:
     """The rows of one CSV stream, each with its line in the file, some of which may be flagged bad.
 
@@ -169,10 +180,11 @@ class Rows:
         """Mark rows where ``mask`` holds as bad (the first reason of a row is kept); ``reason`` is a
         string or a function of the row index giving one."""
         idx = np.flatnonzero(np.asarray(mask, bool) & ~self.bad)
+        if not len(idx):
+            return
         self.bad[idx] = True
-        for i in idx:
-            self._bad_field[i] = field
-            self._bad_reason[i] = reason(int(i)) if callable(reason) else reason
+        self._bad_field[idx] = field
+        self._bad_reason[idx] = _Reason(reason)  # worded only for the rows reported
 
     def flag_outside(self, col: str, lo: float, hi: float, why: str = "") -> None:
         if col in self.columns:
@@ -214,21 +226,29 @@ class Rows:
         """
         max_share = MAX_BAD_SHARE if max_share is None else max_share
         bad = self.bad
-        records = [(line, None, reason) for line, reason in self.malformed]
-        records += [(self.line(i), self._bad_field[i], self._bad_reason[i]) for i in np.flatnonzero(bad)]
-        if not records:
+        idx = np.flatnonzero(bad)
+        nbad = len(idx) + len(self.malformed)
+        if nbad == 0:
             self._to_integers()
             return None
-        records.sort(key=lambda r: r[0])
         total = len(self.lines) + len(self.malformed)
-        lines = ", ".join(str(r[0]) for r in records[:5]) + (", ..." if len(records) > 5 else "")
-        line0, field0, reason0 = records[0]
-        if len(records) > max_share * total:
+        first_lines = sorted([ln for ln, _ in self.malformed] + [self.line(i) for i in idx[:5]])[:5]
+        lines = ", ".join(map(str, first_lines)) + (", ..." if nbad > 5 else "")
+        if nbad > max_share * total:
+            line0 = first_lines[0]
+            if len(idx) and self.line(idx[0]) == line0:
+                field0, reason0 = self._bad_field[idx[0]], self._bad_reason[idx[0]].text(int(idx[0]))
+            else:
+                field0, reason0 = None, next(r for ln, r in self.malformed if ln == line0)
             raise DataError(
                 self.path,
-                f"{reason0} ({len(records)} bad row(s) of {total}, on line(s) {lines}; more than "
+                f"{reason0} ({nbad} bad row(s) of {total}, on line(s) {lines}; more than "
                 f"{100 * max_share:g} % of the rows are bad, so the {self.stream} stream is not trusted: fix the file)",
                 line=line0, field=field0)
+        records = [(line, None, reason) for line, reason in self.malformed]
+        records += [(self.line(i), self._bad_field[i], self._bad_reason[i].text(int(i))) for i in idx]
+        records.sort(key=lambda r: r[0])
+        line0, field0, reason0 = records[0]
         keep = ~bad
         self.columns = {c: a[keep] for c, a in self.columns.items()}
         self.lines = self.lines[keep]
