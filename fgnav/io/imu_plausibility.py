@@ -223,7 +223,7 @@ def _check_rest_gyro(path, w_rest, bounds, cfg, cols) -> None:
 
 
 def _check_sustained_rate(path, imu, cols) -> None:
-    n = max(int(round(1.0 / float(np.median(imu.dt_s)))), 1)
+    n = max(round(1.0 / float(np.median(imu.dt_s))), 1)
     m = len(imu.t_s) // n
     if m == 0:
         return
@@ -306,7 +306,7 @@ def _rest_windows(imu, cfg, ev: Evidence) -> np.ndarray:
 
 def _window_shape(imu) -> tuple[int, int]:
     rate = 1.0 / float(np.median(imu.dt_s))
-    n = max(int(round(_DETECTOR.window_s * rate)), 5)
+    n = max(round(_DETECTOR.window_s * rate), 5)
     return n, len(imu.t_s) // n
 
 
@@ -366,7 +366,7 @@ def bridge_gaps(path, t, a, b, lines, rate_hz: float, stream: str = "imu"):
     if len(mid):
         k = int(mid[0])
         raise DataError(path, f"{stream} data missing for {d[k]:.3f} s between t = {t[k]:.3f} s and t = {t[k + 1]:.3f} s "
-                              f"({int(round(d[k] / nominal)) - 1} samples): longer than the {limit:g} s fgnav bridges "
+                              f"({round(d[k] / nominal) - 1} samples): longer than the {limit:g} s fgnav bridges "
                               "by interpolation, and the smoother would hold the rates across it; split the recording "
                               "at the gap, or give the missing samples", line=int(lines[k + 1]), field="t_s")
     notes = []
@@ -381,7 +381,7 @@ def bridge_gaps(path, t, a, b, lines, rate_hz: float, stream: str = "imu"):
         return t, a, b, notes
     ins_t, ins_at = [], []
     for k in short:
-        m = int(round(d[k] / nominal)) - 1
+        m = round(d[k] / nominal) - 1
         if m < 1:
             continue
         ins_t.append(t[k] + d[k] * np.arange(1, m + 1) / (m + 1))
