@@ -278,8 +278,9 @@ def _check_turns(path, imu, up_b, ev: Evidence, cols) -> None:
         fix = (f"{ratio:.3g} is close to 180/pi = 57.3: the gyro looks like deg/s (multiply by pi/180 to get rad/s)"
                if abs(ratio / np.degrees(1.0) - 1.0) < 0.3 else "check the gyro's unit (rad/s)")
     elif ratio < -lo:
-        fix = ("the gyro turns the other way: its axes do not match the accelerometer's (a yaw axis with the wrong "
-               "sign); check imu.axes and the gyro columns' signs")
+        fix = ("the gyro turns the other way from the GNSS track: either its axes do not match the accelerometer's "
+               "(a yaw axis with the wrong sign; check imu.axes and the gyro columns' signs) or the GNSS track is a "
+               "mirror image (a latitude or longitude sign flipped, or the two swapped in gnss.csv)")
     else:
         fix = ("the gyro hardly sees the turns: its unit (rad/s, or increments given as rates) or the axis order of "
                "the gyro columns is wrong")
