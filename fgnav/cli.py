@@ -481,6 +481,8 @@ def build_parser() -> argparse.ArgumentParser:
     mc.set_defaults(func=cmd_montecarlo)
     from .perception_cli import add_parsers as _add_perception_parsers  # camera, lidar, tracking (issue 7)
     _add_perception_parsers(sub)
+    from .covariance_cli import add_parsers as _add_covariance_parsers  # covariance analysis (docs/covariance.md)
+    _add_covariance_parsers(sub)
     return p
 
 

@@ -1,0 +1,197 @@
+"""The covariance-analysis figures of docs/covariance.md, printed as tables.
+
+    .venv/bin/python tools/covariance_tables.py textbook     # three closed-form / DARE checks
+    .venv/bin/python tools/covariance_tables.py coloured     # graph vs Riccati + RTS, 10 Hz over 2 h
+    .venv/bin/python tools/covariance_tables.py gaps         # 2, 4, 6, 10 min gaps: peak sigmas
+    .venv/bin/python tools/covariance_tables.py speed        # 2 h at 10 Hz of a 10-state model
+    .venv/bin/python tools/covariance_tables.py predict-mc --seeds 20 --duration 300   # car-s1
+    .venv/bin/python tools/covariance_tables.py trade --duration 300                   # car-s1
+
+The Monte Carlo part simulates each seed of car-s1 (50 Hz IMU), smooths it with ``fgnav run``'s
+pipeline, and compares the RMS errors over all seeds and keyframes with the RMS of the sigmas that
+``fgnav predict`` gives for the same seed (no optimisation, truth linearisation).
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+from scipy.linalg import solve_discrete_are
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from fgnav.covariance.analysis import analyse  # noqa: E402
+from fgnav.covariance.model import ModelSpec, load_model  # noqa: E402
+from fgnav.covariance.outage import outage_study  # noqa: E402
+from fgnav.covariance.plots import peak_text, plot_analysis  # noqa: E402
+
+MODELS = ROOT / "examples" / "covariance"
+
+
+def _scalar(kind: str, q_or_sigma: float, r: float, dt: float = 1.0, tau: float = 100.0, T: float = 3000.0):
+    dyn = ({"type": "random_walk", "state": "x", "psd": q_or_sigma} if kind == "rw"
+           else {"type": "gauss_markov", "state": "x", "tau_s": tau, "sigma": q_or_sigma})
+    return ModelSpec.model_validate({
+        "step_s": dt, "duration_s": T, "states": [{"name": "x", "unit": "m", "initial_sigma": 10.0}],
+        "dynamics": [dyn], "measurements": [{"name": "y", "rate_hz": 1 / dt, "of": {"x": 1}, "sigma": float(np.sqrt(r))}],
+    }).build()
+
+
+def closed_form(phi: float, q: float, r: float) -> tuple[float, float, float]:
+    """Steady (prior, filter, smoother) variances of ``x+ = phi x + w`` (var q) seen as ``y = x + v`` (var r).
+
+    Prior ``P`` solves ``P = phi^2 P r / (P + r) + q``, i.e. ``P^2 + (r (1 - phi^2) - q) P - q r = 0``;
+    filter ``F = P r / (P + r)``; smoother fixed point of RTS with ``J = phi F / P``:
+    ``S = (F - J^2 P) / (1 - J^2)``.
+    """
+    b = r * (1 - phi**2) - q
+    P = (-b + np.sqrt(b * b + 4 * q * r)) / 2
+    F = P * r / (P + r)
+    J = phi * F / P
+    return P, F, (F - J**2 * P) / (1 - J**2)
+
+
+def textbook() -> None:
+    print("textbook checks (relative difference of the graph's sigma at the middle of the run)")
+    print(f"{'case':44s} {'closed form filter':>19s} {'graph':>12s} {'rel':>9s} {'smoother':>12s} {'graph':>12s} {'rel':>9s}")
+    q, r = 0.01, 0.25
+    for label, kind, par, phi, qd in (("random walk, q 0.01 m^2/s, r 0.25 m^2, 1 Hz", "rw", q, 1.0, q),
+                                      ("1st-order Markov, sigma 1 m, tau 100 s", "gm", 1.0, np.exp(-0.01), 1 - np.exp(-0.02))):
+        m = _scalar(kind, par, r)
+        an = analyse(m, check=False)
+        _, F, S = closed_form(phi, qd, r)
+        k = len(an.t_s) // 2
+        f, s = an.sigma_filter[k, 0], an.sigma_smoother[k, 0]
+        print(f"{label:44s} {np.sqrt(F):19.10f} {f:12.10f} {abs(f / np.sqrt(F) - 1):9.1e} {np.sqrt(S):12.10f} {s:12.10f} "
+              f"{abs(s / np.sqrt(S) - 1):9.1e}")
+    m = load_model(MODELS / "double_integrator.yaml")
+    an = analyse(m, check=False)
+    from fgnav.covariance.discretise import van_loan
+
+    Phi, Qd = van_loan(m.F, m.Qc, m.step_s)
+    Pp = solve_discrete_are(Phi.T, m.h.T, Qd, np.diag(m.r))
+    K = Pp @ m.h.T @ np.linalg.inv(m.h @ Pp @ m.h.T + np.diag(m.r))
+    Pf = Pp - K @ m.h @ Pp
+    k = len(an.t_s) // 2
+    for i, name in enumerate(m.names):
+        ref = np.sqrt(Pf[i, i])
+        g = an.sigma_filter[k, i]
+        print(f"{'double integrator, DARE, ' + name:44s} {ref:19.10f} {g:12.10f} {abs(g / ref - 1):9.1e}")
+
+
+def coloured() -> None:
+    m = load_model(MODELS / "coloured.yaml")
+    t = time.perf_counter()
+    an = analyse(m, lags_s=(10.0, 60.0))
+    wall = time.perf_counter() - t
+    print(f"coloured-noise case: {m.n} states, {m.n_epochs} epochs ({m.spec.duration_s / 3600:g} h at "
+          f"{1 / m.step_s:g} Hz); wall {wall:.1f} s; CPU {an.timings_s}")
+    print(f"largest relative sigma difference graph vs Riccati+RTS over every epoch and combination: "
+          f"filter {an.check_rel['filter']:.2e}, smoother {an.check_rel['smoother']:.2e}")
+    print(an.summary().to_string(index=False, float_format=lambda x: f"{x:.5g}"))
+    if an.steady is not None:
+        print(an.steady_note)
+        print(an.steady.to_string(index=False, float_format=lambda x: f"{x:.6g}"))
+
+
+def gaps(out: Path) -> None:
+    m = load_model(MODELS / "coloured.yaml")
+    df, runs = outage_study(m, [120.0, 240.0, 360.0, 600.0], show=["s1", "sum", "signal", "e"])
+    print("coloured-noise case, gap of the only measurement centred at 1 h: peak sigma inside the gap")
+    print(peak_text(df))
+    p = plot_analysis(runs[600.0], out / "coloured_gaps.png", names=["sum", "signal", "e"], runs=runs)
+    print(f"figure: {p}")
+
+
+def speed() -> None:
+    m = load_model(MODELS / "ten_state.yaml")
+    t = time.perf_counter()
+    c = time.process_time()
+    an = analyse(m, check=False)
+    print(f"10-state model, {m.n_epochs} epochs: filter + smoother from the graph in {time.perf_counter() - t:.2f} s wall, "
+          f"{time.process_time() - c:.2f} s CPU ({an.timings_s})")
+    t = time.perf_counter()
+    an = analyse(m, lags_s=(60.0,), check=True)
+    print(f"with a 60 s lag and the Riccati check: {time.perf_counter() - t:.2f} s wall ({an.timings_s}); "
+          f"check filter {an.check_rel['filter']:.1e}, smoother {an.check_rel['smoother']:.1e}")
+
+
+def _sim(seed: int, duration: float, root: Path) -> Path:
+    from fgnav.sim.runner import simulate
+
+    d = root / f"car-s1-{int(duration)}s-seed{seed}"
+    if not (d / "dataset.yaml").exists():
+        simulate("car-s1", d, seed=seed, duration_s=duration, imu_rate_hz=50.0)
+    return d
+
+
+def predict_mc(seeds: int, duration: float, root: Path) -> None:
+    from fgnav.covariance.predict import group_sigmas, predict
+    from fgnav.evaluate import error_table
+    from fgnav.io.dataset import read_dataset
+    from fgnav.options import RunOptions
+    from fgnav.pipeline import run
+
+    err2 = {g: [] for g in ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg", "heading_deg")}
+    sig2 = {g: [] for g in err2}
+    for seed in range(seeds):
+        d = _sim(seed, duration, root)
+        rec = read_dataset(d)
+        opt = RunOptions(progress=False)
+        sol, _ = run(rec, options=opt)
+        e = error_table(sol.navigation_table(), rec.truth)
+        nav, _, _ = predict(rec, RunOptions(progress=False))
+        gs = group_sigmas(nav)
+        rows = e["row"].to_numpy()
+        err = {"horizontal_m": e.err_e_m**2 + e.err_n_m**2, "vertical_m": e.err_u_m**2,
+               "velocity_mps": e.err_ve_mps**2 + e.err_vn_mps**2 + e.err_vu_mps**2,
+               "roll_deg": e.err_roll_deg**2, "pitch_deg": e.err_pitch_deg**2, "heading_deg": e.err_heading_deg**2}
+        for g in err2:
+            err2[g].append(np.asarray(err[g]))
+            sig2[g].append(gs[g][rows] ** 2)
+        print(f"  seed {seed}: horizontal RMS {np.sqrt(np.mean(err['horizontal_m'])):.3f} m, predicted "
+              f"{np.sqrt(np.mean(gs['horizontal_m'][rows] ** 2)):.3f} m", flush=True)
+    print(f"car-s1 {duration:g} s, {seeds} seeds: RMS error over seeds and keyframes vs RMS predicted sigma")
+    print(f"{'group':14s} {'RMS error':>11s} {'predicted':>11s} {'ratio':>7s}")
+    for g in err2:
+        e = np.sqrt(np.mean(np.concatenate(err2[g])))
+        s = np.sqrt(np.mean(np.concatenate(sig2[g])))
+        print(f"{g:14s} {e:11.4g} {s:11.4g} {e / s:7.3f}")
+
+
+def trade(duration: float, root: Path) -> None:
+    from fgnav.covariance.predict import trade_study
+    from fgnav.io.dataset import read_dataset
+
+    rec = read_dataset(_sim(0, duration, root))
+    cases = {"all sensors": ([], []), "no odometer": (["odometer"], []),
+             "GNSS 5x noisier": ([], [("gnss.sigma_scale", 5.0)]), "no NHC": (["nhc"], [])}
+    df = trade_study(rec, cases)
+    print(f"car-s1 {duration:g} s, seed 0: RMS predicted sigma (fgnav predict, truth linearisation)")
+    print(df.to_string(index=False, float_format=lambda x: f"{x:.4g}"))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=["textbook", "coloured", "gaps", "speed", "predict-mc", "trade", "all"])
+    ap.add_argument("--seeds", type=int, default=20)
+    ap.add_argument("--duration", type=float, default=300.0)
+    ap.add_argument("--work", default="/tmp/fgnav-covariance", help="simulated datasets and figures go here")
+    a = ap.parse_args()
+    root = Path(a.work)
+    root.mkdir(parents=True, exist_ok=True)
+    todo = ["textbook", "coloured", "gaps", "speed", "trade", "predict-mc"] if a.what == "all" else [a.what]
+    for w in todo:
+        {"textbook": textbook, "coloured": coloured, "speed": speed,
+         "gaps": lambda: gaps(root), "predict-mc": lambda: predict_mc(a.seeds, a.duration, root),
+         "trade": lambda: trade(a.duration, root)}[w]()
+        print()
+
+
+if __name__ == "__main__":
+    main()
