@@ -352,19 +352,24 @@ class LinearModel:
 
 
 def _yaml_line(text: str, loc) -> int | None:
-    """1-based line of the YAML node at a pydantic error location, when it can be found."""
+    """1-based line of the YAML node at a pydantic error location (or of the deepest parent that exists)."""
     try:
         node = yaml.compose(text)
-        for key in loc:
-            if isinstance(node, yaml.MappingNode):
-                node = next(v for k, v in node.value if k.value == key)
-            elif isinstance(node, yaml.SequenceNode) and isinstance(key, int):
-                node = node.value[key]
-            else:
-                break
-        return node.start_mark.line + 1
-    except (StopIteration, IndexError, yaml.YAMLError, AttributeError):
+    except yaml.YAMLError:
         return None
+    if node is None:
+        return None
+    for key in loc:
+        if isinstance(node, yaml.MappingNode):
+            child = next((v for k, v in node.value if k.value == key), None)
+        elif isinstance(node, yaml.SequenceNode) and isinstance(key, int) and key < len(node.value):
+            child = node.value[key]
+        else:
+            child = None
+        if child is None:
+            break
+        node = child
+    return node.start_mark.line + 1
 
 
 def load_model(path) -> LinearModel:

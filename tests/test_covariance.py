@@ -1,0 +1,250 @@
+"""Covariance analysis (docs/covariance.md): the graph's sigmas against closed forms, the DARE, an
+independent Riccati + RTS, GTSAM's own whole-graph elimination and Bayes-tree marginals; fixed lags
+against cutting the data; the model file's errors; ``fgnav predict`` on a short simulated drive."""
+from __future__ import annotations
+
+from pathlib import Path
+
+import gtsam
+import numpy as np
+import pytest
+import yaml
+from scipy.linalg import expm, solve_discrete_are
+
+from fgnav.covariance.analysis import analyse
+from fgnav.covariance.discretise import van_loan
+from fgnav.covariance.graph import GaussianChain, sliding_products
+from fgnav.covariance.model import ModelSpec, load_model
+from fgnav.covariance.outage import outage_study
+from fgnav.covariance.riccati import kalman_rts
+from fgnav.errors import ConfigError, DataError
+
+MODELS = Path(__file__).resolve().parents[1] / "examples" / "covariance"
+
+
+def scalar_model(dyn: dict, sigma_r: float, dt: float = 1.0, T: float = 2000.0, **meas):
+    return ModelSpec.model_validate({
+        "step_s": dt, "duration_s": T, "states": [{"name": "x", "unit": "m", "initial_sigma": 10.0}],
+        "dynamics": [dyn], "measurements": [{"name": "y", "rate_hz": 1 / dt, "of": {"x": 1}, "sigma": sigma_r, **meas}],
+    }).build()
+
+
+def steady_scalar(phi, q, r):
+    """Closed-form steady prior, filter, smoother variances of x+ = phi x + w, y = x + v (derived in the docs)."""
+    b = r * (1 - phi**2) - q
+    P = (-b + np.sqrt(b * b + 4 * q * r)) / 2
+    F = P * r / (P + r)
+    J = phi * F / P
+    return P, F, (F - J**2 * P) / (1 - J**2)
+
+
+def test_random_walk_closed_form():
+    q, r = 0.01, 0.25
+    an = analyse(scalar_model({"type": "random_walk", "state": "x", "psd": q}, np.sqrt(r)))
+    _, F, S = steady_scalar(1.0, q, r)
+    k = len(an.t_s) // 2
+    assert an.sigma_filter[k, 0] == pytest.approx(np.sqrt(F), rel=1e-6)
+    assert an.sigma_smoother[k, 0] == pytest.approx(np.sqrt(S), rel=1e-6)
+    assert an.steady["filter"][0] == pytest.approx(np.sqrt(F), rel=1e-6)
+    assert an.steady["smoother"][0] == pytest.approx(np.sqrt(S), rel=1e-6)
+
+
+def test_gauss_markov_closed_form():
+    sigma, tau, r, dt = 1.0, 100.0, 0.25, 1.0
+    an = analyse(scalar_model({"type": "gauss_markov", "state": "x", "tau_s": tau, "sigma": sigma}, np.sqrt(r)))
+    phi = np.exp(-dt / tau)
+    _, F, S = steady_scalar(phi, sigma**2 * (1 - phi**2), r)
+    k = len(an.t_s) // 2
+    assert an.sigma_filter[k, 0] == pytest.approx(np.sqrt(F), rel=1e-6)
+    assert an.sigma_smoother[k, 0] == pytest.approx(np.sqrt(S), rel=1e-6)
+    # the prior alone stays at the stationary sigma... after the prior's own 10 m decays towards it
+    assert an.sigma_prior[-1, 0] == pytest.approx(sigma, rel=1e-3)
+
+
+def test_double_integrator_dare():
+    m = load_model(MODELS / "double_integrator.yaml")
+    an = analyse(m)
+    # independent discretisation: closed form of the double integrator with white acceleration
+    dt, qa = m.step_s, 0.01
+    Phi = np.array([[1, dt], [0, 1]])
+    Qd = qa * np.array([[dt**3 / 3, dt**2 / 2], [dt**2 / 2, dt]])
+    Pp = solve_discrete_are(Phi.T, m.h.T, Qd, np.diag(m.r))
+    K = Pp @ m.h.T @ np.linalg.inv(m.h @ Pp @ m.h.T + np.diag(m.r))
+    Pf = Pp - K @ m.h @ Pp
+    k = len(an.t_s) // 2
+    np.testing.assert_allclose(an.sigma_filter[k], np.sqrt(np.diag(Pf)), rtol=1e-6)
+    np.testing.assert_allclose(an.steady["filter"].to_numpy(), np.sqrt(np.diag(Pf)), rtol=1e-6)
+
+
+def test_van_loan_against_series():
+    F = np.array([[0, 1, 0], [0, 0, 1], [-0.001, -0.03, -0.2]])
+    Qc = np.diag([0, 0, 0.5])
+    Phi, Qd = van_loan(F, Qc, 0.7)
+    np.testing.assert_allclose(Phi, expm(F * 0.7), rtol=1e-12, atol=1e-14)
+    s = np.linspace(0, 0.7, 20001)  # Qd = int_0^dt e^{F s} Qc e^{F^T s} ds, trapezoid
+    vals = np.array([expm(F * x) @ Qc @ expm(F * x).T for x in s])
+    np.testing.assert_allclose(Qd, np.trapezoid(vals, s, axis=0), rtol=1e-6, atol=1e-12)
+
+
+def test_coloured_case_graph_equals_riccati_every_epoch():
+    """The third-order shaping filter with a Markov measurement error, 10 Hz; 20 min (the 2 h run is in tools/)."""
+    spec = yaml.safe_load((MODELS / "coloured.yaml").read_text())
+    spec["duration_s"] = 1200
+    m = ModelSpec.model_validate(spec).build()
+    an = analyse(m, check=True)
+    assert an.check_rel["filter"] < 1e-6 and an.check_rel["smoother"] < 1e-6
+    assert set(an.names) >= {"s1", "e", "sum", "signal"}
+
+
+def test_random_constants_exact_and_gaps():
+    """Zero process noise (random constants) and gaps: the graph against Riccati + RTS, 10 states."""
+    spec = yaml.safe_load((MODELS / "ten_state.yaml").read_text())
+    spec["duration_s"] = 300
+    spec["measurements"][0]["gaps_s"] = [[100, 160]]
+    m = ModelSpec.model_validate(spec).build()
+    an = analyse(m, check=True)
+    assert an.check_rel["filter"] < 1e-6 and an.check_rel["smoother"] < 1e-6
+    assert an.steady is None  # several rates and a gap
+
+
+def test_chain_conditionals_match_whole_graph_and_bayes_tree():
+    m = load_model(MODELS / "double_integrator.yaml")
+    m.n_epochs, m.t_s = 60, m.t_s[:60]
+    ch = GaussianChain(m)
+    res = ch.solve()
+    g = ch.graph()
+    order = gtsam.Ordering()
+    for k in range(m.n_epochs):
+        order.push_back(k)
+    bn = g.eliminateSequential(order, gtsam.EliminateQR)
+    for k in (0, 17, 58):
+        c = bn.at(k)
+        R, S = c.R(), c.S()
+        np.testing.assert_allclose(-np.linalg.solve(R, S), res.gains[k], rtol=1e-9, atol=1e-12)
+    tree = g.eliminateMultifrontal(gtsam.Ordering.OrderingType.COLAMD, gtsam.EliminateQR)
+    for k in (0, 30, 59):
+        P = np.linalg.inv(tree.marginalFactor(k, gtsam.EliminateQR).information())
+        np.testing.assert_allclose(res.P_smoother[k], P, rtol=1e-8)
+
+
+def test_fixed_lag_equals_cut_data():
+    m = load_model(MODELS / "double_integrator.yaml")
+    m.n_epochs, m.t_s = 120, m.t_s[:120]
+    ch = GaussianChain(m)
+    res = ch.solve()
+    for L in (1, 4, 9):
+        PL = res.P_lag(L)
+        for k in (0, 13, 50, 110, 119):
+            cut = ch.on.copy()
+            cut[k + L + 1:] = False
+            _, Ps, _ = kalman_rts(ch.Phi, ch.Qd, m.P0, m.h, m.r, cut)
+            np.testing.assert_allclose(PL[k], Ps[k], rtol=1e-9)
+
+
+def test_sliding_products():
+    rng = np.random.default_rng(1)
+    J = rng.normal(size=(23, 3, 3)) * 0.5
+    for L in (1, 2, 5, 7):
+        G = sliding_products(J, L)
+        for k in range(len(J) - L + 1):
+            ref = np.linalg.multi_dot([np.eye(3), *J[k:k + L]])
+            np.testing.assert_allclose(G[k], ref, rtol=1e-12, atol=1e-14)
+
+
+def test_outage_peaks_grow_with_gap_and_smoother_below_filter():
+    spec = yaml.safe_load((MODELS / "coloured.yaml").read_text())
+    spec["duration_s"] = 1800
+    m = ModelSpec.model_validate(spec).build()
+    df, _ = outage_study(m, [60.0, 240.0], show=["sum"])
+    f = df["filter_peak"].to_numpy()
+    s = df["smoother_peak"].to_numpy()
+    assert f[1] > f[0] and s[1] > s[0] and np.all(s < f)
+    assert np.all(f > df["filter_before"].to_numpy())
+
+
+def test_estimates_with_data_recover_a_constant():
+    """With data, the same chain estimates the states: a random constant seen in noise -> the sample mean."""
+    m = scalar_model({"type": "random_constant", "state": "x"}, 0.5, T=99.0)
+    rng = np.random.default_rng(3)
+    y = 2.0 + 0.5 * rng.normal(size=(m.n_epochs, 1))
+    res = GaussianChain(m, data=y).solve()
+    w0, wr = 1 / 10.0**2, 1 / 0.25  # prior mean 0 with sigma 10
+    expected = wr * y.sum() / (w0 + wr * len(y))
+    assert res.x_smoother[0, 0] == pytest.approx(expected, rel=1e-9)
+    assert res.x_filter[-1, 0] == pytest.approx(expected, rel=1e-9)
+    assert res.x_filter[9, 0] == pytest.approx(wr * y[:10].sum() / (w0 + wr * 10), rel=1e-9)
+
+
+def test_measurement_psd_and_rate():
+    m = scalar_model({"type": "random_constant", "state": "x"}, 0.5, dt=0.1, T=10.0)
+    spec = m.spec.model_copy(deep=True)
+    spec.measurements[0].sigma = None
+    spec.measurements[0].psd = 0.04  # variance of a 1-s average 0.04 -> per 0.1 s sample 0.4
+    assert spec.build().r[0] == pytest.approx(0.4)
+
+
+def test_model_file_errors(tmp_path):
+    p = tmp_path / "m.yaml"
+    p.write_text("step_s: 1\nduration_s: 10\nstates:\n  - {name: x, unit: m}\ndynamics:\n  - {type: random_walk, state: x}\n")
+    with pytest.raises(DataError) as e:
+        load_model(p)
+    assert e.value.field == "dynamics.0.psd" and e.value.line == 6
+    p.write_text("step_s: 1\nduration_s: 10\nstates:\n  - {name: x, unit: m, initial_sigma: 1}\n"
+                 "dynamics:\n  - {type: random_walk, state: y, psd: 1}\n")
+    with pytest.raises(ConfigError, match="unknown state 'y'"):
+        load_model(p)
+    p.write_text("step_s: 1\nduration_s: 10\nstates:\n  - {name: x, unit: m}\ndynamics:\n  - {type: random_walk, state: x, psd: 1}\n")
+    with pytest.raises(ConfigError, match="no stationary sigma"):
+        load_model(p)
+    p.write_text("step_s: 0.3\nduration_s: 10\nstates:\n  - {name: x, unit: m, initial_sigma: 1}\n"
+                 "dynamics:\n  - {type: random_constant, state: x}\nmeasurements:\n  - {name: y, rate_hz: 1, of: {x: 1}, sigma: 1}\n")
+    with pytest.raises(ConfigError, match="whole number of steps"):
+        load_model(p)
+
+
+def test_cli_covariance(tmp_path, capsys):
+    from fgnav.cli import main
+
+    assert main(["covariance", str(MODELS / "double_integrator.yaml"), "--out", str(tmp_path), "--lag", "5",
+                 "--outage", "60,120", "--no-plot"]) == 0
+    out = capsys.readouterr().out
+    assert "check against Riccati + RTS" in out and "outage study" in out
+    assert (tmp_path / "covariance.csv").exists() and (tmp_path / "outage.csv").exists()
+    assert main(["covariance", str(tmp_path / "missing.yaml")]) != 0  # a DataError, no traceback
+    assert "missing.yaml: cannot read the model" in capsys.readouterr().err
+
+
+@pytest.fixture(scope="module")
+def short_drive(tmp_path_factory):
+    from fgnav.sim.runner import simulate
+
+    return simulate("car-s1", tmp_path_factory.mktemp("car") / "car", seed=0, duration_s=240.0, imu_rate_hz=50.0)
+
+
+def test_predict_consistent_with_the_smoother_own_sigma(short_drive):
+    """The truth-linearised marginals equal the converged smoother's own sigmas (both Gaussian, weights 1 but
+    for the robust kernels, linearised at nearly the same point) to a few percent."""
+    from fgnav.covariance.predict import group_rms, predict
+    from fgnav.io.dataset import read_dataset
+    from fgnav.options import RunOptions
+    from fgnav.pipeline import run
+
+    rec = read_dataset(short_drive)
+    nav, _, _ = predict(rec, RunOptions(progress=False))
+    sol, _ = run(rec, options=RunOptions(progress=False))
+    pred = group_rms(nav)
+    own = group_rms(sol.navigation_table())
+    for g in ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg"):
+        assert pred[g] == pytest.approx(own[g], rel=0.05), g
+
+
+def test_predict_trade_directions(short_drive):
+    from fgnav.covariance.predict import trade_study
+    from fgnav.io.dataset import read_dataset
+
+    rec = read_dataset(short_drive)
+    df = trade_study(rec, {"all": ([], []), "gnss5": ([], [("gnss.sigma_scale", 5.0)]), "no-odo": (["odometer"], [])})
+    all_, g5, no = df.set_index("case").loc[["all", "gnss5", "no-odo"]].to_dict("records")
+    assert g5["horizontal_m"] > all_["horizontal_m"] and no["velocity_mps"] >= all_["velocity_mps"]
+    with pytest.raises(ConfigError):
+        trade_study(rec, {"bad": ([], [("nonsense.key", 1)])})
