@@ -125,6 +125,8 @@ def predict(rec: Recording, options: RunOptions | None = None):
     from ..solvers.batch import extract_solution
 
     options = options or RunOptions()
+    if rec.imu is None:
+        raise DataError(rec.source, "fgnav predict covers the inertial problem; this dataset has no IMU stream")
     problem = Problem(rec, options)
     values = truth_values(problem, rec)
     graph = problem.graph(values)
