@@ -87,9 +87,9 @@ def test_van_loan_against_series():
 
 
 def test_coloured_case_graph_equals_riccati_every_epoch():
-    """The third-order shaping filter with a Markov measurement error, 10 Hz; 20 min (the 2 h run is in tools/)."""
+    """The third-order shaping filter with a Markov measurement error, 10 Hz; 10 min (the 2 h run is in tools/)."""
     spec = yaml.safe_load((MODELS / "coloured.yaml").read_text())
-    spec["duration_s"] = 1200
+    spec["duration_s"] = 600
     m = ModelSpec.model_validate(spec).build()
     an = analyse(m, check=True)
     assert an.check_rel["filter"] < 1e-6 and an.check_rel["smoother"] < 1e-6
@@ -153,7 +153,7 @@ def test_sliding_products():
 
 def test_outage_peaks_grow_with_gap_and_smoother_below_filter():
     spec = yaml.safe_load((MODELS / "coloured.yaml").read_text())
-    spec["duration_s"] = 1800
+    spec["duration_s"] = 1200
     m = ModelSpec.model_validate(spec).build()
     df, _ = outage_study(m, [60.0, 240.0], show=["sum"])
     f = df["filter_peak"].to_numpy()

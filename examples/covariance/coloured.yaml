@@ -10,10 +10,11 @@ states:
   - {name: s3, unit: m/s^2}
   - {name: e, unit: m}           # the measurement's coloured error
 dynamics:
-  # (s + 0.05)^3 = s^3 + 0.15 s^2 + 0.0075 s + 0.000125, driven by white noise of PSD 1e-6 m^2/s^5
-  - {type: shaping_filter, states: [s1, s2, s3], denominator: [0.15, 0.0075, 0.000125], psd: 1.0e-6,
+  # (s + 0.005)^3 = s^3 + 0.015 s^2 + 7.5e-5 s + 1.25e-7 (time constant 200 s), driven by white noise
+  # of PSD 1.6e-11 m^2/s^5: stationary sigma of s1 = sqrt(3 psd / (16 * 0.005^5)) = 0.98 m
+  - {type: shaping_filter, states: [s1, s2, s3], denominator: [0.015, 7.5e-5, 1.25e-7], psd: 1.6e-11,
      output: signal, numerator: [1.0]}
-  - {type: gauss_markov, state: e, tau_s: 30, sigma: 0.2}
+  - {type: gauss_markov, state: e, tau_s: 60, sigma: 0.2}
 measurements:
   - name: y
     unit: m

@@ -156,12 +156,13 @@ class GaussianChain:
         self.B_proc = Uq
         self.sig_r = np.sqrt(model.r)
         self._pattern = {}
+        self._built = {}
 
     def _blocks(self, k: int):
         """Matrices and noise model of epoch ``k``'s factor, shared by epochs with the same measurements."""
         sel = self.on[k]
         last = k == self.model.n_epochs - 1
-        key = (last, sel.tobytes())
+        key = self._blocks_key(k)
         if key not in self._pattern:
             n = self.model.n
             Hk = self.model.h[sel]
@@ -176,15 +177,30 @@ class GaussianChain:
     def prior_factor(self) -> gtsam.JacobianFactor:
         return gtsam.JacobianFactor(0, self.U0, np.zeros(self.model.n), noise_model(self.sig0))
 
-    def epoch_factor(self, k: int) -> gtsam.JacobianFactor | None:
-        """The factor of epoch ``k``: process rows to ``x_k+1`` and the measurements at ``k``."""
+    def epoch_factor(self, k: int, keys: tuple[int, int] | None = None) -> gtsam.JacobianFactor | None:
+        """The factor of epoch ``k``: process rows to ``x_k+1`` and the measurements at ``k``.
+
+        ``keys`` replaces the variable keys ``(k, k+1)``; without data, a factor on alternating keys
+        is the same for every epoch with the same measurements and is built once (see :meth:`solve`).
+        """
+        a, b_key = keys if keys is not None else (k, k + 1)
+        if self.data is None and keys is not None:
+            cache_key = (self._blocks_key(k), a)
+            if cache_key in self._built:
+                return self._built[cache_key]
         A, B, noise = self._blocks(k)
         sel = self.on[k]
         y = self.data[k, sel] if self.data is not None else np.zeros(int(sel.sum()))
         if B is None:
-            return gtsam.JacobianFactor(k, A, y, noise) if noise is not None else None
-        b = np.concatenate([np.zeros(self.model.n), y])
-        return gtsam.JacobianFactor(k, A, k + 1, B, b, noise)
+            f = gtsam.JacobianFactor(a, A, y, noise) if noise is not None else None
+        else:
+            f = gtsam.JacobianFactor(a, A, b_key, B, np.concatenate([np.zeros(self.model.n), y]), noise)
+        if self.data is None and keys is not None:
+            self._built[cache_key] = f
+        return f
+
+    def _blocks_key(self, k: int):
+        return (k == self.model.n_epochs - 1, self.on[k].tobytes())
 
     def graph(self) -> gtsam.GaussianFactorGraph:
         """The whole chain as one ``gtsam.GaussianFactorGraph`` (keys are the epoch indices)."""
@@ -206,16 +222,20 @@ class GaussianChain:
         Apred = np.empty((N, n, n))  # the factor on x_k+1 left by eliminating x_k: rows, sigmas, rhs
         spred = np.empty((N, n))
         bpred = np.zeros((N, n))
-        incoming = self.prior_factor()
+        incoming = self.prior_factor()  # on key 0 = x_0
         with_data = self.data is not None
+        orders = [gtsam.Ordering(), gtsam.Ordering()]
+        orders[0].push_back(0)
+        orders[1].push_back(1)
         for k in range(N):
+            # the chain's variables alternate between keys 0 and 1: x_k is key k % 2, eliminated at once,
+            # so that (without data) every epoch factor of a measurement pattern is built once
             g = gtsam.GaussianFactorGraph()
             g.add(incoming)
-            f = self.epoch_factor(k)
+            f = self.epoch_factor(k, (k % 2, 1 - k % 2))
             if f is not None:
                 g.add(f)
-            order = gtsam.Ordering()
-            order.push_back(k)
+            order = orders[k % 2]
             bn, rest = g.eliminatePartialSequential(order, gtsam.EliminateQR)
             c = bn.at(0)
             R[k] = c.R()

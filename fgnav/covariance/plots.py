@@ -45,9 +45,13 @@ def plot_analysis(an, path, names: list[str] | None = None, runs: dict | None = 
         ax.set_title(name)
         ax.set_ylabel(f"1-sigma [{unit}]" if unit else "1-sigma")
         ax.grid(True, which="both", alpha=0.3)
+        if runs:
+            a0 = min(g[1] for r in runs.values() for g in r.gaps[-1:]) / 60
+            b0 = max(g[2] for r in runs.values() for g in r.gaps[-1:]) / 60
+            ax.set_xlim(a0 - 0.5 * (b0 - a0), b0 + 0.5 * (b0 - a0))
         if c == 0:
-            ax.legend(fontsize=7)
-            axm.legend(fontsize=7)
+            ax.legend(fontsize=7, loc="upper right")
+            axm.legend(fontsize=7, loc="lower right")
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
