@@ -81,9 +81,12 @@ def test_van_loan_against_series():
     Qc = np.diag([0, 0, 0.5])
     Phi, Qd = van_loan(F, Qc, 0.7)
     np.testing.assert_allclose(Phi, expm(F * 0.7), rtol=1e-12, atol=1e-14)
-    s = np.linspace(0, 0.7, 20001)  # Qd = int_0^dt e^{F s} Qc e^{F^T s} ds, trapezoid
-    vals = np.array([expm(F * x) @ Qc @ expm(F * x).T for x in s])
-    np.testing.assert_allclose(Qd, np.trapezoid(vals, s, axis=0), rtol=1e-6, atol=1e-12)
+    s = np.linspace(0, 0.7, 4001)  # Qd = int_0^dt e^{F s} Qc e^{F^T s} ds, trapezoid
+    Eh, E, vals = expm(F * (s[1] - s[0])), np.eye(3), []
+    for _ in s:
+        vals.append(E @ Qc @ E.T)
+        E = E @ Eh
+    np.testing.assert_allclose(Qd, np.trapezoid(np.array(vals), s, axis=0), rtol=1e-6, atol=1e-12)
 
 
 def test_coloured_case_graph_equals_riccati_every_epoch():

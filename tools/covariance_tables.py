@@ -137,31 +137,41 @@ def predict_mc(seeds: int, duration: float, root: Path) -> None:
     from fgnav.options import RunOptions
     from fgnav.pipeline import run
 
-    err2 = {g: [] for g in ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg", "heading_deg")}
-    sig2 = {g: [] for g in err2}
+    groups = ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg", "heading_deg")
+    err2 = {g: [] for g in groups}
+    sig2 = {g: [] for g in groups}
     for seed in range(seeds):
         d = _sim(seed, duration, root)
-        rec = read_dataset(d)
-        opt = RunOptions(progress=False)
-        sol, _ = run(rec, options=opt)
-        e = error_table(sol.navigation_table(), rec.truth)
-        nav, _, _ = predict(rec, RunOptions(progress=False))
-        gs = group_sigmas(nav)
-        rows = e["row"].to_numpy()
-        err = {"horizontal_m": e.err_e_m**2 + e.err_n_m**2, "vertical_m": e.err_u_m**2,
-               "velocity_mps": e.err_ve_mps**2 + e.err_vn_mps**2 + e.err_vu_mps**2,
-               "roll_deg": e.err_roll_deg**2, "pitch_deg": e.err_pitch_deg**2, "heading_deg": e.err_heading_deg**2}
-        for g in err2:
-            err2[g].append(np.asarray(err[g]))
-            sig2[g].append(gs[g][rows] ** 2)
-        print(f"  seed {seed}: horizontal RMS {np.sqrt(np.mean(err['horizontal_m'])):.3f} m, predicted "
-              f"{np.sqrt(np.mean(gs['horizontal_m'][rows] ** 2)):.3f} m", flush=True)
-    print(f"car-s1 {duration:g} s, {seeds} seeds: RMS error over seeds and keyframes vs RMS predicted sigma")
-    print(f"{'group':14s} {'RMS error':>11s} {'predicted':>11s} {'ratio':>7s}")
-    for g in err2:
-        e = np.sqrt(np.mean(np.concatenate(err2[g])))
-        s = np.sqrt(np.mean(np.concatenate(sig2[g])))
-        print(f"{g:14s} {e:11.4g} {s:11.4g} {e / s:7.3f}")
+        cache = d / "predict_mc.npz"  # per-seed squared errors and predicted variances (re-runs are instant)
+        if not cache.exists():
+            rec = read_dataset(d)
+            sol, _ = run(rec, options=RunOptions(progress=False))
+            e = error_table(sol.navigation_table(), rec.truth)
+            nav, _, _ = predict(rec, RunOptions(progress=False))
+            gs = group_sigmas(nav)
+            rows = e["row"].to_numpy()
+            err = {"horizontal_m": e.err_e_m**2 + e.err_n_m**2, "vertical_m": e.err_u_m**2,
+                   "velocity_mps": e.err_ve_mps**2 + e.err_vn_mps**2 + e.err_vu_mps**2,
+                   "roll_deg": e.err_roll_deg**2, "pitch_deg": e.err_pitch_deg**2, "heading_deg": e.err_heading_deg**2}
+            np.savez(cache, **{f"e_{g}": np.asarray(err[g]) for g in groups}, **{f"s_{g}": gs[g][rows] ** 2 for g in groups})
+        z = np.load(cache)
+        for g in groups:
+            err2[g].append(z[f"e_{g}"])
+            sig2[g].append(z[f"s_{g}"])
+        print(f"  seed {seed}: horizontal RMS {np.sqrt(np.mean(err2['horizontal_m'][-1])):.3f} m, predicted "
+              f"{np.sqrt(np.mean(sig2['horizontal_m'][-1])):.3f} m", flush=True)
+    rng = np.random.default_rng(0)
+    boot = rng.integers(0, seeds, size=(2000, seeds))  # resample whole seeds: errors within a run are correlated
+    print(f"car-s1 {duration:g} s, {seeds} seeds: RMS error over seeds and keyframes vs RMS predicted sigma "
+          f"(95 % interval of the ratio from resampling the seeds)")
+    print(f"{'group':14s} {'RMS error':>11s} {'predicted':>11s} {'ratio':>7s} {'95 % interval':>16s}")
+    for g in groups:
+        me = np.array([x.mean() for x in err2[g]])  # each seed has the same keyframes
+        ms = np.array([x.mean() for x in sig2[g]])
+        e, s = np.sqrt(me.mean()), np.sqrt(ms.mean())
+        r = np.sqrt(me[boot].mean(axis=1) / ms[boot].mean(axis=1))
+        lo, hi = np.percentile(r, [2.5, 97.5])
+        print(f"{g:14s} {e:11.4g} {s:11.4g} {e / s:7.3f}      [{lo:.3f}, {hi:.3f}]")
 
 
 def trade(duration: float, root: Path) -> None:
