@@ -34,6 +34,12 @@ def _floats(text: str) -> list[float]:
         raise argparse.ArgumentTypeError(f"{text!r}: expected comma-separated seconds, e.g. 120,240,600") from None
 
 
+def _override(text: str):
+    from .compare import parse_override  # KEY=VALUE, the same parser as fgnav montecarlo --set
+
+    return parse_override(text)
+
+
 def _read_data(path, model) -> np.ndarray:
     """(N, p) measurements at the model's epochs from a CSV with ``t_s`` and one column per measurement."""
     try:
@@ -117,13 +123,29 @@ def cmd_covariance(args) -> int:
     return 0
 
 
+def _dataset_or_preset(args):
+    """The dataset folder, or a simulator preset (``car-s1``) simulated now into a temporary folder."""
+    import tempfile
+
+    from .io.dataset import read_dataset
+    from .sim.scenarios import PRESETS
+
+    if Path(args.dataset).is_dir() or args.dataset not in PRESETS:
+        return read_dataset(args.dataset)
+    from .sim.runner import simulate
+
+    tmp = tempfile.mkdtemp(prefix="fgnav-predict-")
+    print(f"fgnav predict: simulating {args.dataset} (seed {args.seed}"
+          f"{'' if args.duration is None else f', {args.duration:g} s'}) into {tmp}")
+    return read_dataset(simulate(args.dataset, Path(tmp) / args.dataset, seed=args.seed, duration_s=args.duration))
+
+
 def cmd_predict(args) -> int:
     from .covariance.predict import apply_overrides, group_rms, predict, trade_study
     from .io.atomic import write_csv
-    from .io.dataset import read_dataset
     from .options import RunOptions, load_options
 
-    rec = read_dataset(args.dataset)
+    rec = _dataset_or_preset(args)
     opt = load_options(args.options) if args.options else RunOptions()
     opt.progress = False
     without = [s for w in args.without or [] for s in w.split(",") if s]
@@ -152,8 +174,6 @@ def cmd_predict(args) -> int:
 
 def add_parsers(sub) -> None:
     """Add the subcommands to ``fgnav``'s subparsers."""
-    from .compare import parse_override
-
     c = sub.add_parser("covariance", help="covariance analysis of a linear-Gaussian model (YAML): filter, lag, smoother sigmas")
     c.add_argument("model", help="model file (docs/covariance.md)")
     c.add_argument("--out", help="folder for covariance.csv, steady.csv, outage.csv, estimates.csv and figures")
@@ -169,11 +189,13 @@ def add_parsers(sub) -> None:
     c.set_defaults(func=cmd_covariance)
 
     p = sub.add_parser("predict", help="potential accuracy of a dataset's sensor set: marginals at the truth, no optimisation")
-    p.add_argument("dataset", help="dataset folder with truth.csv (e.g. from fgnav simulate)")
+    p.add_argument("dataset", help="dataset folder with truth.csv (e.g. from fgnav simulate), or a simulator preset name")
+    p.add_argument("--duration", type=float, metavar="S", help="with a preset: length of the simulated run [s]")
+    p.add_argument("--seed", type=int, default=0, help="with a preset: simulation seed (default 0)")
     p.add_argument("--out", help="folder for predicted_sigmas.csv (trajectory.csv columns) and trade.csv")
     p.add_argument("--options", help="run options YAML (as for fgnav run)")
     p.add_argument("--without", action="append", metavar="NAME", help="leave a sensor out (comma-separated, repeatable)")
-    p.add_argument("--set", action="append", type=parse_override, metavar="KEY=VALUE",
+    p.add_argument("--set", action="append", type=_override, metavar="KEY=VALUE",
                    help="a run option (aiding.nhc.sigma_lateral_mps=0.5) or gnss.sigma_scale=F (repeatable)")
     p.add_argument("--trade", action="store_true", help="also a trade table: each sensor removed, GNSS 5x noisier")
     p.set_defaults(func=cmd_predict)

@@ -251,3 +251,14 @@ def test_predict_trade_directions(short_drive):
     assert g5["horizontal_m"] > all_["horizontal_m"] and no["velocity_mps"] >= all_["velocity_mps"]
     with pytest.raises(ConfigError):
         trade_study(rec, {"bad": ([], [("nonsense.key", 1)])})
+
+
+def test_cli_predict(short_drive, tmp_path, capsys):
+    from fgnav.cli import main
+
+    assert main(["predict", str(short_drive), "--without", "odometer", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "linearised at the truth" in out and "odometer" not in out.split("sensors")[1].split(";")[0]
+    assert (tmp_path / "predicted_sigmas.csv").exists()
+    assert main(["predict", str(short_drive), "--set", "no.such=1"]) != 0
+    assert "no such run option" in capsys.readouterr().err
