@@ -262,3 +262,17 @@ def test_cli_predict(short_drive, tmp_path, capsys):
     assert (tmp_path / "predicted_sigmas.csv").exists()
     assert main(["predict", str(short_drive), "--set", "no.such=1"]) != 0
     assert "no such run option" in capsys.readouterr().err
+
+
+def test_affine_recursion_equals_loop():
+    from fgnav.covariance.graph import affine_recursion
+
+    rng = np.random.default_rng(2)
+    for M in (0, 1, 7, 50, 333):
+        G = rng.normal(size=(M, 4, 4)) * 0.4
+        D = rng.normal(size=(M, 4, 4))
+        D = D @ np.transpose(D, (0, 2, 1))
+        ref = [np.eye(4)]
+        for k in range(M):
+            ref.append(G[k] @ ref[-1] @ G[k].T + D[k])
+        np.testing.assert_allclose(affine_recursion(G, D, np.eye(4)), np.array(ref), rtol=1e-10, atol=1e-12)

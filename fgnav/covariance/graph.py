@@ -262,10 +262,8 @@ class GaussianChain:
         Ppred = (Ri * spred[:-1, None, :] ** 2) @ np.transpose(Ri, (0, 2, 1))
         bpred = np.einsum("kij,kj->ki", Ri, bpred[:-1])  # mean of the prediction of x_k+1
         Pf[:-1] = J[:-1] @ Ppred @ np.transpose(J[:-1], (0, 2, 1)) + C[:-1]
-        Ps = np.empty_like(Pf)
-        Ps[-1] = Pf[-1]
-        for k in range(N - 2, -1, -1):
-            Ps[k] = J[k] @ Ps[k + 1] @ J[k].T + C[k]
+        # the Bayes net's marginals from the root backwards: P_k = J_k P_k+1 J_k^T + C_k
+        Ps = affine_recursion(J[-2::-1], C[-2::-1], Pf[-1])[::-1]
         res = ChainResult(_sym(Pf), _sym(Ps), J)
         if with_data:
             mu = np.einsum("kij,kj->ki", Rinv, d)
@@ -306,12 +304,38 @@ def solve_triangular_batch(R: np.ndarray) -> np.ndarray:
 def prior_propagation(Phi: np.ndarray, Qd: np.ndarray, P0: np.ndarray, N: int) -> np.ndarray:
     """Covariance under the prior and the process model alone (no measurement), over N epochs."""
     n = P0.shape[0]
-    out = np.empty((N, n, n))
-    P = P0
-    for k in range(N):
-        out[k] = P
-        P = Phi @ P @ Phi.T + Qd
-    return out
+    return affine_recursion(np.broadcast_to(Phi, (N - 1, n, n)), np.broadcast_to(Qd, (N - 1, n, n)), P0)
+
+
+def affine_recursion(G: np.ndarray, D: np.ndarray, X0: np.ndarray, block: int | None = None) -> np.ndarray:
+    """``X[0] = X0``, ``X[k+1] = G[k] X[k] G[k]^T + D[k]``: all N = len(G) + 1 values, in blocks.
+
+    The maps ``X -> G X G^T + D`` compose associatively, ``(G_a, D_a) o (G_b, D_b) = (G_a G_b,
+    G_a D_b G_a^T + D_a)``: the compositions inside each block of ``block`` maps are accumulated for
+    all blocks at once, the block starts follow one by one, and every value is then one map from its
+    block's start.  About 3 sqrt(N) numpy steps instead of N (measured: 72 000 steps of 10 x 10,
+    0.56 s as a plain loop).
+    """
+    M, n = G.shape[0], X0.shape[0]
+    if M == 0:
+        return X0[None].copy()
+    B = block or max(1, int(np.sqrt(M)))
+    nb = -(-M // B)
+    pad = nb * B - M
+    Gp = np.concatenate([G, np.broadcast_to(np.eye(n), (pad, n, n))]).reshape(nb, B, n, n)
+    Dp = np.concatenate([D, np.zeros((pad, n, n))]).reshape(nb, B, n, n)
+    cg = np.empty_like(Gp)  # composition of the block's maps 0..i
+    cd = np.empty_like(Dp)
+    cg[:, 0], cd[:, 0] = Gp[:, 0], Dp[:, 0]
+    for i in range(1, B):
+        cg[:, i] = Gp[:, i] @ cg[:, i - 1]
+        cd[:, i] = Gp[:, i] @ cd[:, i - 1] @ np.transpose(Gp[:, i], (0, 2, 1)) + Dp[:, i]
+    start = np.empty((nb, n, n))
+    start[0] = X0
+    for b in range(1, nb):
+        start[b] = cg[b - 1, -1] @ start[b - 1] @ cg[b - 1, -1].T + cd[b - 1, -1]
+    X = cg @ start[:, None] @ np.transpose(cg, (0, 1, 3, 2)) + cd
+    return np.concatenate([X0[None], X.reshape(nb * B, n, n)[:M]])
 
 
 def _sym(P: np.ndarray) -> np.ndarray:
