@@ -14,8 +14,7 @@ combination), with a rate, a noise given either as a discrete sigma or as a PSD 
 further linear combinations whose sigma is reported (every state is reported by itself too).
 
 Units: every state declares its unit; a PSD of a state's driving noise is in ``unit^2/s`` of the
-state it drives (for a shaping filter, of the highest state's derivative: ``unit^2/s`` of that state
-times ``s^-2(n-1)`` in the companion form's time scaling, as written in the docs).
+state it drives (for a shaping filter, of its last state ``sn``, whose derivative the noise drives).
 
 :func:`load_model` reads a YAML file; :class:`ModelSpec` can be built in Python as well.
 :meth:`ModelSpec.build` turns either into the matrices of :class:`LinearModel`.
