@@ -2,14 +2,14 @@
 
 The graph over the epochs ``x_0 .. x_{N-1}`` of a :class:`~fgnav.covariance.model.LinearModel` has
 one ``gtsam.JacobianFactor`` on ``x_0`` (its prior) and, per epoch, one factor on ``(x_k, x_k+1)``
-holding the process rows ``W (x_k+1 - Phi x_k) = w`` (``W^T W = Qd^-1``) stacked with the whitened
-rows of the measurements taken at epoch ``k``; the last epoch's measurements are a factor on
+holding the process rows ``U (x_k+1 - Phi x_k) = w`` (``U`` the eigenvectors of ``Qd``, the noise
+model its eigenvalues) stacked with the rows of the measurements taken at epoch ``k``; the last epoch's measurements are a factor on
 ``x_{N-1}`` alone.  No data are needed: the right-hand sides are zero unless data are given.
 
 Elimination in time order, one epoch at a time (``GaussianFactorGraph.eliminatePartialSequential``
 on the factor left by the previous step plus the epoch's factor) *is* the sequential elimination
 of the whole chain: it yields the Bayes net's conditionals ``p(x_k | x_k+1)`` (``R_k``, ``S_k``:
-``x_k = -R_k^-1 S_k x_k+1 + ...``, covariance ``C_k = R_k^-1 R_k^-T``) and, at each step, the factor on
+``x_k = -R_k^-1 S_k x_k+1 + ...``, covariance ``C_k = R_k^-1 Sigma_k R_k^-T``) and, at each step, the factor on
 ``x_k+1`` given the data up to ``k`` (the filter's prediction).  From these:
 
 - the filter (lag 0): ``P_k|k = J_k P_k+1|k J_k^T + C_k`` with ``J_k = -R_k^-1 S_k`` (the marginal of
@@ -24,8 +24,10 @@ not contain the filter (where ``Qd`` is zero, e.g. a random constant, ``p(x_k | 
 ``x_k = x_k+1`` and nothing of ``P_k|k``), while the per-epoch factor on ``x_k+1`` does.  The
 conditionals are the same either way (``tests/test_covariance.py`` checks them against
 ``eliminateSequential`` of the whole graph, and the smoother against the Bayes tree's marginals).
-Measured on this machine, 72 000 epochs of a 10-state model: building the factors 1.0 s, the
-eliminations 2-3 s; a dense numpy square-root information recursion doing the same was slower (7 s).
+Measured on this machine (2 cores under a load of 10-15), 72 000 epochs of a 10-state model:
+building a factor per epoch cost 1.0-1.3 s of CPU, so without data the variables alternate between
+two keys and each measurement pattern's factor is built once; the eliminations cost 1.4-2.7 s; a
+dense numpy square-root information recursion doing the same took 7 s, slower than GTSAM's.
 
 Singular ``Qd`` or prior (random constants, known states): their null directions become exact
 constraint rows (``gtsam.noiseModel.Constrained``, sigma 0), which GTSAM's QR eliminates by weighted
