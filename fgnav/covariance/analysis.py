@@ -19,7 +19,8 @@ from .riccati import kalman_rts
 
 def combo_sigmas(P: np.ndarray, rows: np.ndarray) -> np.ndarray:
     """(N, c) 1-sigmas of the combinations ``rows`` (c, n) under covariances ``P`` (N, n, n)."""
-    return np.sqrt(np.maximum(np.einsum("ci,kij,cj->kc", rows, P, rows), 0.0))
+    PR = P @ rows.T  # (N, n, c): two contractions instead of one three-operand einsum (0.10 s -> 0.06 s at N = 72 000, 12 rows)
+    return np.sqrt(np.maximum(np.einsum("ci,kic->kc", rows, PR), 0.0))
 
 
 @dataclass
