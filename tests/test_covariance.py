@@ -225,8 +225,8 @@ def short_drive(tmp_path_factory):
 
 
 def test_predict_consistent_with_the_smoother_own_sigma(short_drive):
-    """The truth-linearised marginals equal the converged smoother's own sigmas (both Gaussian, weights 1 but
-    for the robust kernels, linearised at nearly the same point) to a few percent."""
+    """The truth-linearised marginals equal the converged smoother's own sigmas: the same factors linearised
+    at nearly the same point (600 s, seed 0: equal to 1e-4 in every group)."""
     from fgnav.covariance.predict import group_rms, predict
     from fgnav.io.dataset import read_dataset
     from fgnav.options import RunOptions
@@ -237,8 +237,8 @@ def test_predict_consistent_with_the_smoother_own_sigma(short_drive):
     sol, _ = run(rec, options=RunOptions(progress=False))
     pred = group_rms(nav)
     own = group_rms(sol.navigation_table())
-    for g in ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg"):
-        assert pred[g] == pytest.approx(own[g], rel=0.05), g
+    for g in ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg", "heading_deg"):
+        assert pred[g] == pytest.approx(own[g], rel=0.01), g
 
 
 def test_predict_trade_directions(short_drive):
