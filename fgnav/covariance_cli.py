@@ -35,7 +35,9 @@ def _floats(text: str) -> list[float]:
 
 
 def _override(text: str):
-    from .compare import parse_override  # KEY=VALUE, the same parser as fgnav montecarlo --set
+    from .compare import (
+        parse_override,  # KEY=VALUE, the same parser as fgnav montecarlo --set
+    )
 
     return parse_override(text)
 
@@ -151,7 +153,7 @@ def cmd_predict(args) -> int:
     without = [s for w in args.without or [] for s in w.split(",") if s]
     rec2, opt2 = apply_overrides(rec, opt, args.set or [])
     opt2.without = sorted(set(opt2.without) | set(without))
-    nav, sol, problem = predict(rec2, opt2)
+    nav, _, problem = predict(rec2, opt2)
     print(f"fgnav predict: {rec.config.name}: {problem.K} keyframes, sensors "
           f"{', '.join(b.name for b in problem.blocks)}; linearised at the truth, not optimised")
     rms = group_rms(nav)

@@ -19,16 +19,15 @@ import time
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 from scipy.linalg import solve_discrete_are
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fgnav.covariance.analysis import analyse  # noqa: E402
-from fgnav.covariance.model import ModelSpec, load_model  # noqa: E402
-from fgnav.covariance.outage import outage_study  # noqa: E402
-from fgnav.covariance.plots import peak_text, plot_analysis  # noqa: E402
+from fgnav.covariance.analysis import analyse
+from fgnav.covariance.model import ModelSpec, load_model
+from fgnav.covariance.outage import outage_study
+from fgnav.covariance.plots import peak_text, plot_analysis
 
 MODELS = ROOT / "examples" / "covariance"
 

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 
 from ..calibration import estimability
+from ..errors import ConfigError
 from .discretise import steady_state, van_loan
 from .graph import ChainResult, GaussianChain, prior_propagation
 from .model import LinearModel
@@ -119,8 +120,6 @@ def analyse(model: LinearModel, lags_s=(), gaps=None, check: bool = True, show: 
     names = list(show) if show else list(model.combos)
     unknown = [n for n in names if n not in model.combos]
     if unknown:
-        from ..errors import ConfigError
-
         raise ConfigError(f"--show {', '.join(unknown)}: not a state or output of the model ({', '.join(model.combos)})")
     rows = np.array([model.combos[n] for n in names])
     timings = {}

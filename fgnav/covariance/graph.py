@@ -149,7 +149,6 @@ class GaussianChain:
             on &= np.isfinite(data)
         self.on = on
         self.data = data
-        n = model.n
         scale = np.sqrt(np.diag(model.P0))
         scale = np.where(scale > 0, scale, 1.0)
         self.U0, self.sig0 = covariance_rows(model.P0, scale)

@@ -22,7 +22,7 @@ state it drives (for a shaping filter, of its last state ``sn``, whose derivativ
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Literal, Union
+from typing import Annotated, Literal
 
 import numpy as np
 import yaml
@@ -109,7 +109,7 @@ class ShapingFilter(_Strict):
         return self
 
 
-Dynamics = Annotated[Union[RandomWalk, GaussMarkov, RandomConstant, Integrator, LinearRow, ShapingFilter],
+Dynamics = Annotated[RandomWalk | GaussMarkov | RandomConstant | Integrator | LinearRow | ShapingFilter,
                      Field(discriminator="type")]
 
 
@@ -311,7 +311,6 @@ class LinearModel:
     def _build_prior(self, spec: ModelSpec, source: str) -> None:
         from scipy.linalg import solve_continuous_lyapunov
 
-        n = self.n
         given = np.array([s.initial_sigma is not None for s in spec.states])
         P0 = np.diag([s.initial_sigma**2 if s.initial_sigma is not None else 0.0 for s in spec.states])
         free = np.flatnonzero(~given)

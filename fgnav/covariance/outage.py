@@ -10,6 +10,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
+from ..errors import ConfigError
 from .analysis import analyse
 from .model import LinearModel
 
@@ -22,8 +23,6 @@ def outage_study(model: LinearModel, durations_s, measurement: str = "*", centre
     filter_before`` (the filter's sigma just before the gap).
     """
     if measurement != "*" and measurement not in {m.name for m in model.meas}:
-        from ..errors import ConfigError
-
         raise ConfigError(f"--outage-measurement {measurement}: not a measurement of the model "
                           f"({', '.join(m.name for m in model.meas)})")
     c = model.t_s[-1] / 2 if centre_s is None else float(centre_s)

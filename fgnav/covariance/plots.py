@@ -4,8 +4,6 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import numpy as np
-
 
 def plot_analysis(an, path, names: list[str] | None = None, runs: dict | None = None) -> Path:
     """One panel pair per combination; with ``runs`` (outage study: T -> Analysis) their curves instead."""
