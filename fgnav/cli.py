@@ -519,6 +519,8 @@ def build_parser() -> argparse.ArgumentParser:
     _add_export_parsers(sub)
     from .options_cli import add_parsers as _add_options_parsers  # fgnav options --dump (docs/api.md)
     _add_options_parsers(sub)
+    from .covariance_cli import add_parsers as _add_covariance_parsers  # covariance analysis (docs/covariance.md)
+    _add_covariance_parsers(sub)
     return p
 
 
