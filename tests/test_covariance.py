@@ -19,7 +19,7 @@ from fgnav.covariance.outage import outage_study
 from fgnav.covariance.riccati import kalman_rts
 from fgnav.errors import ConfigError, DataError
 
-MODELS = Path(__file__).resolve().parents[1] / "examples" / "covariance"
+MODELS = Path(__file__).resolve().parents[1] / "data" / "covariance-models"
 
 
 def scalar_model(dyn: dict, sigma_r: float, dt: float = 1.0, T: float = 2000.0, **meas):

@@ -29,7 +29,7 @@ from fgnav.covariance.model import ModelSpec, load_model
 from fgnav.covariance.outage import outage_study
 from fgnav.covariance.plots import peak_text, plot_analysis
 
-MODELS = ROOT / "examples" / "covariance"
+MODELS = ROOT / "data" / "covariance-models"
 
 
 def _scalar(kind: str, q_or_sigma: float, r: float, dt: float = 1.0, tau: float = 100.0, T: float = 3000.0):
