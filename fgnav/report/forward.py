@@ -33,11 +33,13 @@ def write_forward(rec, options, out_dir) -> dict:
     smoothed outputs of the run stand and the report says why the section is absent.
     """
     from ..compare import like_for_like, run_ekf
+    from ..integrity.batch import screen_recording
     from ..kalman import KalmanOptions
 
     out = Path(out_dir)
     if rec.imu is None:
         return _absent(out, "the recording has no IMU: the error-state EKF needs one")
+    rec, _ = screen_recording(rec, options)  # the GNSS epochs the smoother had (docs/integrity.md)
     opt, left_out = like_for_like(rec, ["ekf"], options)
     t0 = time.perf_counter()
     try:
