@@ -4,14 +4,12 @@ from __future__ import annotations
 import argparse
 import json
 import logging
+import signal
 import sys
 from pathlib import Path
 
-import numpy as np
-import pandas as pd
-
 from . import __version__
-from .errors import FgnavError
+from .errors import ConfigError, FgnavError
 
 log = logging.getLogger("fgnav")
 
@@ -68,20 +66,33 @@ def _parse_set(text: str):
     return parse_override(text)
 
 
+def _set(section, key: str, value, flag: str) -> None:
+    """``section.key = value`` through the options' own validation (``validate_assignment``), so a flag
+    is checked exactly like the same value in an ``--options`` file; a bad value is a ConfigError naming the flag."""
+    from pydantic import ValidationError
+
+    try:
+        setattr(section, key, value)
+    except ValidationError as err:
+        raise ConfigError(f"{flag} {value}: " + "; ".join(e["msg"] for e in err.errors())) from None
+
+
 def _options_from_args(args):
+    from pydantic import ValidationError
+
     from .options import RunOptions, load_options
 
     opt = load_options(args.options) if args.options else RunOptions()
     if args.keyframe_interval is not None:
-        opt.keyframes.max_interval_s = args.keyframe_interval
+        _set(opt.keyframes, "max_interval_s", args.keyframe_interval, "--keyframe-interval")
     if args.bias_interval is not None:
-        opt.keyframes.bias_interval_s = args.bias_interval
+        _set(opt.keyframes, "bias_interval_s", args.bias_interval, "--bias-interval")
     if args.no_gnss_velocity:
         opt.gnss.use_velocity = False
     if args.robust is not None:
         opt.gnss.robust = args.robust
     if args.robust_threshold is not None:
-        opt.gnss.robust_threshold = args.robust_threshold
+        _set(opt.gnss, "robust_threshold", args.robust_threshold, "--robust-threshold")
     opt.gnss.outages = list(opt.gnss.outages) + list(args.outage or [])
     if getattr(args, "baseline", None):  # dual-antenna baseline input (issue 4)
         opt.attitude.baseline.use = args.baseline
@@ -91,7 +102,10 @@ def _options_from_args(args):
     _online_from_args(args, opt)
     _ranging_from_args(args, opt)
     opt.progress = not args.quiet
-    return opt
+    try:  # the whole model once more: validators that look at several fields at once
+        return RunOptions.model_validate(opt.model_dump())
+    except ValidationError as err:
+        raise ConfigError("; ".join(f"option '{'.'.join(map(str, e['loc']))}': {e['msg']}" for e in err.errors())) from None
 
 
 def _ranging_from_args(args, opt) -> None:
@@ -100,7 +114,7 @@ def _ranging_from_args(args, opt) -> None:
     if getattr(args, "range_robust", None) is not None:
         rg.robust = args.range_robust
     if getattr(args, "range_threshold", None) is not None:
-        rg.robust_threshold = args.range_threshold
+        _set(rg, "robust_threshold", args.range_threshold, "--range-threshold")
     if getattr(args, "beacons", None) is not None:
         rg.beacons = args.beacons
     if getattr(args, "gnc", False):
@@ -117,13 +131,13 @@ def _online_from_args(args, opt) -> None:
                       ("engine", "engine"), ("propagated_every", "propagated_every")):
         v = getattr(args, flag, None)
         if v is not None:
-            setattr(opt.online, key, v)
+            _set(opt.online, key, v, f"--{flag.replace('_', '-')}")
     if getattr(args, "realtime", False):
         opt.online.realtime = True
     online_only = [f"--{f.replace('_', '-')}" for f in ("lag", "max_delay", "replay_latency", "engine", "propagated_every")
                    if getattr(args, f, None) is not None] + (["--realtime"] if getattr(args, "realtime", False) else [])
     if online_only and opt.mode != "online":
-        raise FgnavError(f"{', '.join(online_only)} apply to the online mode: add --mode online")
+        raise ConfigError(f"{', '.join(online_only)} apply to the online mode: add --mode online")
 
 
 def _aiding_from_args(args, opt) -> None:
@@ -132,10 +146,10 @@ def _aiding_from_args(args, opt) -> None:
     after = getattr(args, "after", None)
     if after is not None:
         if not without:
-            raise FgnavError("--after T needs --without NAME (the sensors to withhold after T), e.g. --without gnss --after 1200")
+            raise ConfigError("--after T needs --without NAME (the sensors to withhold after T), e.g. --without gnss --after 1200")
         bad = sorted(set(without) - {"gnss", "odometer", "nhc"})
         if bad:
-            raise FgnavError(f"--without {', '.join(bad)} --after: only gnss, odometer and nhc can be withheld after a time")
+            raise ConfigError(f"--without {', '.join(bad)} --after: only gnss, odometer and nhc can be withheld after a time")
         opt.aiding.withhold_after_s = {**opt.aiding.withhold_after_s, **{n: float(after) for n in without}}
     else:
         opt.without = list(opt.without) + without
@@ -144,41 +158,57 @@ def _aiding_from_args(args, opt) -> None:
     if getattr(args, "two_pass", False):
         opt.aiding.gnss_qc.two_pass = True
     if getattr(args, "distance_window", None) is not None:
-        opt.aiding.odometer.distance_window_m = args.distance_window
+        _set(opt.aiding.odometer, "distance_window_m", args.distance_window, "--distance-window")
+
+
+def _check_withhold_after(opt, rec) -> None:
+    """``--without gnss --after T`` with T outside the recording withholds nothing: say so (exit 2)."""
+    for name, t in opt.aiding.withhold_after_s.items():
+        if not rec.t_start_s <= t < rec.t_end_s:
+            raise ConfigError(f"--without {name} --after {t:g}: the recording spans {rec.t_start_s:g} to {rec.t_end_s:g} s, "
+                              f"so nothing would be withheld; give a T inside it")
 
 
 def cmd_run(args) -> int:
     from .io.dataset import read_dataset
+    from .io.transaction import output_transaction
     from .pipeline import periodic_outages, run
     from .report.plots import plot_solution
 
     opt = _options_from_args(args)
-    rec = read_dataset(args.dataset, with_truth=False)
-    if args.outage_every is not None:
-        if args.outage_duration is None:
-            raise FgnavError("--outage-every needs --outage-duration")
-        opt.gnss.outages += periodic_outages(rec.t_start_s, rec.t_end_s, args.outage_every, args.outage_duration, args.outage_first)
-    if opt.mode == "online":
-        return _run_online(args, rec, opt)
-    sol, summary = run(rec, args.out, opt)
+    if args.outage_every is not None and args.outage_duration is None:
+        raise ConfigError("--outage-every needs --outage-duration")
+    with output_transaction(args.out, inputs=[args.dataset, args.options]) as stage:
+        rec = read_dataset(args.dataset, with_truth=False)
+        _check_withhold_after(opt, rec)
+        if args.outage_every is not None:
+            opt.gnss.outages += periodic_outages(rec.t_start_s, rec.t_end_s, args.outage_every, args.outage_duration,
+                                                 args.outage_first)
+        if opt.mode == "online":
+            return _run_online(args, rec, opt, stage)
+        sol, summary = run(rec, stage, opt)
+        if not args.no_plots:
+            plot_solution(sol, summary, stage / "trajectory.png")
     out = Path(args.out)
-    if not args.no_plots:
-        plot_solution(sol, summary, out / "trajectory.png")
     _print_run(summary, sol, out)
     _print_calibration(sol)
     return 0
 
 
-def _run_online(args, rec, opt) -> int:
-    """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md)."""
+def _run_online(args, rec, opt, stage: Path) -> int:
+    """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md);
+    writes into the staging folder ``stage`` of the caller's output transaction."""
+    import numpy as np
+    import pandas as pd
+
     from .online import run_online, table_view
     from .report.plots import plot_solution
 
-    _, summary = run_online(rec, args.out, opt, keep_solution=False)
+    _, summary = run_online(rec, stage, opt, keep_solution=False)
     out = Path(args.out)
-    traj = pd.read_csv(out / "trajectory.csv")
+    traj = pd.read_csv(stage / "trajectory.csv")
     if not args.no_plots:
-        plot_solution(table_view(traj), summary, out / "trajectory.png")
+        plot_solution(table_view(traj), summary, stage / "trajectory.png")
     d, on = summary["dataset"], summary["online"]
     lat = on["latency_ms"]
     print(f"fgnav {__version__}: {d['name']}: {d['duration_s']:.1f} s online, lag {on['lag_s']:g} s, "
@@ -201,7 +231,7 @@ def _run_online(args, rec, opt) -> int:
         print(f"  note: {msg}")
     if any(on["late_dropped"].values()):
         print(f"  late measurements not used: {on['late_dropped']}")
-    print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(out)}")
+    print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(stage)}")
     return 0
 
 
@@ -218,6 +248,8 @@ def _print_calibration(sol) -> None:
 
 
 def _print_run(summary, sol, out: Path) -> None:
+    import numpy as np
+
     d = summary["dataset"]
     tab = sol.navigation_table()
     med = tab.median(numeric_only=True)
@@ -248,44 +280,53 @@ def _listing(out: Path) -> str:
 
 
 def cmd_evaluate(args) -> int:
-    from .evaluate import evaluate, format_metrics
+    """Errors against a reference, written into the run folder (its lock held; each file atomically)."""
+    import pandas as pd
+
+    from .errors import DataError
+    from .evaluate import evaluate, evaluated_outages, format_metrics
     from .io.atomic import write_csv
     from .io.dataset import read_truth
     from .io.outputs import write_json
+    from .io.transaction import output_lock
     from .report.plots import plot_errors
 
     out = Path(args.out)
     traj_path = out / "trajectory.csv"
     if not traj_path.is_file():
         raise FgnavError(f"{traj_path}: not found (run 'fgnav run DATASET --out {out}' first)")
-    traj = pd.read_csv(traj_path)
-    truth = read_truth(args.truth)
-    outages = []
-    sp = out / "summary.json"
-    if sp.is_file():
-        outages = [tuple(o) for o in json.loads(sp.read_text()).get("gnss_outages", [])]
-    try:
-        m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap)
-    except ValueError as exc:
-        raise FgnavError(f"{args.truth}: {exc}") from None
-    m["truth"] = str(args.truth)
-    write_json(out / "metrics.json", m)
-    write_csv(out / "errors.csv", errors, float_format="%.10g")
-    if not args.no_plots:
-        plot_errors(errors, traj, outages, out / "errors.png")
+    with output_lock(out):
+        traj = pd.read_csv(traj_path)
+        truth = read_truth(args.truth)
+        summary = {}
+        sp = out / "summary.json"
+        if sp.is_file():
+            summary = json.loads(sp.read_text())
+        outages = evaluated_outages(summary)
+        try:
+            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap)
+        except ValueError as exc:
+            raise DataError(args.truth, str(exc)) from None
+        m["truth"] = str(args.truth)
+        write_json(out / "metrics.json", m)
+        write_csv(out / "errors.csv", errors, float_format="%.10g")
+        if not args.no_plots:
+            plot_errors(errors, traj, outages, out / "errors.png")
     print(format_metrics(m))
     print(f"metrics written to {out / 'metrics.json'}")
     return 0
 
 
 def cmd_simulate(args) -> int:
+    from .io.transaction import output_transaction
     from .sim import PRESETS, simulate
 
     if args.preset not in PRESETS:
-        raise FgnavError(f"unknown preset {args.preset!r}; available: {', '.join(sorted(PRESETS))}")
-    path = simulate(args.preset, args.out, seed=args.seed, duration_s=args.duration, imu_rate_hz=args.imu_rate,
-                    **dict(getattr(args, "set", None) or []))
-    print(f"simulated {args.preset} (seed {args.seed}) into {path}")
+        raise ConfigError(f"unknown preset {args.preset!r}; available: {', '.join(sorted(PRESETS))}")
+    with output_transaction(args.out, command="simulate") as stage:
+        simulate(args.preset, stage, seed=args.seed, duration_s=args.duration, imu_rate_hz=args.imu_rate,
+                 **dict(getattr(args, "set", None) or []))
+    print(f"simulated {args.preset} (seed {args.seed}) into {Path(args.out)}")
     return 0
 
 
@@ -314,9 +355,13 @@ def cmd_convert(args) -> int:
 
     from .io.converters.ranging import convert_librsf_uwb, convert_plaza  # range beacons (issue 8)
 
+    from .io.transaction import output_transaction
+
     fn = {"rtklib-drive": converters.convert_rtklib_drive, "comma2k19": converters.convert_comma2k19,
           "librsf-uwb": convert_librsf_uwb, "plaza": convert_plaza}[args.format]
-    report = fn(args.source, args.out)
+    source_path = None if args.format == "plaza" and args.source in ("1", "2") else args.source
+    with output_transaction(args.out, inputs=[source_path], command="convert") as stage:
+        report = fn(args.source, stage)
     print(f"converted {args.source} into {args.out}: " + ", ".join(f"{k} {v}" for k, v in report.counts.items()))
     for name, value in report.time_offsets_s.items():
         print(f"  time offset, {name}: {value:.4f} s")
@@ -334,7 +379,10 @@ def cmd_compare(args) -> int:
     opt.progress = False
     co = CompareOptions(run=opt, kalman=KalmanOptions(gating=args.gating), isolate=not args.in_process,
                         plots=not args.no_plots)
-    summary = compare(args.dataset, args.methods, args.out, co)
+    from .io.transaction import output_transaction
+
+    with output_transaction(args.out, inputs=[args.dataset, args.options], command="compare") as stage:
+        summary = compare(args.dataset, args.methods, stage, co)
     print(format_comparison(summary))
     print(f"comparison written to {Path(args.out) / 'comparison.json'} (plots: position.png, velocity.png, attitude.png)")
     return 0
@@ -349,7 +397,10 @@ def cmd_montecarlo(args) -> int:
     mo = MonteCarloOptions(workers=args.workers, scheduler=args.scheduler, first_seed=args.first_seed,
                            duration_s=args.duration, imu_rate_hz=args.imu_rate, overrides=dict(args.set or []),
                            run=opt, kalman=KalmanOptions(gating=args.gating), progress=not args.quiet)
-    summary = montecarlo(args.scenario, args.runs, args.methods, args.out, mo)
+    from .io.transaction import output_transaction
+
+    with output_transaction(args.out, inputs=[args.options], command="montecarlo") as stage:
+        summary = montecarlo(args.scenario, args.runs, args.methods, stage, mo)
     print(format_summary(summary))
     print(f"Monte Carlo written to {Path(args.out)}/: montecarlo.json, runs.csv, anees_<method>.csv, anees.png")
     return 0
@@ -484,17 +535,91 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Python next runs (like SIGINT's KeyboardInterrupt), so that the same clean-up runs."""
+
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def _output_paths(args) -> list[Path]:
+    """The folders this command writes (an OSError inside one is an output error, exit 5)."""
+    out = getattr(args, "out", None)
+    return [] if out is None else [Path(out).absolute()]
+
+
+def _report_os_error(exc: OSError, args) -> int:
+    """One line for an OSError that escaped the commands: the path, what it means, exit 5 (output) or 3."""
+    from .errors import EXIT_DATA, EXIT_OUTPUT
+    from .io.transaction import advice
+
+    name = exc.filename
+    path = Path(name).absolute() if name else None
+    is_out = path is not None and any(path == o or o in path.parents or path.parent == o.parent
+                                      and path.name.startswith(f".{o.name}.") for o in _output_paths(args))
+    where = f"{name}: " if name else ""
+    what = "output" if is_out else "input"
+    print(f"fgnav: error: {where}{advice(exc)} ({exc.strerror or exc}) [{what}]", file=sys.stderr)
+    return EXIT_OUTPUT if is_out else EXIT_DATA
+
+
 def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    _setup_logging(args.verbose)
+    """The ``fgnav`` command: every everyday fault is one line on stderr and an exit code (docs/exit-codes.md);
+    ``-v`` adds the traceback.  SIGTERM is handled like SIGINT: clean-up runs, the previous outputs stay."""
+    import threading
+
+    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
     try:
+        return _main(argv)
+    finally:
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
+
+
+def _main(argv) -> int:
+    import traceback
+
+    from .errors import EXIT_DATA, EXIT_INTERNAL, EXIT_NUMERICAL, EXIT_SIGINT, EXIT_SIGTERM
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    verbose = "-v" in argv or "--verbose" in argv
+    args = None
+
+    def fail(code: int, message: str) -> int:
+        print(f"fgnav: error: {message}", file=sys.stderr)
+        if verbose:
+            traceback.print_exc()
+        return code
+
+    try:
+        args = build_parser().parse_args(argv)
+        _setup_logging(args.verbose)
         return args.func(args)
-    except FgnavError as exc:
-        print(f"fgnav: error: {exc}", file=sys.stderr)
-        return 2
+    except Terminated:
+        print("fgnav: terminated (SIGTERM); the previous outputs are kept", file=sys.stderr)
+        return EXIT_SIGTERM
     except KeyboardInterrupt:
-        print("fgnav: interrupted", file=sys.stderr)
-        return 130
+        print("fgnav: interrupted; the previous outputs are kept", file=sys.stderr)
+        return EXIT_SIGINT
+    except FgnavError as exc:
+        return fail(exc.exit_code, str(exc))
+    except UnicodeDecodeError as exc:
+        return fail(EXIT_DATA, f"an input file is not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                               "fgnav reads CSV and YAML text files")
+    except OSError as exc:
+        code = _report_os_error(exc, args)
+        if verbose:
+            traceback.print_exc()
+        return code
+    except MemoryError:
+        return fail(EXIT_INTERNAL, "out of memory: try a shorter recording or a larger --keyframe-interval")
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, never a traceback without -v
+        import numpy as np
+
+        if isinstance(exc, np.linalg.LinAlgError):
+            return fail(EXIT_NUMERICAL, f"numerical failure: {exc} (a singular system; check the sensors' sigmas and units)")
+        return fail(EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc} (run with -v for the traceback)")
 
 
 if __name__ == "__main__":

@@ -97,13 +97,41 @@ def error_table(traj: pd.DataFrame, truth: Truth, max_gap_s: float = 1.0) -> pd.
     return pd.DataFrame(out)
 
 
-def gnss_outages(t_gnss: np.ndarray, min_gap_s: float | None = None) -> list[tuple[float, float]]:
-    """Intervals between consecutive GNSS epochs longer than ``min_gap_s`` (default: 3 median intervals, at least 2 s)."""
+def gnss_outages(t_gnss: np.ndarray, min_gap_s: float | None = None, t_end_s: float | None = None) -> list[tuple[float, float]]:
+    """Intervals between consecutive GNSS epochs longer than ``min_gap_s`` (default: 3 median intervals, at least 2 s).
+
+    With ``t_end_s`` (the end of the recording), the span from the last epoch to the end is one too when
+    longer than that: GNSS withheld after a time (``--without gnss --after T``) or a receiver that stopped.
+    """
     if len(t_gnss) < 2:
         return []
     d = np.diff(t_gnss)
     thr = min_gap_s if min_gap_s is not None else max(3.0 * float(np.median(d)), 2.0)
-    return [(float(t_gnss[i]), float(t_gnss[i + 1])) for i in np.flatnonzero(d > thr)]
+    out = [(float(t_gnss[i]), float(t_gnss[i + 1])) for i in np.flatnonzero(d > thr)]
+    if t_end_s is not None and t_end_s - t_gnss[-1] > thr:
+        out.append((float(t_gnss[-1]), float(t_end_s)))
+    return out
+
+
+def gnss_withheld(options, t_end_s: float) -> list[list[float]]:
+    """``[start_s, duration_s]`` of every GNSS span the options withhold: ``gnss.outages`` and
+    ``aiding.withhold_after_s["gnss"]`` (to the end of the recording), as ``summary.json`` lists them."""
+    spans = [[float(a), float(d)] for a, d in options.gnss.outages]
+    after = options.aiding.withhold_after_s.get("gnss")
+    if after is not None and after < t_end_s:
+        spans.append([float(after), float(t_end_s - after)])
+    return spans
+
+
+def evaluated_outages(summary: dict) -> list[tuple[float, float]]:
+    """The ``(start_s, end_s)`` spans whose drift ``fgnav evaluate`` reports, from a run's ``summary.json``:
+    the GNSS outages of the data used, and every withheld span that none of them already covers."""
+    outages = [tuple(o) for o in summary.get("gnss_outages", [])]
+    for a, d in summary.get("gnss_withheld", []):
+        b = a + d
+        if not any(lo < b and a < hi for lo, hi in outages):
+            outages.append((a, b))
+    return sorted(outages)
 
 
 def _rms(x):
@@ -182,13 +210,40 @@ def _outage_drift(e: pd.DataFrame, outages) -> list[dict]:
     return rows
 
 
+#: below this share of the solution's span, the figures describe the overlap, not the run (a warning says so)
+SMALL_OVERLAP_FRACTION = 0.5
+
+
+def compared(errors: pd.DataFrame, traj: pd.DataFrame, truth: Truth) -> dict:
+    """What an evaluation compared: epochs, time span, the share of the solution it covers, and a warning
+    when that share is small (10 s of overlap on a 10 min run must not read as the run's accuracy)."""
+    t_sol = traj["t_s"].to_numpy(float)
+    sol_span = float(t_sol[-1] - t_sol[0]) if len(t_sol) else 0.0
+    t = errors["t_s"].to_numpy(float)
+    span = float(t[-1] - t[0]) if len(t) else 0.0
+    frac_time = span / sol_span if sol_span > 0 else 1.0
+    frac_epochs = len(t) / len(t_sol) if len(t_sol) else 0.0
+    c = {"epochs_compared": int(len(t)), "solution_epochs": int(len(t_sol)),
+         "t_start_s": float(t[0]) if len(t) else None, "t_end_s": float(t[-1]) if len(t) else None,
+         "span_s": span, "solution_span_s": sol_span, "reference_span_s": float(truth.t_s[-1] - truth.t_s[0]),
+         "solution_fraction_time": frac_time, "solution_fraction_epochs": frac_epochs, "warning": None}
+    share = min(frac_time, frac_epochs)
+    if share < SMALL_OVERLAP_FRACTION:
+        c["warning"] = (f"the reference covers only {100 * share:.0f}% of the solution ({len(t)} of {len(t_sol)} epochs, "
+                        f"{span:.1f} of {sol_span:.1f} s): these figures describe that part only, not the run")
+    return c
+
+
 def evaluate(traj: pd.DataFrame, truth: Truth, outages=None, max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
-    """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``."""
+    """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``.
+
+    ``metrics["compared"]`` says what was compared (:func:`compared`)."""
     errors = error_table(traj, truth, max_gap_s)
     if len(errors) == 0:
         raise ValueError("the trajectory and the reference do not overlap in time")
     m = metrics(errors, outages)
     m["within_3sigma"] = within_3sigma(errors, traj)
+    m["compared"] = compared(errors, traj, truth)
     return m, errors
 
 
@@ -196,7 +251,14 @@ def format_metrics(m: dict) -> str:
     """Human-readable table of :func:`metrics`."""
     def f(x, unit, fmt="{:.3f}"):
         return "-" if x is None else fmt.format(x) + f" {unit}"
-    lines = [
+    lines = []
+    c = m.get("compared")
+    if c:
+        lines.append(f"compared {c['epochs_compared']} of {c['solution_epochs']} epochs, t = {c['t_start_s']:.1f} to "
+                     f"{c['t_end_s']:.1f} s ({c['span_s']:.1f} s, {100 * c['solution_fraction_time']:.0f}% of the solution)")
+        if c["warning"]:
+            lines.append(f"WARNING: {c['warning']}")
+    lines += [
         f"{'':18s}{'RMS':>14s}{'max':>14s}",
         f"{'horizontal':18s}{f(m['horiz_rms_m'], 'm'):>14s}{f(m['horiz_max_m'], 'm'):>14s}",
         f"{'vertical':18s}{f(m['vert_rms_m'], 'm'):>14s}{f(m['vert_max_m'], 'm'):>14s}",

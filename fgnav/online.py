@@ -1735,7 +1735,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
     the length of the recording).
     """
     from . import __version__
-    from .evaluate import gnss_outages
+    from .evaluate import gnss_outages, gnss_withheld
     from .io.dataset import read_dataset
     from .io.stream_outputs import FolderSink, MemorySink
 
@@ -1782,8 +1782,8 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
                       "startup_s": online["startup"]["wall_s"]},
         "real_time_factor": duration / processing if processing > 0 else None,
         "peak_memory_mb": peak,
-        "gnss_withheld": [list(o) for o in options.gnss.outages],
-        "gnss_outages": [list(o) for o in gnss_outages(used.t_s)] if used is not None else [],
+        "gnss_withheld": gnss_withheld(options, rec.t_end_s),
+        "gnss_outages": [list(o) for o in gnss_outages(used.t_s, t_end_s=rec.t_end_s)] if used is not None else [],
         "diagnostics": online["notes"] + [r["message"] + "; " + r["action"] for r in online["recoveries"]],
         "notes": list(rec.notes),
     }

@@ -15,7 +15,8 @@ from .errors import ConfigError
 
 
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid")
+    # validate_assignment: a value set by a command-line flag is checked like one from an options file
+    model_config = ConfigDict(extra="forbid", validate_assignment=True)
 
 
 class KeyframeOptions(_Strict):

@@ -6,7 +6,7 @@ import time
 import psutil
 
 from . import __version__
-from .evaluate import gnss_outages
+from .evaluate import gnss_outages, gnss_withheld
 from .graph.kinematic import KinematicProblem
 from .graph.problem import Problem
 from .io.dataset import read_dataset
@@ -54,8 +54,8 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         "timings_s": sol.stats["timings_s"],
         "real_time_factor": duration / processing if processing > 0 else None,
         "peak_memory_mb": psutil.Process().memory_info().rss / 2**20,
-        "gnss_withheld": [list(o) for o in options.gnss.outages],
-        "gnss_outages": [] if problem.gnss is None else [list(o) for o in gnss_outages(problem.gnss.gd.t_s)],
+        "gnss_withheld": gnss_withheld(options, rec.t_end_s),  # --outage spans and --without gnss --after T
+        "gnss_outages": [] if problem.gnss is None else [list(o) for o in gnss_outages(problem.gnss.gd.t_s, t_end_s=rec.t_end_s)],
         "diagnostics": sol.diagnostics,
         "notes": list(rec.notes),
     }

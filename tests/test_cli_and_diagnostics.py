@@ -21,11 +21,11 @@ def test_cli_reports_bad_input_without_traceback(tmp_path, capsys):
     df = pd.read_csv(ds / "imu.csv")
     df.loc[50, "t_s"] = df.loc[10, "t_s"]
     df.to_csv(ds / "imu.csv", index=False)
-    assert main(["run", str(ds), "--out", str(tmp_path / "out"), "-q"]) == 2
+    assert main(["run", str(ds), "--out", str(tmp_path / "out"), "-q"]) == 3  # input data error (docs/exit-codes.md)
     err = capsys.readouterr().err
     assert "fgnav: error:" in err and "imu.csv, line 52, field 't_s': time goes backwards" in err
     assert "Traceback" not in err
-    assert not (tmp_path / "out" / "trajectory.csv").exists()
+    assert not (tmp_path / "out").exists() and sorted(p.name for p in tmp_path.iterdir()) == ["ds"]  # nothing left
 
 
 def test_cli_bad_outage_argument(tmp_path, capsys):
@@ -35,7 +35,7 @@ def test_cli_bad_outage_argument(tmp_path, capsys):
 
 
 def test_missing_dataset_and_missing_run_output(tmp_path, capsys):
-    assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 2
+    assert main(["run", str(tmp_path / "nope"), "--out", str(tmp_path / "o")]) == 3
     assert "dataset folder not found" in capsys.readouterr().err
     assert main(["evaluate", str(tmp_path), "--truth", str(tmp_path / "t.csv")]) == 2
     assert "run 'fgnav run DATASET" in capsys.readouterr().err

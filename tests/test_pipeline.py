@@ -62,5 +62,5 @@ def test_outputs_replaced_atomically_on_rerun(demo_out, tmp_path):
     before = (demo_out / "trajectory.csv").read_bytes()
     bad = tmp_path / "bad"
     bad.mkdir()
-    assert main(["run", str(bad), "--out", str(demo_out), "-q"]) == 2
+    assert main(["run", str(bad), "--out", str(demo_out), "-q"]) == 2  # no dataset.yaml: a configuration error
     assert (demo_out / "trajectory.csv").read_bytes() == before

@@ -1,10 +1,32 @@
-"""Atomic file writing: a reader never sees a half-written output, and a failed write keeps the old file."""
+"""Atomic file writing: a reader never sees a half-written output, and a failed write keeps the old file.
+
+Files get the permissions ``open()`` would give them (0666 less the umask), not ``mkstemp``'s 0600:
+an output folder is for the user's other tools and colleagues to read.
+"""
 from __future__ import annotations
 
 import contextlib
 import os
 import tempfile
 from pathlib import Path
+
+
+def _umask() -> int:
+    """The process umask (read by setting and restoring it: the only portable way)."""
+    mask = os.umask(0o022)
+    os.umask(mask)
+    return mask
+
+
+def temp_file(path, suffix: str = ".tmp") -> Path:
+    """A new empty temporary file beside ``path`` with normal permissions (0666 less the umask)."""
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=suffix, dir=path.parent)
+    try:
+        os.fchmod(fd, 0o666 & ~_umask())
+    finally:
+        os.close(fd)
+    return Path(tmp)
 
 
 @contextlib.contextmanager
@@ -16,10 +38,9 @@ def atomic_path(path):
     """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    os.close(fd)
+    tmp = temp_file(path)
     try:
-        yield Path(tmp)
+        yield tmp
         os.replace(tmp, path)
     except BaseException:
         with contextlib.suppress(FileNotFoundError):

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +18,7 @@ import pandas as pd
 from scipy.spatial.transform import Rotation
 
 from ..solution import Solution
+from .atomic import temp_file
 from .outputs import write_json
 
 
@@ -29,9 +29,7 @@ class _AppendCsv:
         self.path = Path(path)
         self.float_format = float_format
         self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".tmp", dir=self.path.parent)
-        os.close(fd)
-        self.tmp = Path(tmp)
+        self.tmp = temp_file(self.path)
         self._header = True
         self._columns = None
         self.rows = 0
@@ -209,8 +207,7 @@ class FolderSink:
         tab = pd.read_csv(f.tmp)
         f.discard()
         dest = self.out / "trajectory.tum"
-        fd, tmp = tempfile.mkstemp(prefix=".trajectory.tum.", suffix=".tmp", dir=self.out)
-        os.close(fd)
+        tmp = temp_file(dest)
         try:
             np.savetxt(tmp, tab.to_numpy(float), fmt="%.9f", delimiter=" ")
             os.replace(tmp, dest)
