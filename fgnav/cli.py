@@ -434,7 +434,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="smooth a dataset (offline, whole recording)", epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("dataset", help="dataset folder (dataset.yaml + CSV files)")
-    r.add_argument("--out", required=True, help="output folder (created; files are replaced atomically)")
+    r.add_argument("--out", required=True, help="output folder, written as one transaction (docs/exit-codes.md)")
     r.add_argument("--options", help="YAML file with run options (see fgnav.options.RunOptions)")
     r.add_argument("--keyframe-interval", type=float, metavar="S", help="largest interval between keyframes [s] (default 1)")
     r.add_argument("--bias-interval", type=float, metavar="S", help="spacing of IMU bias nodes [s] (default 10)")

@@ -222,16 +222,21 @@ def _signals_held():
 
 
 def _swap(stage: Path, out: Path) -> None:
+    """Put ``stage`` in place of ``out``; the previous folder is removed (signals held: no half state)."""
     with _signals_held():
         if out.exists():
             old = out.parent / f".{out.name}.old-{os.getpid()}"
             os.rename(out, old)
             os.rename(stage, out)
+            shutil.rmtree(old, ignore_errors=True)
         else:
-            old = None
             os.rename(stage, out)
-    if old is not None:
-        shutil.rmtree(old, ignore_errors=True)
+
+
+def _discard(stage: Path) -> None:
+    """Remove a staging folder (signals held, so that a second Ctrl-C cannot leave half of it)."""
+    with _signals_held():
+        shutil.rmtree(stage, ignore_errors=True)
 
 
 @contextlib.contextmanager
@@ -285,7 +290,7 @@ def output_transaction(out_dir, inputs=(), command: str = "run"):
             raise
         finally:
             if stage.exists():
-                shutil.rmtree(stage, ignore_errors=True)
+                _discard(stage)
     finally:
         lock.release()
 
