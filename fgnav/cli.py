@@ -1,15 +1,30 @@
 """Command line: a thin layer over the Python API (``fgnav.pipeline``, ``fgnav.evaluate``, ``fgnav.sim``)."""
 from __future__ import annotations
 
-import argparse
-import json
-import logging
 import signal
 import sys
-from pathlib import Path
 
-from . import __version__
-from .errors import ConfigError, FgnavError
+
+def _exit_during_start_up(signum, frame):
+    """Ctrl-C or SIGTERM while this module loads: nothing is written yet; exit without a traceback."""
+    sys.stderr.write("fgnav: interrupted during start-up\n")
+    raise SystemExit(130 if signum == signal.SIGINT else 143)
+
+
+# Held from here to the end of this module's import (main() then installs its own); a signal the user
+# ignored (nohup) stays ignored.  Python's own start-up before this line cannot be covered by fgnav.
+_AT_IMPORT = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+for _s, _h in _AT_IMPORT.items():
+    if _h in (signal.default_int_handler, signal.SIG_DFL):
+        signal.signal(_s, _exit_during_start_up)
+
+import argparse  # noqa: E402
+import json  # noqa: E402
+import logging  # noqa: E402
+from pathlib import Path  # noqa: E402
+
+from . import __version__  # noqa: E402
+from .errors import ConfigError, FgnavError  # noqa: E402
 
 log = logging.getLogger("fgnav")
 
@@ -569,12 +584,15 @@ def main(argv=None) -> int:
     ``-v`` adds the traceback.  SIGTERM is handled like SIGINT: clean-up runs, the previous outputs stay."""
     import threading
 
-    previous = signal.signal(signal.SIGTERM, _on_sigterm) if threading.current_thread() is threading.main_thread() else None
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    if signal.getsignal(signal.SIGINT) is _exit_during_start_up:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         return _main(argv)
     finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        signal.signal(signal.SIGTERM, _AT_IMPORT[signal.SIGTERM] if previous is _exit_during_start_up else previous)
 
 
 def _main(argv) -> int:
@@ -621,6 +639,10 @@ def _main(argv) -> int:
             return fail(EXIT_NUMERICAL, f"numerical failure: {exc} (a singular system; check the sensors' sigmas and units)")
         return fail(EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc} (run with -v for the traceback)")
 
+
+for _s, _h in _AT_IMPORT.items():  # imported (tests, the console script): the previous handlers until main()
+    if signal.getsignal(_s) is _exit_during_start_up:
+        signal.signal(_s, _h)
 
 if __name__ == "__main__":
     sys.exit(main())

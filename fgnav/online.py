@@ -1758,6 +1758,8 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
     duration = rec.t_end_s - rec.t_start_s
     processing = t_done - t_read
     _, used = _events(rec, options)
+    if used is not None and "gnss" in options.aiding.withhold_after_s:  # --without gnss --after T: not used after T
+        used = used.select(used.t_s <= options.aiding.withhold_after_s["gnss"])
     peak = psutil.Process().memory_info().rss / 2**20
     try:
         import resource

@@ -474,7 +474,7 @@ def _build_cases() -> list[Case]:
                     lambda ds, ws, m=mode: run_argv(ds, ws, m, "--without", "gnss", "--after", "5000"),
                     exits(2, r"--after 5000.*recording spans"), "exit 2: T is past the end; untouched"),
             _withheld_inside(mode), _out_is_file(mode), _disk_full(mode), _permissions(mode, 0o022),
-            _signal_case("ctrl-c-at-start-up", mode, signal.SIGINT, 0.4, 130,
+            _signal_case("ctrl-c-at-start-up", mode, signal.SIGINT, "imports", 130,
                          "exit 130 'interrupted', no traceback; previous outputs untouched"),
             _signal_case("sigterm-mid-run", mode, signal.SIGTERM, "staging", 143,
                          "exit 143 'terminated'; previous outputs untouched, no stray files"),

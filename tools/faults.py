@@ -50,7 +50,7 @@ class Run:
     argv: list
     out: Path | None = None
     kind: str = "run"                       # which files a complete folder must hold (REQUIRED)
-    signal_at: tuple | None = None          # (signal, trigger): trigger "staging" or a delay in seconds
+    signal_at: tuple | None = None          # (signal, trigger): "imports", "staging" or a delay in seconds
     umask: int = 0o022
     preexec: Callable | None = None
     timeout_s: float = 600.0
@@ -216,6 +216,7 @@ def _start(run: Run) -> subprocess.Popen:
     def pre():
         os.umask(run.umask)
         os.setsid()
+        signal.signal(signal.SIGINT, signal.SIG_DFL)  # a background parent passes SIGINT ignored; a user's shell does not
         if run.preexec is not None:
             run.preexec()
     return subprocess.Popen(fgnav_cmd(run.argv), stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
@@ -233,6 +234,13 @@ def _wait_for(cond: Callable, proc: subprocess.Popen, limit_s: float = 300.0) ->
     return False
 
 
+def _maps_contain(pid: int, text: str) -> bool:
+    try:
+        return text in Path(f"/proc/{pid}/maps").read_text()
+    except OSError:
+        return False
+
+
 def _staging_exists(out: Path) -> bool:
     return out.parent.is_dir() and any(out.parent.glob(f".{out.name}.staging-*"))
 
@@ -248,6 +256,8 @@ def execute(run: Run, ws: Workspace) -> Outcome:
         if trigger == "staging":
             hit = _wait_for(lambda: _staging_exists(run.out), proc)
             time.sleep(0.3)
+        elif trigger == "imports":  # in the start-up: numpy is being loaded (fgnav's imports), nothing solved yet
+            hit = _wait_for(lambda: _maps_contain(proc.pid, "numpy"), proc)
         else:
             time.sleep(float(trigger))
             hit = proc.poll() is None
@@ -330,8 +340,8 @@ def random_signal_runs(n: int, workdir: Path, seed: int = 1) -> list[dict]:
             state_after = state
         finished = o.code == 0
         ok = (state_after == "complete") if finished else (state_after == "untouched" and not o.traceback)
-        if sig == signal.SIGTERM and not finished:
-            ok = ok and o.code == 143 and state == "untouched"
+        if sig == signal.SIGTERM and not finished:  # -15: killed before Python ran fgnav (the shell's 143 too)
+            ok = ok and o.code in (143, -signal.SIGTERM) and state == "untouched"
         rows.append({"run": i, "mode": mode, "signal": signal.Signals(sig).name, "at_s": delay, "code": o.code,
                      "state": state, "after_cleanup": state_after, "ok": ok})
     return rows
