@@ -219,8 +219,15 @@ def _run_online(args, rec, opt, stage: Path) -> int:
     from .online import run_online, table_view
     from .report.plots import plot_solution
 
+    from .errors import InitialisationError
+
     _, summary = run_online(rec, stage, opt, keep_solution=False)
     out = Path(args.out)
+    if not (stage / "trajectory.csv").is_file():  # the stream ended before the smoother could start
+        notes = "; ".join(summary["diagnostics"][-2:])
+        attempts = summary["online"]["startup"]["attempts"]
+        raise InitialisationError(f"{args.dataset}: the online mode produced no estimate: {attempts} start-up attempts failed"
+                                  f" ({notes or 'the start-up needs aiding, e.g. GNSS positions, to anchor the trajectory'})")
     traj = pd.read_csv(stage / "trajectory.csv")
     if not args.no_plots:
         plot_solution(table_view(traj), summary, stage / "trajectory.png")

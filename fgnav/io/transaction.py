@@ -285,7 +285,7 @@ def output_transaction(out_dir, inputs=(), command: str = "run"):
                 raise
             _swap(stage, out)
         except OSError as exc:
-            if exc.errno in _OUTPUT_ERRNOS or _inside(exc.filename, stage):
+            if exc.errno in _OUTPUT_ERRNOS or (exc.errno in (errno.EACCES, errno.EPERM) and _inside(exc.filename, stage)):
                 raise output_error(out, exc) from exc
             raise
         finally:
