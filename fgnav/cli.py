@@ -235,7 +235,7 @@ def _run_online(args, rec, opt, stage: Path) -> int:
     lat = on["latency_ms"]
     print(f"fgnav {__version__}: {d['name']}: {d['duration_s']:.1f} s online, lag {on['lag_s']:g} s, "
           f"{d['gnss_epochs_used']} of {d['gnss_epochs_total']} GNSS epochs used")
-    if summary["alignment"]:
+    if summary["alignment"] and on["startup"]["startups"]:
         al = summary["alignment"]
         print(f"  start-up at t = {on['startup']['startups'][0]['t_s']:.1f} s: roll {al['roll_deg']:.2f}, "
               f"pitch {al['pitch_deg']:.2f}, heading {al['heading_deg']:.2f} deg")

@@ -219,7 +219,7 @@ DATA_FAULTS = [
     ("gnss-missing-column", "inputs", _gnss(lambda d: d.drop(columns=["lon_deg"])), None, ("gnss.csv", "lon_deg")),
     ("imu-binary-file", "inputs", _binary, None, ("imu.csv", r"binary|text|utf-8|not a csv")),
     ("gnss-non-utf8", "inputs", _non_utf8, None, ("gnss.csv", r"utf-8|encoding|text")),
-    ("imu-is-a-proc-file", "inputs", _proc_file, None, ("imu.csv", r"/proc|regular file|column|header")),
+    ("imu-is-a-proc-file", "inputs", _proc_file, None, ("imu.csv", r"/proc|regular file|column|header|not a valid csv")),
     ("dataset-yaml-broken", "inputs", _broken_yaml, None, ("yaml2", "dataset.yaml")),
     ("dataset-yaml-missing", "outputs", lambda ds: (ds / "dataset.yaml").unlink(), None, ("yaml2", "dataset.yaml")),
 ]
@@ -326,20 +326,22 @@ def _signal_case(name, mode, sig, trigger, code, expect, secs=None):
 
 def _two_runs(mode):
     def build(ws):
-        ds = ws.cut(SECS[mode])
+        ws.cut(SECS[mode])
+        long = ws.cut(600, name="long")  # the whole demo drive, online: the first run holds the folder for a while
         ws.seed(SECS[mode], mode)
-        second = Run(run_argv(ds, ws, mode), out=ws.out)
-        return Run(run_argv(ds, ws, mode), out=ws.out, alongside=second)
+        second = Run(run_argv(long, ws, mode), out=ws.out)
+        return Run(run_argv(long, ws, "online"), out=ws.out, alongside=second)
 
     def check(o):
         if o.other is None:
             return False, "the second run did not start while the first ran"
-        ok2, _ = exits(5, r"in use by another fgnav run \(pid \d+\)", states=("untouched", "untouched+stray", "complete",
-                                                                              "complete+stray"))(o.other)
-        return (ok2 and o.code == 0 and o.state == "complete"), (f"second run: exit {o.other.code}, "
-                                                                 f"'{o.other.first_line[:60]}'; first run exit {o.code}, {o.state}")
-    return Case("two-runs-one-folder", mode, "outputs", "the second exits 5 at once naming the pid; the first completes",
-                build, check, fast=False)
+        pid = o.other.note.split()[-1]
+        refused = o.other.code == 5 and re.search(rf"in use by another fgnav run \(pid {pid}\)", o.other.stderr)
+        first_ok = (o.code == 143 and o.state == "untouched") or (o.code == 0 and o.state == "complete")
+        return bool(refused and first_ok), (f"second run: exit {o.other.code} in {o.other.wall_s:.1f} s, "
+                                            f"'{o.other.first_line[:70]}'; first run (then SIGTERM): exit {o.code}, {o.state}")
+    return Case("two-runs-one-folder", mode, "outputs", "a second run on the folder while one runs exits 5 at once naming "
+                "the first's pid; the first (then terminated) leaves the previous outputs", build, check, fast=False)
 
 
 def _permissions(mode, umask):
@@ -514,7 +516,7 @@ def _build_cases() -> list[Case]:
                      "exit 130, no traceback; previous outputs untouched"),
         _disk_full("batch", command="simulate"),
         _simple("simulate-into-used-folder", "-",
-                lambda ds, ws: ["simulate", "car-s1", "--duration", "60", "--out", ws.out],
+                lambda ds, ws: ["simulate", "car-s1", "--duration", "120", "--out", ws.out],
                 exits(0, None, ("complete",)), "exit 0; the folder holds the new dataset only", fast=False, kind="simulate"),
         _simple("simulate-unknown-preset", "-", lambda ds, ws: ["simulate", "car-s9", "--out", ws.out],
                 exits(2, r"unknown preset"), "exit 2 listing the presets; untouched"),

@@ -54,7 +54,7 @@ class Run:
     umask: int = 0o022
     preexec: Callable | None = None
     timeout_s: float = 600.0
-    alongside: "Run | None" = None          # a second run started once this one holds the lock
+    alongside: "Run | None" = None          # a second run on the same folder while this one runs
 
 
 @dataclass
@@ -264,10 +264,12 @@ def execute(run: Run, ws: Workspace) -> Outcome:
         if proc.poll() is None:
             os.kill(proc.pid, sig)
         note = "signal sent while running" if hit else "the run ended before the signal"
-    if run.alongside is not None:
-        lock = run.out.parent / f".{run.out.name}.lock"
-        if _wait_for(lock.exists, proc):
+    if run.alongside is not None:  # a second run once this one holds the folder; then this one is terminated
+        if _wait_for(lambda: _staging_exists(run.out), proc):
             other = execute(run.alongside, ws)
+            other.note = f"first run pid {proc.pid}"
+            if proc.poll() is None:
+                os.kill(proc.pid, signal.SIGTERM)
         else:
             note = "the first run ended before the second started"
     try:
