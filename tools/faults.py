@@ -307,8 +307,9 @@ def run_case(case: Case, workdir: Path) -> tuple[Outcome, bool, str]:
 
 def random_signal_runs(n: int, workdir: Path, seed: int = 1) -> list[dict]:
     """SIGTERM or SIGKILL at a random moment of ``n`` runs (half offline, half online) into a folder
-    holding a previous run: the previous outputs must be intact (or the new ones complete when the
-    run ended first), and nothing stray may remain once a next run has cleaned up after a SIGKILL."""
+    holding a previous run: the previous outputs must be intact, or the new ones complete when the
+    signal came after the swap; never mixed or partial; nothing stray once a next run has cleaned up
+    after a SIGKILL."""
     from fgnav.io.transaction import FolderLock, clean_stale
 
     rng = random.Random(seed)
@@ -340,10 +341,11 @@ def random_signal_runs(n: int, workdir: Path, seed: int = 1) -> list[dict]:
             state_after = folder_state(ws.out, ws.snapshot)
         else:
             state_after = state
-        finished = o.code == 0
-        ok = (state_after == "complete") if finished else (state_after == "untouched" and not o.traceback)
-        if sig == signal.SIGTERM and not finished:  # -15: killed before Python ran fgnav (the shell's 143 too)
-            ok = ok and o.code in (143, -signal.SIGTERM) and state == "untouched"
+        # a signal before the swap must leave the previous outputs, one after it (while printing or exiting)
+        # the new ones: never a mix, a part or nothing; -15 is SIGTERM before or after fgnav's handler ran
+        codes = {0, -signal.SIGKILL} if sig == signal.SIGKILL else {0, 143, -signal.SIGTERM}
+        ok = (o.code in codes and not o.traceback and state_after in ("untouched", "complete")
+              and (o.code != 0 or state_after == "complete") and "stray" not in state_after)
         rows.append({"run": i, "mode": mode, "signal": signal.Signals(sig).name, "at_s": delay, "code": o.code,
                      "state": state, "after_cleanup": state_after, "ok": ok})
     return rows
