@@ -124,7 +124,7 @@ class Workspace:
         if not (master / "summary.json").is_file():
             ds = self.cut(seconds, name=f"_clean{seconds:g}")
             argv = ["run", str(ds), "--out", str(master), "-q", "--no-plots"] + (["--mode", "online"] if mode == "online" else [])
-            r = subprocess.run(fgnav_cmd(argv), capture_output=True, text=True)
+            r = subprocess.run(fgnav_cmd(argv), capture_output=True, text=True, env=child_env(), cwd=str(ROOT))
             if r.returncode != 0:
                 raise RuntimeError(f"clean run failed: {r.stderr[-400:]}")
         return master
