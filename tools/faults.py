@@ -319,6 +319,7 @@ def random_signal_runs(n: int, workdir: Path, seed: int = 1) -> list[dict]:
     for i in range(n):
         mode = "online" if i % 2 else "batch"
         secs = 60 if mode == "online" else 120
+        shutil.rmtree(workdir / f"signal-{i:02d}", ignore_errors=True)
         ws = Workspace(workdir / f"signal-{i:02d}")
         ds = ws.cut(secs)
         ws.seed(secs, mode)
