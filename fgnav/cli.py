@@ -18,13 +18,13 @@ for _s, _h in _AT_IMPORT.items():
     if _h in (signal.default_int_handler, signal.SIG_DFL):
         signal.signal(_s, _exit_during_start_up)
 
-import argparse  # noqa: E402
-import json  # noqa: E402
-import logging  # noqa: E402
-from pathlib import Path  # noqa: E402
+import argparse
+import json
+import logging
+from pathlib import Path
 
-from . import __version__  # noqa: E402
-from .errors import ConfigError, FgnavError  # noqa: E402
+from . import __version__
+from .errors import ConfigError, FgnavError
 
 log = logging.getLogger("fgnav")
 

@@ -11,8 +11,8 @@ import pytest
 TOOLS = Path(__file__).resolve().parents[1] / "tools"
 sys.path.insert(0, str(TOOLS))
 
-from fault_cases import CASES  # noqa: E402
-from faults import random_signal_runs, run_case  # noqa: E402
+from fault_cases import CASES
+from faults import random_signal_runs, run_case
 
 
 @pytest.fixture(scope="session")

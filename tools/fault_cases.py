@@ -279,10 +279,10 @@ def _readonly(mode):
                 p.chmod(0o555)
             ws.cleanup.append(lambda: [p.chmod(0o755) for p in (parent, ws.out)])
             if os.geteuid() == 0:
-                preexec = lambda: os.setuid(65534)  # noqa: E731
+                preexec = lambda: os.setuid(65534)
             ws.method = "chmod 555"
         return Run(run_argv(ds, ws, mode), out=ws.out, preexec=preexec)
-    return Case(f"out-read-only", mode, "outputs", "exit 5 naming --out and saying read-only/permission; untouched",
+    return Case("out-read-only", mode, "outputs", "exit 5 naming --out and saying read-only/permission; untouched",
                 build, exits(5, r"read-only|permission"), fast=True)
 
 
