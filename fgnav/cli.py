@@ -1,14 +1,30 @@
 """Command line: a thin layer over the Python API (``fgnav.pipeline``, ``fgnav.evaluate``, ``fgnav.sim``)."""
 from __future__ import annotations
 
+import signal
+import sys
+
+
+def _exit_during_start_up(signum, frame):
+    """Ctrl-C or SIGTERM while this module loads: nothing is written yet; exit without a traceback."""
+    sys.stderr.write("fgnav: interrupted during start-up\n")
+    raise SystemExit(130 if signum == signal.SIGINT else 143)
+
+
+# Held from here to the end of this module's import (main() then installs its own); a signal the user
+# ignored (nohup) stays ignored.  Python's own start-up before this line cannot be covered by fgnav.
+_AT_IMPORT = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+for _s, _h in _AT_IMPORT.items():
+    if _h in (signal.default_int_handler, signal.SIG_DFL):
+        signal.signal(_s, _exit_during_start_up)
+
 import argparse
 import json
 import logging
-import sys
 from pathlib import Path
 
 from . import __version__
-from .errors import FgnavError
+from .errors import ConfigError, FgnavError
 
 log = logging.getLogger("fgnav")
 
@@ -65,20 +81,33 @@ def _parse_set(text: str):
     return parse_override(text)
 
 
+def _set(section, key: str, value, flag: str) -> None:
+    """``section.key = value`` through the options' own validation (``validate_assignment``), so a flag
+    is checked exactly like the same value in an ``--options`` file; a bad value is a ConfigError naming the flag."""
+    from pydantic import ValidationError
+
+    try:
+        setattr(section, key, value)
+    except ValidationError as err:
+        raise ConfigError(f"{flag} {value}: " + "; ".join(e["msg"] for e in err.errors())) from None
+
+
 def _options_from_args(args):
+    from pydantic import ValidationError
+
     from .options import RunOptions, load_options
 
     opt = load_options(args.options) if args.options else RunOptions()
     if args.keyframe_interval is not None:
-        opt.keyframes.max_interval_s = args.keyframe_interval
+        _set(opt.keyframes, "max_interval_s", args.keyframe_interval, "--keyframe-interval")
     if args.bias_interval is not None:
-        opt.keyframes.bias_interval_s = args.bias_interval
+        _set(opt.keyframes, "bias_interval_s", args.bias_interval, "--bias-interval")
     if args.no_gnss_velocity:
         opt.gnss.use_velocity = False
     if args.robust is not None:
         opt.gnss.robust = args.robust
     if args.robust_threshold is not None:
-        opt.gnss.robust_threshold = args.robust_threshold
+        _set(opt.gnss, "robust_threshold", args.robust_threshold, "--robust-threshold")
     opt.gnss.outages = list(opt.gnss.outages) + list(args.outage or [])
     if getattr(args, "baseline", None):  # dual-antenna baseline input (issue 4)
         opt.attitude.baseline.use = args.baseline
@@ -92,7 +121,10 @@ def _options_from_args(args):
     if getattr(args, "no_sigma_inflation", False):
         opt.integrity.inflate_sigmas = False
     opt.progress = not args.quiet and sys.stderr.isatty()  # no progress bars drawn into log files
-    return opt
+    try:  # the whole model once more: validators that look at several fields at once
+        return RunOptions.model_validate(opt.model_dump())
+    except ValidationError as err:
+        raise ConfigError("; ".join(f"option '{'.'.join(map(str, e['loc']))}': {e['msg']}" for e in err.errors())) from None
 
 
 def _integrity_exit(summary: dict, opt) -> int:
@@ -125,7 +157,7 @@ def _ranging_from_args(args, opt) -> None:
     if getattr(args, "range_robust", None) is not None:
         rg.robust = args.range_robust
     if getattr(args, "range_threshold", None) is not None:
-        rg.robust_threshold = args.range_threshold
+        _set(rg, "robust_threshold", args.range_threshold, "--range-threshold")
     if getattr(args, "beacons", None) is not None:
         rg.beacons = args.beacons
     if getattr(args, "gnc", False):
@@ -142,13 +174,13 @@ def _online_from_args(args, opt) -> None:
                       ("engine", "engine"), ("propagated_every", "propagated_every")):
         v = getattr(args, flag, None)
         if v is not None:
-            setattr(opt.online, key, v)
+            _set(opt.online, key, v, f"--{flag.replace('_', '-')}")
     if getattr(args, "realtime", False):
         opt.online.realtime = True
     online_only = [f"--{f.replace('_', '-')}" for f in ("lag", "max_delay", "replay_latency", "engine", "propagated_every")
                    if getattr(args, f, None) is not None] + (["--realtime"] if getattr(args, "realtime", False) else [])
     if online_only and opt.mode != "online":
-        raise FgnavError(f"{', '.join(online_only)} apply to the online mode: add --mode online")
+        raise ConfigError(f"{', '.join(online_only)} apply to the online mode: add --mode online")
 
 
 def _aiding_from_args(args, opt) -> None:
@@ -157,10 +189,10 @@ def _aiding_from_args(args, opt) -> None:
     after = getattr(args, "after", None)
     if after is not None:
         if not without:
-            raise FgnavError("--after T needs --without NAME (the sensors to withhold after T), e.g. --without gnss --after 1200")
+            raise ConfigError("--after T needs --without NAME (the sensors to withhold after T), e.g. --without gnss --after 1200")
         bad = sorted(set(without) - {"gnss", "odometer", "nhc"})
         if bad:
-            raise FgnavError(f"--without {', '.join(bad)} --after: only gnss, odometer and nhc can be withheld after a time")
+            raise ConfigError(f"--without {', '.join(bad)} --after: only gnss, odometer and nhc can be withheld after a time")
         opt.aiding.withhold_after_s = {**opt.aiding.withhold_after_s, **{n: float(after) for n in without}}
     else:
         opt.without = list(opt.without) + without
@@ -169,56 +201,76 @@ def _aiding_from_args(args, opt) -> None:
     if getattr(args, "two_pass", False):
         opt.aiding.gnss_qc.two_pass = True
     if getattr(args, "distance_window", None) is not None:
-        opt.aiding.odometer.distance_window_m = args.distance_window
+        _set(opt.aiding.odometer, "distance_window_m", args.distance_window, "--distance-window")
+
+
+def _check_withhold_after(opt, rec) -> None:
+    """``--without gnss --after T`` with T outside the recording withholds nothing: say so (exit 2)."""
+    for name, t in opt.aiding.withhold_after_s.items():
+        if not rec.t_start_s <= t < rec.t_end_s:
+            raise ConfigError(f"--without {name} --after {t:g}: the recording spans {rec.t_start_s:g} to {rec.t_end_s:g} s, "
+                              f"so nothing would be withheld; give a T inside it")
 
 
 def cmd_run(args) -> int:
     from .io.dataset import read_dataset
+    from .io.transaction import output_transaction
     from .pipeline import periodic_outages, run
 
     opt = _options_from_args(args)
-    rec = read_dataset(args.dataset, with_truth=False)
-    if args.outage_every is not None:
-        if args.outage_duration is None:
-            raise FgnavError("--outage-every needs --outage-duration")
-        opt.gnss.outages += periodic_outages(rec.t_start_s, rec.t_end_s, args.outage_every, args.outage_duration, args.outage_first)
-    if opt.mode == "online":
-        return _run_online(args, rec, opt)
-    sol, summary = run(rec, args.out, opt)
-    out = Path(args.out)
-    if not args.no_plots:
-        from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
+    if args.outage_every is not None and args.outage_duration is None:
+        raise ConfigError("--outage-every needs --outage-duration")
+    with output_transaction(args.out, inputs=[args.dataset, args.options]) as stage:
+        rec = read_dataset(args.dataset, with_truth=False)
+        _check_withhold_after(opt, rec)
+        if args.outage_every is not None:
+            opt.gnss.outages += periodic_outages(rec.t_start_s, rec.t_end_s, args.outage_every, args.outage_duration,
+                                                 args.outage_first)
+        if opt.mode == "online":
+            summary = _run_online(args, rec, opt, stage)
+        else:
+            sol, summary = run(rec, stage, opt)
+            if not args.no_plots:
+                from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
 
-        plot_solution(sol, summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec), tables=sol.tables)
-    _print_run(summary, sol, out)
-    _print_calibration(sol)
-    if args.report:  # quality-control report (docs/report.md)
-        from .report_cli import report_after_run
-        report_after_run(args, rec, opt, summary)
+                plot_solution(sol, summary, stage / "trajectory.png", gnss_fixes=gnss_fixes_w(rec), tables=sol.tables)
+            _print_run(summary, sol, Path(args.out), stage)
+            _print_calibration(sol)
+            if args.report:  # quality-control report (docs/report.md), inside the transaction
+                from .report_cli import report_after_run
+                report_after_run(args, rec, opt, summary, stage)
+    # after the swap: a failed integrity exits non-zero with its outputs in place (docs/exit-codes.md)
     return _integrity_exit(summary, opt)
 
 
-def _run_online(args, rec, opt) -> int:
-    """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md)."""
+def _run_online(args, rec, opt, stage: Path) -> dict:
+    """``fgnav run --mode online``: replay the dataset as a stream (see fgnav.online, docs/online.md);
+    writes into the staging folder ``stage`` of the caller's output transaction; returns the summary."""
     import numpy as np
     import pandas as pd
 
+    from .errors import InitialisationError
     from .integrity.batch import check_conventions
     from .online import run_online, table_view
 
     check_conventions(rec, opt)  # a slip of the whole file stops the replay before it starts (docs/integrity.md)
-    _, summary = run_online(rec, args.out, opt, keep_solution=False)
+    _, summary = run_online(rec, stage, opt, keep_solution=False)
     out = Path(args.out)
-    traj = pd.read_csv(out / "trajectory.csv")
+    if not (stage / "trajectory.csv").is_file():  # the stream ended before the smoother could start
+        notes = "; ".join(summary["diagnostics"][-2:])
+        attempts = summary["online"]["startup"]["attempts"]
+        raise InitialisationError(f"{args.dataset}: the online mode produced no estimate: {attempts} start-up attempts failed"
+                                  f" ({notes or 'the start-up needs aiding, e.g. GNSS positions, to anchor the trajectory'})")
+    traj = pd.read_csv(stage / "trajectory.csv")
     if not args.no_plots:
         from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
 
-        plot_solution(table_view(traj), summary, out / "trajectory.png", gnss_fixes=gnss_fixes_w(rec))
+        plot_solution(table_view(traj), summary, stage / "trajectory.png", gnss_fixes=gnss_fixes_w(rec))
     d, on = summary["dataset"], summary["online"]
     lat = on["latency_ms"]
     print(f"fgnav {__version__}: {d['name']}: {d['duration_s']:.1f} s online, lag {on['lag_s']:g} s, "
           f"{d['gnss_epochs_used']} of {d['gnss_epochs_total']} GNSS epochs used")
-    if summary["alignment"]:
+    if summary["alignment"] and on["startup"]["startups"]:
         al = summary["alignment"]
         print(f"  start-up at t = {on['startup']['startups'][0]['t_s']:.1f} s: roll {al['roll_deg']:.2f}, "
               f"pitch {al['pitch_deg']:.2f}, heading {al['heading_deg']:.2f} deg")
@@ -237,11 +289,11 @@ def _run_online(args, rec, opt) -> int:
         print(f"  note: {msg}")
     if any(on["late_dropped"].values()):
         print(f"  late measurements not used: {on['late_dropped']}")
-    print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(out)}")
+    print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(stage)}")
     if args.report:  # quality-control report (docs/report.md)
         from .report_cli import report_after_run
-        report_after_run(args, rec, opt, summary)
-    return _integrity_exit(summary, opt)
+        report_after_run(args, rec, opt, summary, stage)
+    return summary
 
 
 def _print_calibration(sol) -> None:
@@ -256,7 +308,8 @@ def _print_calibration(sol) -> None:
               f"{int((qc['rejected'] == 0).sum())} down-weighted by the robust kernel (gnss_qc.csv)")
 
 
-def _print_run(summary, sol, out: Path) -> None:
+def _print_run(summary, sol, out: Path, written: Path | None = None) -> None:
+    """The printed summary of a batch run; ``written`` is where the files are now (the staging folder)."""
     import numpy as np
 
     d = summary["dataset"]
@@ -279,7 +332,7 @@ def _print_run(summary, sol, out: Path) -> None:
         print(f"  GNSS outages: {len(summary['gnss_outages'])} (longest {max(b - a for a, b in summary['gnss_outages']):.1f} s)")
     for dmsg in summary["diagnostics"]:
         print(f"  note: {dmsg}")
-    print(f"  outputs in {out}/: {_listing(out)}")
+    print(f"  outputs in {out}/: {_listing(written or out)}")
 
 
 def _listing(out: Path) -> str:
@@ -290,46 +343,53 @@ def _listing(out: Path) -> str:
 
 
 def cmd_evaluate(args) -> int:
+    """Errors against a reference, written into the run folder (its lock held; each file atomically)."""
     import pandas as pd
 
-    from .evaluate import evaluate, format_metrics
+    from .errors import DataError
+    from .evaluate import evaluate, evaluated_outages, format_metrics
     from .io.atomic import write_csv
     from .io.dataset import read_truth
     from .io.outputs import write_json
+    from .io.transaction import output_lock
     from .report.plots import plot_errors
 
     out = Path(args.out)
     traj_path = out / "trajectory.csv"
     if not traj_path.is_file():
         raise FgnavError(f"{traj_path}: not found (run 'fgnav run DATASET --out {out}' first)")
-    traj = pd.read_csv(traj_path)
-    truth = read_truth(args.truth)
-    outages = []
-    sp = out / "summary.json"
-    if sp.is_file():
-        outages = [tuple(o) for o in json.loads(sp.read_text()).get("gnss_outages", [])]
-    try:
-        m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap)
-    except ValueError as exc:
-        raise FgnavError(f"{args.truth}: {exc}") from None
-    m["truth"] = str(args.truth)
-    write_json(out / "metrics.json", m)
-    write_csv(out / "errors.csv", errors, float_format="%.10g")
-    if not args.no_plots:
-        plot_errors(errors, traj, outages, out / "errors.png")
+    with output_lock(out):
+        traj = pd.read_csv(traj_path)
+        truth = read_truth(args.truth)
+        summary = {}
+        sp = out / "summary.json"
+        if sp.is_file():
+            summary = json.loads(sp.read_text())
+        outages = evaluated_outages(summary)
+        try:
+            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap)
+        except ValueError as exc:
+            raise DataError(args.truth, str(exc)) from None
+        m["truth"] = str(args.truth)
+        write_json(out / "metrics.json", m)
+        write_csv(out / "errors.csv", errors, float_format="%.10g")
+        if not args.no_plots:
+            plot_errors(errors, traj, outages, out / "errors.png")
     print(format_metrics(m))
     print(f"metrics written to {out / 'metrics.json'}")
     return 0
 
 
 def cmd_simulate(args) -> int:
+    from .io.transaction import output_transaction
     from .sim import PRESETS, simulate
 
     if args.preset not in PRESETS:
-        raise FgnavError(f"unknown preset {args.preset!r}; available: {', '.join(sorted(PRESETS))}")
-    path = simulate(args.preset, args.out, seed=args.seed, duration_s=args.duration, imu_rate_hz=args.imu_rate,
-                    **dict(getattr(args, "set", None) or []))
-    print(f"simulated {args.preset} (seed {args.seed}) into {path}")
+        raise ConfigError(f"unknown preset {args.preset!r}; available: {', '.join(sorted(PRESETS))}")
+    with output_transaction(args.out, command="simulate") as stage:
+        simulate(args.preset, stage, seed=args.seed, duration_s=args.duration, imu_rate_hz=args.imu_rate,
+                 **dict(getattr(args, "set", None) or []))
+    print(f"simulated {args.preset} (seed {args.seed}) into {Path(args.out)}")
     return 0
 
 
@@ -362,12 +422,15 @@ def cmd_compare(args) -> int:
     opt.progress = False
     co = CompareOptions(run=opt, kalman=KalmanOptions(gating=args.gating), isolate=not args.in_process,
                         plots=not args.no_plots, progress=not args.quiet)
-    summary = compare(args.dataset, args.methods, args.out, co)
+    from .io.transaction import output_transaction
+
+    with output_transaction(args.out, inputs=[args.dataset, args.options], command="compare") as stage:
+        summary = compare(args.dataset, args.methods, stage, co)
+        if args.report:  # quality-control report (docs/report.md), inside the transaction
+            from .report_cli import report_after_compare
+            report_after_compare(args, stage)
     print(format_comparison(summary))
     print(f"comparison written to {Path(args.out) / 'comparison.json'} (plots: position.png, velocity.png, attitude.png)")
-    if args.report:  # quality-control report (docs/report.md)
-        from .report_cli import report_after_compare
-        report_after_compare(args)
     return 0
 
 
@@ -380,7 +443,10 @@ def cmd_montecarlo(args) -> int:
     mo = MonteCarloOptions(workers=args.workers, scheduler=args.scheduler, first_seed=args.first_seed,
                            duration_s=args.duration, imu_rate_hz=args.imu_rate, overrides=dict(args.set or []),
                            run=opt, kalman=KalmanOptions(gating=args.gating), progress=not args.quiet)
-    summary = montecarlo(args.scenario, args.runs, args.methods, args.out, mo)
+    from .io.transaction import output_transaction
+
+    with output_transaction(args.out, inputs=[args.options], command="montecarlo") as stage:
+        summary = montecarlo(args.scenario, args.runs, args.methods, stage, mo)
     print(format_summary(summary))
     print(f"Monte Carlo written to {Path(args.out)}/: montecarlo.json, runs.csv, anees_<method>.csv, anees.png")
     return 0
@@ -414,7 +480,7 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="smooth a dataset (offline, whole recording)", epilog=EPILOG,
                        formatter_class=argparse.RawDescriptionHelpFormatter)
     r.add_argument("dataset", help="dataset folder (dataset.yaml + CSV files)")
-    r.add_argument("--out", required=True, help="output folder (created; files are replaced atomically)")
+    r.add_argument("--out", required=True, help="output folder, written as one transaction (docs/exit-codes.md)")
     r.add_argument("--options", help="YAML file with run options (see fgnav.options.RunOptions)")
     r.add_argument("--keyframe-interval", type=float, metavar="S", help="largest interval between keyframes [s] (default 1)")
     r.add_argument("--bias-interval", type=float, metavar="S", help="spacing of IMU bias nodes [s] (default 10)")
@@ -524,18 +590,99 @@ def build_parser() -> argparse.ArgumentParser:
     return p
 
 
-def main(argv=None) -> int:
-    args = build_parser().parse_args(argv)
-    _setup_logging(args.verbose)
-    try:
-        return args.func(args)
-    except FgnavError as exc:
-        print(f"fgnav: error: {exc}", file=sys.stderr)
-        return exc.exit_code
-    except KeyboardInterrupt:
-        print("fgnav: interrupted", file=sys.stderr)
-        return 130
+class Terminated(KeyboardInterrupt):
+    """SIGTERM, raised where Python next runs (like SIGINT's KeyboardInterrupt), so that the same clean-up runs."""
 
+
+def _on_sigterm(signum, frame):
+    raise Terminated()
+
+
+def _output_paths(args) -> list[Path]:
+    """The folders this command writes (an OSError inside one is an output error, exit 5)."""
+    out = getattr(args, "out", None)
+    return [] if out is None else [Path(out).absolute()]
+
+
+def _report_os_error(exc: OSError, args) -> int:
+    """One line for an OSError that escaped the commands: the path, what it means, exit 5 (output) or 3."""
+    from .errors import EXIT_DATA, EXIT_OUTPUT
+    from .io.transaction import advice
+
+    name = exc.filename
+    path = Path(name).absolute() if name else None
+    is_out = path is not None and any(path == o or o in path.parents or path.parent == o.parent
+                                      and path.name.startswith(f".{o.name}.") for o in _output_paths(args))
+    where = f"{name}: " if name else ""
+    what = "output" if is_out else "input"
+    print(f"fgnav: error: {where}{advice(exc)} ({exc.strerror or exc}) [{what}]", file=sys.stderr)
+    return EXIT_OUTPUT if is_out else EXIT_DATA
+
+
+def main(argv=None) -> int:
+    """The ``fgnav`` command: every everyday fault is one line on stderr and an exit code (docs/exit-codes.md);
+    ``-v`` adds the traceback.  SIGTERM is handled like SIGINT: clean-up runs, the previous outputs stay."""
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return _main(argv)
+    previous = signal.signal(signal.SIGTERM, _on_sigterm)
+    if signal.getsignal(signal.SIGINT) is _exit_during_start_up:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
+    try:
+        return _main(argv)
+    finally:
+        signal.signal(signal.SIGTERM, _AT_IMPORT[signal.SIGTERM] if previous is _exit_during_start_up else previous)
+
+
+def _main(argv) -> int:
+    import traceback
+
+    from .errors import EXIT_DATA, EXIT_INTERNAL, EXIT_NUMERICAL, EXIT_SIGINT, EXIT_SIGTERM
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    verbose = "-v" in argv or "--verbose" in argv
+    args = None
+
+    def fail(code: int, message: str) -> int:
+        print(f"fgnav: error: {message}", file=sys.stderr)
+        if verbose:
+            traceback.print_exc()
+        return code
+
+    try:
+        args = build_parser().parse_args(argv)
+        _setup_logging(args.verbose)
+        return args.func(args)
+    except Terminated:
+        print("fgnav: terminated (SIGTERM); the previous outputs are kept", file=sys.stderr)
+        return EXIT_SIGTERM
+    except KeyboardInterrupt:
+        print("fgnav: interrupted; the previous outputs are kept", file=sys.stderr)
+        return EXIT_SIGINT
+    except FgnavError as exc:
+        return fail(exc.exit_code, str(exc))
+    except UnicodeDecodeError as exc:
+        return fail(EXIT_DATA, f"an input file is not UTF-8 text (byte {exc.start}: {exc.reason}); "
+                               "fgnav reads CSV and YAML text files")
+    except OSError as exc:
+        code = _report_os_error(exc, args)
+        if verbose:
+            traceback.print_exc()
+        return code
+    except MemoryError:
+        return fail(EXIT_INTERNAL, "out of memory: try a shorter recording or a larger --keyframe-interval")
+    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, never a traceback without -v
+        import numpy as np
+
+        if isinstance(exc, np.linalg.LinAlgError):
+            return fail(EXIT_NUMERICAL, f"numerical failure: {exc} (a singular system; check the sensors' sigmas and units)")
+        return fail(EXIT_INTERNAL, f"internal error: {type(exc).__name__}: {exc} (run with -v for the traceback)")
+
+
+for _s, _h in _AT_IMPORT.items():  # imported (tests, the console script): the previous handlers until main()
+    if signal.getsignal(_s) is _exit_during_start_up:
+        signal.signal(_s, _h)
 
 if __name__ == "__main__":
     sys.exit(main())

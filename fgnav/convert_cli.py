@@ -7,7 +7,28 @@ The formats, their units and frames: docs/formats.md. Registered by :func:`add_p
 from __future__ import annotations
 
 import argparse
+import contextlib
+import shutil
 from pathlib import Path
+
+
+@contextlib.contextmanager
+def _writing(args, source, join: bool = False):
+    """The output transaction of a conversion (docs/exit-codes.md, "The output folder"): yields the
+    staging folder.  ``join``: the format adds to a dataset already in ``--out`` (a GNSS file beside an
+    IMU, an IMU table beside a GNSS file; docs/formats.md), whose files are copied into the staging
+    folder first so that the swap keeps them."""
+    from .io.transaction import MARKER, output_transaction
+
+    out = Path(args.out)
+    src = None if source is None or str(source) in ("1", "2") and not Path(str(source)).exists() else source
+    with output_transaction(out, inputs=[src], command="convert") as stage:
+        if join and out.is_dir():
+            for p in out.iterdir():
+                if p.name == MARKER or p.name.startswith("."):
+                    continue
+                (shutil.copytree if p.is_dir() else shutil.copy2)(p, stage / p.name)
+        yield stage
 
 
 def _print_report(source, out, report, notes_file: str = "conversion.md") -> int:
@@ -30,7 +51,9 @@ def cmd_convert_recording(args) -> int:
 
     fn = {"rtklib-drive": converters.convert_rtklib_drive, "comma2k19": converters.convert_comma2k19,
           "librsf-uwb": convert_librsf_uwb, "plaza": convert_plaza}[args.format]
-    return _print_report(args.source, args.out, fn(args.source, args.out), "README.md")
+    with _writing(args, args.source) as stage:
+        rep = fn(args.source, stage)
+    return _print_report(args.source, args.out, rep, "README.md")
 
 
 def _settings(args) -> dict:
@@ -44,19 +67,21 @@ def cmd_rosbag(args) -> int:
 
     topics = BagTopics(imu=args.imu, gnss=args.gnss, gnss_velocity=args.gnss_velocity, odometry=args.odometry,
                        scan=args.scan, image=args.image, camera_info=args.camera_info)
-    rep = convert_rosbag(args.bag, args.out, topics, time=args.time, settings=_settings(args),
-                         fix_sigma_m=tuple(args.gnss_sigma))
+    with _writing(args, args.bag) as stage:
+        rep = convert_rosbag(args.bag, stage, topics, time=args.time, settings=_settings(args),
+                             fix_sigma_m=tuple(args.gnss_sigma))
     return _print_report(args.bag, args.out, rep)
 
 
 def cmd_gnss_file(args) -> int:
     from .io.formats import nmea, rtklib_pos, ubx
 
-    if args.format == "nmea":
-        rep = nmea.convert_nmea(args.source, args.out, settings=_settings(args), date=args.date)
-    else:
-        fn = {"ubx": ubx.convert_ubx, "rtklib-pos": rtklib_pos.convert_rtklib_pos}[args.format]
-        rep = fn(args.source, args.out, settings=_settings(args))
+    with _writing(args, args.source, join=True) as stage:
+        if args.format == "nmea":
+            rep = nmea.convert_nmea(args.source, stage, settings=_settings(args), date=args.date)
+        else:
+            fn = {"ubx": ubx.convert_ubx, "rtklib-pos": rtklib_pos.convert_rtklib_pos}[args.format]
+            rep = fn(args.source, stage, settings=_settings(args))
     return _print_report(args.source, args.out, rep)
 
 
@@ -72,20 +97,25 @@ def _date(text: str):
 def cmd_imu_table(args) -> int:
     from .io.formats.imu_table import convert_imu_table
 
-    return _print_report(args.source, args.out, convert_imu_table(args.source, args.mapping, args.out, settings=_settings(args)))
+    with _writing(args, args.source, join=True) as stage:
+        rep = convert_imu_table(args.source, args.mapping, stage, settings=_settings(args))
+    return _print_report(args.source, args.out, rep)
 
 
 def cmd_euroc(args) -> int:
     from .io.formats.euroc import convert_euroc
 
-    return _print_report(args.source, args.out, convert_euroc(args.source, args.out, images=not args.no_images,
-                                                              settings=_settings(args)))
+    with _writing(args, args.source) as stage:
+        rep = convert_euroc(args.source, stage, images=not args.no_images, settings=_settings(args))
+    return _print_report(args.source, args.out, rep)
 
 
 def cmd_kitti(args) -> int:
     from .io.formats.kitti import convert_kitti_oxts
 
-    return _print_report(args.source, args.out, convert_kitti_oxts(args.source, args.out, settings=_settings(args)))
+    with _writing(args, args.source) as stage:
+        rep = convert_kitti_oxts(args.source, stage, settings=_settings(args))
+    return _print_report(args.source, args.out, rep)
 
 
 def cmd_inspect(args) -> int:

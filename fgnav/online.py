@@ -1735,7 +1735,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
     the length of the recording).
     """
     from . import __version__
-    from .evaluate import gnss_outages
+    from .evaluate import gnss_outages, gnss_withheld
     from .io.dataset import read_dataset
     from .integrity.online import IntegrityMonitor
     from .io.stream_outputs import FolderSink, MemorySink
@@ -1761,6 +1761,8 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
     duration = rec.t_end_s - rec.t_start_s
     processing = t_done - t_read
     _, used = _events(rec, options)
+    if used is not None and "gnss" in options.aiding.withhold_after_s:  # --without gnss --after T: not used after T
+        used = used.select(used.t_s <= options.aiding.withhold_after_s["gnss"])
     peak = psutil.Process().memory_info().rss / 2**20
     try:
         import resource
@@ -1785,8 +1787,8 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
                       "startup_s": online["startup"]["wall_s"]},
         "real_time_factor": duration / processing if processing > 0 else None,
         "peak_memory_mb": peak,
-        "gnss_withheld": [list(o) for o in options.gnss.outages],
-        "gnss_outages": [list(o) for o in gnss_outages(used.t_s)] if used is not None else [],
+        "gnss_withheld": gnss_withheld(options, rec.t_end_s),
+        "gnss_outages": [list(o) for o in gnss_outages(used.t_s, t_end_s=rec.t_end_s)] if used is not None else [],
         "diagnostics": online["notes"] + [r["message"] + "; " + r["action"] for r in online["recoveries"]],
         "notes": list(rec.notes),
         "integrity": integrity,

@@ -80,12 +80,13 @@ def cmd_report(args) -> int:
     return 0
 
 
-def report_after_run(args, rec, options, summary: dict) -> None:
-    """``fgnav run --report``: the causal solution (offline mode) and the report, after the run's outputs."""
+def report_after_run(args, rec, options, summary: dict, stage: Path | None = None) -> None:
+    """``fgnav run --report``: the causal solution (offline mode) and the report, after the run's outputs,
+    into ``stage`` (the run's staging folder; default ``--out``)."""
     from .report.forward import write_forward
     from .report.html import build_report
 
-    out = Path(args.out)
+    out = Path(stage or args.out)
     run_cpu_s = time.process_time()  # this process so far: reading, solving, writing the run's outputs
     if options.mode != "online":
         meta = write_forward(rec, options, out)
@@ -94,15 +95,15 @@ def report_after_run(args, rec, options, summary: dict) -> None:
         else:
             print(f"  forward solution not computed: {meta['reason']}")
     t0, c0 = time.perf_counter(), time.process_time()
-    path, info = build_report(out, tolerance_h_m=args.tolerance_h, dataset=args.dataset)
+    path, info = build_report(out, tolerance_h_m=args.tolerance_h, dataset=args.dataset, shown_as=args.out)
     info["seconds"], info["cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
     tm = summary.get("timings_s", {})
-    _print(path, info, tm.get("total_s") or tm.get("processing_s"), run_cpu_s)
+    _print(Path(args.out) / path.name, info, tm.get("total_s") or tm.get("processing_s"), run_cpu_s)
 
 
-def report_after_compare(args) -> None:
-    """``fgnav compare --report``."""
+def report_after_compare(args, stage: Path | None = None) -> None:
+    """``fgnav compare --report``, into ``stage`` (the comparison's staging folder; default ``--out``)."""
     from .report.html.compare_report import build_compare_report
 
-    path, info = build_compare_report(Path(args.out), tolerance_h_m=args.tolerance_h)
-    _print(path, info)
+    path, info = build_compare_report(Path(stage or args.out), tolerance_h_m=args.tolerance_h, shown_as=args.out)
+    _print(Path(args.out) / path.name, info)

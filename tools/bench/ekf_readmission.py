@@ -28,15 +28,18 @@ def main(argv=None) -> int:
     ap.add_argument("--every", type=float, default=180.0)
     ap.add_argument("--duration", type=float, default=60.0)
     ap.add_argument("--after", type=float, default=5.0, help="seconds after each outage left out of the second RMS")
+    ap.add_argument("--without", default="", help="sensors left out, e.g. odometer,nhc (the IMU + GNSS core)")
     a = ap.parse_args(argv)
     rec = read_dataset(a.dataset)
     opt = RunOptions(progress=False)
     outages = periodic_outages(rec.t_start_s, rec.t_end_s, a.every, a.duration)
     opt.gnss.outages = outages
+    opt.without = [w for w in a.without.split(",") if w]
     problem = Problem(rec, opt)
     t_gnss = problem.gnss.gd.t_s
     ends = np.array([s + d for s, d in outages])
-    print(f"{a.dataset}: {rec.t_end_s - rec.t_start_s:.0f} s, {len(outages)} outages of {a.duration:g} s every {a.every:g} s")
+    print(f"{a.dataset}: {rec.t_end_s - rec.t_start_s:.0f} s, {len(outages)} outages of {a.duration:g} s every {a.every:g} s"
+          + (f", without {a.without}" if a.without else ""))
     print(f"{'re-admission':>14s} {'GNSS-on RMS m':>14s} {'without post':>13s} {'ratio':>6s} {'worst post m':>13s} {'CPU s':>6s}")
     for name, ko in (("off", KalmanOptions(readmit_after_s=0.0)), ("on", KalmanOptions())):
         c0 = time.process_time()

@@ -23,9 +23,10 @@ ABSENT_FORWARD = ("This run folder has no causal solution (trajectory_forward.cs
 
 
 def build_report(out_dir, tolerance_h_m: float | None = None, truth=None, dataset=None,
-                 path: Path | None = None) -> tuple[Path, dict]:
+                 path: Path | None = None, shown_as=None) -> tuple[Path, dict]:
     """Write ``report.html`` into ``out_dir`` (or ``path``); returns ``(path, info)`` with ``seconds``,
-    ``bytes`` and per-section ``levels``."""
+    ``bytes`` and per-section ``levels``.  ``shown_as``: the folder name the page shows (the final
+    ``--out`` when ``out_dir`` is the staging folder of a run's output transaction)."""
     t0 = time.perf_counter()
     rf = read_run_folder(out_dir, dataset=dataset, truth=truth)
     acc = an.accuracy(rf.traj)
@@ -40,7 +41,7 @@ def build_report(out_dir, tolerance_h_m: float | None = None, truth=None, datase
             accuracy_section(rf, acc), separation_section(rf, sep, ABSENT_FORWARD), sensors, calibration_section(rf),
             truth]
     name = rf.summary.get("dataset", {}).get("name", Path(out_dir).name)
-    text = render(f"fgnav quality-control report: {name}", f"run folder {Path(out_dir).resolve()}", secs,
+    text = render(f"fgnav quality-control report: {name}", f"run folder {Path(shown_as or out_dir).resolve()}", secs,
                   footer=f"fgnav report; tables read from {Path(out_dir).resolve()}")
     dest = Path(path) if path is not None else Path(out_dir) / REPORT_NAME
     write_page(dest, text)

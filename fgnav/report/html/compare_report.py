@@ -47,10 +47,11 @@ def _read(out: Path) -> tuple[dict, dict[str, pd.DataFrame], dict[str, pd.DataFr
     return cmp, trajs, errs
 
 
-def build_compare_report(out_dir, tolerance_h_m: float | None = None, path=None) -> tuple[Path, dict]:
+def build_compare_report(out_dir, tolerance_h_m: float | None = None, path=None, shown_as=None) -> tuple[Path, dict]:
     """Write the comparison's ``report.html``; returns ``(path, info)`` as :func:`build_report`."""
     t0 = time.perf_counter()
     out = Path(out_dir)
+    shown = Path(shown_as or out_dir)
     cmp, trajs, errs = _read(out)
     outages = [tuple(o) for o in cmp.get("gnss_outages", [])]
     marks = fg.spans(outages, fg.OUTAGE_FILL)
@@ -62,8 +63,8 @@ def build_compare_report(out_dir, tolerance_h_m: float | None = None, path=None)
                     "<p>Per-sensor residuals, robust weights and calibration come from one method's run folder: "
                     "'fgnav run DATASET --out OUT --report'.</p>")]
     d = cmp.get("dataset", {})
-    text = render(f"fgnav comparison report: {d.get('name', out.name)}", f"comparison folder {out.resolve()}", secs,
-                  footer=f"fgnav report; tables read from {out.resolve()}")
+    text = render(f"fgnav comparison report: {d.get('name', out.name)}", f"comparison folder {shown.resolve()}", secs,
+                  footer=f"fgnav report; tables read from {shown.resolve()}")
     dest = Path(path) if path is not None else out / REPORT_NAME
     write_page(dest, text)
     return dest, {"seconds": time.perf_counter() - t0, "bytes": dest.stat().st_size,
