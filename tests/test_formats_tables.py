@@ -2,6 +2,8 @@
 and the x-io NGIMU walks of the gait-tracking recordings read without a hand conversion."""
 from __future__ import annotations
 
+import re
+
 from pathlib import Path
 
 import numpy as np
@@ -83,9 +85,13 @@ def test_gait_walks_read_without_a_hand_conversion(tmp_path, walk):
     assert main(["convert", "imu-table", str(src), "--mapping", str(tmp_path / "map.yaml"), "--out", str(tmp_path / "ds")]) == 0
     rec = read_dataset(tmp_path / "ds")
     raw = pd.read_csv(src).drop_duplicates()
-    assert len(rec.imu) == raw.iloc[:, 0].nunique()  # the logger's repeated rows dropped
+    t_raw = np.unique(raw.iloc[:, 0].to_numpy(float))  # the logger's repeated rows dropped
+    assert np.isin(np.round(t_raw, 9), np.round(rec.imu.t_s, 9)).all()  # every recorded sample kept
+    # and the reader's bridging of the logger's short gaps (docs/dataset-format.md) is what it added
+    inserted = sum(int(m.group(1)) for n in rec.notes for m in [re.search(r"\((\d+) sample\(s\) inserted\)", n)] if m)
+    assert len(rec.imu) == len(t_raw) + inserted
     # at rest at the start (upstream: the walks start standing): |f| = 1 g of the raw file, in m/s^2
-    first = rec.imu.t_s < rec.imu.t_s[0] + 0.5
+    first = np.isin(np.round(rec.imu.t_s, 9), np.round(t_raw[t_raw < t_raw[0] + 0.5], 9))  # recorded samples only
     f_raw = np.linalg.norm(raw[raw.iloc[:, 0] < raw.iloc[0, 0] + 0.5].iloc[:, 4:7].to_numpy(), axis=1).mean()
     assert np.linalg.norm(rec.imu.accel_mps2[first], axis=1).mean() == pytest.approx(f_raw * G0, rel=1e-6)
     assert f_raw == pytest.approx(1.0, abs=0.02)
