@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import argparse
 from pathlib import Path
+from typing import TYPE_CHECKING
 
-import numpy as np
-import pandas as pd
+if TYPE_CHECKING:
+    import numpy as np
 
 from .errors import ConfigError, DataError
 
@@ -44,6 +45,9 @@ def _override(text: str):
 
 def _read_data(path, model) -> np.ndarray:
     """(N, p) measurements at the model's epochs from a CSV with ``t_s`` and one column per measurement."""
+    import numpy as np
+    import pandas as pd
+
     try:
         df = pd.read_csv(path)
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
@@ -68,6 +72,8 @@ def _read_data(path, model) -> np.ndarray:
 
 
 def cmd_covariance(args) -> int:
+    import pandas as pd
+
     from .covariance.analysis import analyse
     from .covariance.model import load_model
     from .io.atomic import write_csv

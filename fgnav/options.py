@@ -429,19 +429,23 @@ class IntegrityOptions(_Strict):
     max_speed_mps: float = Field(default=100.0, gt=0)
     #: fixes further than this from the origin declared in dataset.yaml stop the run [m]
     max_origin_distance_m: float = Field(default=1.0e6, gt=0)
-    #: noise scale (residual scatter over stated sigma) above which a sensor is degraded / failed
+    #: noise scale (residual scatter over stated sigma) above which the status is degraded
     noise_scale_degraded: float = Field(default=2.0, gt=1)
+    #: noise scale (residual scatter over stated sigma) above which the status is failed
     noise_scale_failed: float = Field(default=10.0, gt=1)
     #: noise scale below which the stated noise is reported as pessimistic (no change of status)
     noise_scale_low: float = Field(default=0.3, gt=0, lt=1)
-    #: share of a sensor's measurements down-weighted (robust weight < 0.5): degraded / failed
+    #: share of a sensor's measurements down-weighted (robust weight < 0.5) above which the status is degraded
     downweighted_degraded: float = Field(default=0.05, gt=0, le=1)
+    #: share of a sensor's measurements down-weighted (robust weight < 0.5) above which the status is failed
     downweighted_failed: float = Field(default=0.3, gt=0, le=1)
-    #: share of GNSS epochs rejected before the solve: degraded / failed
+    #: share of GNSS epochs rejected before the solve above which the status is degraded
     rejected_degraded: float = Field(default=0.1, gt=0, le=1)
+    #: share of GNSS epochs rejected before the solve above which the status is failed
     rejected_failed: float = Field(default=0.5, gt=0, le=1)
-    #: a calibration state this many prior sigmas from zero: degraded / failed
+    #: distance of a calibration state from zero, in prior sigmas above which the status is degraded
     calibration_prior_degraded: float = Field(default=10.0, gt=0)
+    #: distance of a calibration state from zero, in prior sigmas above which the status is failed
     calibration_prior_failed: float = Field(default=30.0, gt=0)
     #: fewest measurements of a sensor for its noise scale to be judged
     min_measurements: int = Field(default=20, ge=1)

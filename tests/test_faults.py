@@ -1,7 +1,7 @@
 """The fault-injection suite (tools/faults.py) as tests: each case's declared outcome must hold.
 
-The quick cases (no solve) run unmarked; the others are ``slow``.  Cases owned by the input and
-integrity work are expected to fail until that work lands (xfail, not strict: they pass then).
+The quick cases (no solve) run unmarked; the others are ``slow``.  Every case must hold, whichever
+part of fgnav gives its behaviour (the ``owner`` column: outputs, inputs, integrity).
 """
 import sys
 from pathlib import Path
@@ -22,8 +22,6 @@ def fault_dir(tmp_path_factory):
 
 def _param(case):
     marks = [] if case.fast else [pytest.mark.slow]
-    if case.owner != "outputs":
-        marks.append(pytest.mark.xfail(reason=f"needs the {case.owner} work ({case.expect})", strict=False))
     return pytest.param(case, id=f"{case.name}-{case.mode}", marks=marks)
 
 
