@@ -64,7 +64,9 @@ def bad_receiver(tmp_path_factory):
 def test_two_pass_screening_rejects_the_bad_stretch(bad_receiver):
     ds, (a, b) = bad_receiver
     rec = read_dataset(ds)
-    sol_qc, _ = run(rec, None, RunOptions(progress=False, aiding={"gnss_qc": {"two_pass": True}}))
+    # the two-pass screening alone: the screening before the solve would take the worst epochs first
+    sol_qc, _ = run(rec, None, RunOptions(progress=False, aiding={"gnss_qc": {"two_pass": True}},
+                                          integrity={"screen_gnss": False}))
     qc = sol_qc.tables["gnss_qc"]
     rej = qc[qc.rejected == 1]
     inside = (rej.t_s >= a - 5) & (rej.t_s < b + 5)  # whole 5 s windows go

@@ -84,9 +84,13 @@ def test_town_jumps_outliers_flagged_and_no_step_at_reacquisition(town):
     az_true = np.interp(tj, truth.t_s, np.unwrap(np.radians(truth.azimuth_deg)))
     err = wrap_deg(np.degrees(az - az_true))
     assert np.abs(err).max() < 0.5 * 1.5  # following the jump would bring it to 1.5 deg
-    # GNSS outliers (up to 10 m) are down-weighted
     ge = pd.read_csv(town / "truth_gnss_errors.csv")
-    assert (sol.tables["gnss_residuals"].pos_weight.to_numpy()[ge.outlier.to_numpy() == 1] < 1).all()
+    # GNSS outliers (up to 10 m) are down-weighted, or rejected before the solve (docs/integrity.md)
+    t_out = ge.t_s.to_numpy()[ge.outlier.to_numpy() == 1]
+    gr = sol.tables["gnss_residuals"]
+    screened = {round(r["t_s"], 6) for r in summary["input"]["screened_gnss_epochs"]}
+    w = dict(zip(np.round(gr.t_s.to_numpy(), 6), gr.pos_weight.to_numpy(), strict=True))
+    assert all(round(t, 6) in screened or w[round(t, 6)] < 1 for t in t_out)
     # the tunnel exit: consecutive outputs step no more than the truth does, plus a few of their own sigmas
     tab = sol.navigation_table()
     t = tab.t_s.to_numpy()
