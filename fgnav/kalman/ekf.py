@@ -154,7 +154,6 @@ class ErrorStateEkf:
         weight = np.ones((M, 6))
         bias_proc = p.bias_proc
         t_kf = p.t_kf
-        gap_s, since = 0.0, 0  # the last GNSS gap and the epochs since it ended (re-admission)
         for i in range(K):
             Phi = None
             if i > 0:
@@ -168,11 +167,7 @@ class ErrorStateEkf:
             m = epoch_at_kf[i]
             if m >= 0:
                 meas = self.meas.linearise(x, int(m))
-                if m > 0 and gd.t_s[m] - gd.t_s[m - 1] >= self.opt.readmit_after_s > 0:
-                    gap_s, since = float(gd.t_s[m] - gd.t_s[m - 1]), 0  # GNSS returns: re-admission
-                gate = self.opt.readmission_gate(gap_s, since)
-                since += 1
-                dx, P, info = kalman_update(P, meas, self.gating, gate)
+                dx, P, info = kalman_update(P, meas, self.gating, self.opt.gate_nis)
                 x = x.inject(dx, L)
                 G = reset_jacobian(dx[L.TH], L)
                 P = G @ P @ G.T

@@ -35,14 +35,6 @@ class KalmanOptions(BaseModel):
     initial_gyro_bias : {"alignment", "zero"}
         Initial gyro-bias estimate: the alignment's stationary guess (what the graph starts from)
         or zero.  The prior covariance is the graph's either way.
-    readmit_after_s, readmit_epochs, readmit_scale_s : float, int, float
-        GNSS re-admission after an outage of at least ``readmit_after_s`` [s]: for the first
-        ``readmit_epochs`` epochs the gate is widened by ``(1 + T / readmit_scale_s)^2`` for an outage
-        of ``T`` seconds.  The filter's predicted drift over a long outage is a linearised figure; when
-        the drift is larger, the S2 gate down-weights the returning fixes and the filter holds its own
-        drift for seconds (15-22 m after 3 of 77 60-s outages of a 4 h drive, as reported).  A widened gate
-        lets them in while a gross outlier (a NIS of thousands) stays gated.  ``readmit_after_s: 0``
-        turns it off.
     """
 
     model_config = ConfigDict(extra="forbid")
@@ -52,15 +44,6 @@ class KalmanOptions(BaseModel):
     cov_step_s: float = Field(default=0.1, gt=0)
     heading_hold: bool = False
     initial_gyro_bias: Literal["alignment", "zero"] = "alignment"
-    readmit_after_s: float = Field(default=10.0, ge=0)
-    readmit_epochs: int = Field(default=3, ge=1)
-    readmit_scale_s: float = Field(default=10.0, gt=0)
-
-    def readmission_gate(self, gap_s: float, epochs_since: int) -> float:
-        """The GNSS gate of an epoch ``epochs_since`` epochs after a gap of ``gap_s`` seconds."""
-        if self.readmit_after_s <= 0 or gap_s < self.readmit_after_s or epochs_since >= self.readmit_epochs:
-            return self.gate_nis
-        return self.gate_nis * (1.0 + gap_s / self.readmit_scale_s) ** 2
 
     def gating_for(self, robust: str) -> str:
         """Resolved gating (``"none"`` or ``"s2"``) given the graph's robust kernel."""

@@ -1,5 +1,6 @@
-"""EKF re-admission of GNSS after outages: GNSS-on horizontal RMS with and without the first epochs after
-each outage, re-admission off and on (fgnav.kalman.options.KalmanOptions.readmit_*).
+"""EKF and GNSS after outages: GNSS-on horizontal RMS with and without the first epochs after each
+outage, with the S2 gating and without it -- the check that a gated filter does not hold its own drift
+when GNSS returns (if it does, the first RMS is well above the second with gating, not without).
 
     python tools/bench/ekf_readmission.py DATASET [--every 180 --duration 60 --after 5]
 
@@ -40,8 +41,8 @@ def main(argv=None) -> int:
     ends = np.array([s + d for s, d in outages])
     print(f"{a.dataset}: {rec.t_end_s - rec.t_start_s:.0f} s, {len(outages)} outages of {a.duration:g} s every {a.every:g} s"
           + (f", without {a.without}" if a.without else ""))
-    print(f"{'re-admission':>14s} {'GNSS-on RMS m':>14s} {'without post':>13s} {'ratio':>6s} {'worst post m':>13s} {'CPU s':>6s}")
-    for name, ko in (("off", KalmanOptions(readmit_after_s=0.0)), ("on", KalmanOptions())):
+    print(f"{'gating':>14s} {'GNSS-on RMS m':>14s} {'without post':>13s} {'ratio':>6s} {'worst post m':>13s} {'CPU s':>6s}")
+    for name, ko in (("none", KalmanOptions(gating="none")), ("s2", KalmanOptions(gating="s2"))):
         c0 = time.process_time()
         sol = run_ekf(problem, ko)
         cpu = time.process_time() - c0
