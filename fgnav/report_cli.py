@@ -49,7 +49,7 @@ def add_parsers(sub) -> None:
         g.add_argument("--report", action="store_true",
                        help="also write OUT/report.html" + (" (and the EKF's causal solution, trajectory_forward.csv, "
                                                             "for the forward/smoothed check)" if name == "run" else ""))
-        _report_flags(g, with_truth=False)
+        _report_flags(g, with_truth=name == "run")
 
 
 def _print(path: Path, info: dict, run_s: float | None = None, run_cpu_s: float | None = None) -> None:
@@ -95,7 +95,8 @@ def report_after_run(args, rec, options, summary: dict, stage: Path | None = Non
         else:
             print(f"  forward solution not computed: {meta['reason']}")
     t0, c0 = time.perf_counter(), time.process_time()
-    path, info = build_report(out, tolerance_h_m=args.tolerance_h, dataset=args.dataset, shown_as=args.out)
+    path, info = build_report(out, tolerance_h_m=args.tolerance_h, dataset=args.dataset, shown_as=args.out,
+                              truth=args.truth)
     info["seconds"], info["cpu_s"] = time.perf_counter() - t0, time.process_time() - c0
     tm = summary.get("timings_s", {})
     _print(Path(args.out) / path.name, info, tm.get("total_s") or tm.get("processing_s"), run_cpu_s)
