@@ -594,8 +594,19 @@ class Terminated(KeyboardInterrupt):
     """SIGTERM, raised where Python next runs (like SIGINT's KeyboardInterrupt), so that the same clean-up runs."""
 
 
+#: the signal received, if any: an extension module whose import a signal interrupts reports it as an
+#: ``ImportError: initialization failed`` (seen with SIGTERM 0.8-1.3 s into a run), not as the signal
+_RECEIVED: list[int] = []
+
+
 def _on_sigterm(signum, frame):
+    _RECEIVED.append(signum)
     raise Terminated()
+
+
+def _on_sigint(signum, frame):
+    _RECEIVED.append(signum)
+    raise KeyboardInterrupt()
 
 
 def _output_paths(args) -> list[Path]:
@@ -627,12 +638,15 @@ def main(argv=None) -> int:
     if threading.current_thread() is not threading.main_thread():
         return _main(argv)
     previous = signal.signal(signal.SIGTERM, _on_sigterm)
-    if signal.getsignal(signal.SIGINT) is _exit_during_start_up:
-        signal.signal(signal.SIGINT, signal.default_int_handler)
+    previous_int = signal.getsignal(signal.SIGINT)
+    if previous_int in (_exit_during_start_up, signal.default_int_handler):
+        signal.signal(signal.SIGINT, _on_sigint)
     try:
         return _main(argv)
     finally:
         signal.signal(signal.SIGTERM, _AT_IMPORT[signal.SIGTERM] if previous is _exit_during_start_up else previous)
+        if signal.getsignal(signal.SIGINT) is _on_sigint:
+            signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def _main(argv) -> int:
@@ -673,6 +687,11 @@ def _main(argv) -> int:
     except MemoryError:
         return fail(EXIT_INTERNAL, "out of memory: try a shorter recording or a larger --keyframe-interval")
     except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, never a traceback without -v
+        if _RECEIVED:  # the signal surfaced as another exception (an interrupted extension import)
+            sig = _RECEIVED[-1]
+            print(f"fgnav: {'terminated (SIGTERM)' if sig == signal.SIGTERM else 'interrupted'}; the previous outputs "
+                  "are kept", file=sys.stderr)
+            return EXIT_SIGTERM if sig == signal.SIGTERM else EXIT_SIGINT
         import numpy as np
 
         if isinstance(exc, np.linalg.LinAlgError):
