@@ -3,10 +3,7 @@ from __future__ import annotations
 
 import logging
 import time
-import psutil
 
-from . import __version__
-from .evaluate import gnss_outages
 from .graph.kinematic import KinematicProblem
 from .graph.problem import Problem
 from .io.dataset import read_dataset
@@ -15,6 +12,7 @@ from .options import RunOptions
 from .recording import Recording
 from .solution import Solution
 from .solvers.batch import smooth
+from .summary import run_summary
 
 log = logging.getLogger("fgnav")
 
@@ -26,39 +24,24 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
     """
     options = options or RunOptions()
     progress = options.progress if progress is None else progress
-    if options.mode == "online":  # replay as a stream through the fixed-lag smoother (issue 6)
+    if options.mode == "online":  # replay as a stream through the fixed-lag smoother (docs/online.md)
         from .online import run_online
         return run_online(dataset, out_dir, options, progress)
     t_start = time.perf_counter()
     rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
     t_read = time.perf_counter()
-    problem = Problem(rec, options) if rec.imu is not None else KinematicProblem(rec, options)  # no IMU: issue 8
+    problem = Problem(rec, options) if rec.imu is not None else KinematicProblem(rec, options)  # no IMU (docs/ranges.md)
     t_build = time.perf_counter()
     sol = smooth(problem, progress=progress)
     t_done = time.perf_counter()
-    duration = rec.t_end_s - rec.t_start_s
     processing = t_done - t_read
     sol.stats["timings_s"].update(read_s=t_read - t_start, build_s=t_build - t_read, total_s=t_done - t_start)
-    summary = {
-        "fgnav_version": __version__,
-        "dataset": {"name": rec.config.name, "source": rec.source, "t_start_s": rec.t_start_s,
-                    "t_end_s": rec.t_end_s, "duration_s": duration, "imu_samples": 0 if rec.imu is None else len(rec.imu),
-                    "gnss_epochs_total": 0 if rec.gnss is None else len(rec.gnss),
-                    "gnss_epochs_used": 0 if problem.gnss is None else len(problem.gnss.gd.t_s)},
-        "origin": {"lat_deg": rec.frame.lat0_deg, "lon_deg": rec.frame.lon0_deg, "h_m": rec.frame.h0_m},
-        "mode": options.mode,
-        "options": options.model_dump(mode="json"),
-        "alignment": sol.alignment,
-        "solver": {k: v for k, v in sol.stats.items() if k != "timings_s" and k != "factors"},
-        "factors": sol.stats["factors"],
-        "timings_s": sol.stats["timings_s"],
-        "real_time_factor": duration / processing if processing > 0 else None,
-        "peak_memory_mb": psutil.Process().memory_info().rss / 2**20,
-        "gnss_withheld": [list(o) for o in options.gnss.outages],
-        "gnss_outages": [] if problem.gnss is None else [list(o) for o in gnss_outages(problem.gnss.gd.t_s)],
-        "diagnostics": sol.diagnostics,
-        "notes": list(rec.notes),
-    }
+    summary = run_summary(
+        rec, options, mode=options.mode, gnss_used_t_s=None if problem.gnss is None else problem.gnss.gd.t_s,
+        gnss_epochs_used=0 if problem.gnss is None else len(problem.gnss.gd.t_s), alignment=sol.alignment,
+        sections={"solver": {k: v for k, v in sol.stats.items() if k != "timings_s" and k != "factors"},
+                  "factors": sol.stats["factors"]},
+        timings_s=sol.stats["timings_s"], processing_s=processing, diagnostics=sol.diagnostics)
     if out_dir is not None:
         write_solution(sol, out_dir, summary)
     return sol, summary

@@ -237,7 +237,7 @@ def test_propagated_state_follows_the_imu_and_its_covariance_grows(demo):
     states = []
     for m in range(len(g.t_s)):
         k = imu.t_s <= g.t_s[m]
-        sel = k & (imu.t_s > (nav.imu.t_last if np.isfinite(nav.imu.t_last) else -1))
+        sel = k & (imu.t_s > (nav.streams.imu.t_last if np.isfinite(nav.streams.imu.t_last) else -1))
         nav.push_imu(imu.t_s[sel], imu.gyro_radps[sel], imu.accel_mps2[sel], imu.dt_s[sel])
         nav.push_gnss(g.select(np.array([m])))
         # half a second more IMU beyond the fix: the propagated state runs ahead of the keyframe
@@ -250,7 +250,7 @@ def test_propagated_state_follows_the_imu_and_its_covariance_grows(demo):
     tr = rec.truth
     nees = []
     for p, kf in states:
-        assert p.t_s == pytest.approx(nav.imu.t_last if p is states[-1][0] else p.t_s)
+        assert p.t_s == pytest.approx(nav.streams.imu.t_last if p is states[-1][0] else p.t_s)
         assert p.t_s >= kf.t_s
         if p.t_s > kf.t_s + 0.1:
             # propagating adds uncertainty: position variance only grows over the tail
@@ -271,10 +271,11 @@ def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
         def update(self, row):
             super().update(row)
             if len(self.updates) % 50 == 0:
-                n = nav_holder[0]
-                sizes.append((row["t_s"], len(n.key_time), len(n.imu), n.imu.capacity, n.smoother.size()["factor_slots"],
-                              len(n.smoother.times), n.block_keys.size(), len(n._lin_records), len(n.node_t),
-                              len(n._last_use)))
+                n = nav_holder[0].s
+                imu = nav_holder[0].streams.imu
+                sizes.append((row["t_s"], len(n.key_time), len(imu), imu.capacity, n.smoother.size()["factor_slots"],
+                              len(n.smoother.times), n.block_keys.size(), len(n.lin_records), len(n.node_t),
+                              len(n.last_use)))
 
     nav_holder = []
     sink = Probe(rec.frame)
@@ -340,9 +341,9 @@ def test_car_with_odometer_runs_online_without_recoveries(tmp_path):
     start = s["startup"]["startups"][0]["t_s"]
     assert start < rec.t_end_s - 40.0  # the online part spans a calibration node boundary or nearly
     # one calibration variable per node of the stream (before the fix: a new one every window)
-    n_nodes = int(np.floor((rec.t_end_s - nav.t_origin) / o.aiding.odometer.calibration_interval_s)) + 1
-    assert 1 <= nav.block_keys.created("o") <= n_nodes
-    assert any(chr(gtsam.Symbol(k).chr()) == "o" for k in nav.key_time)
+    n_nodes = int(np.floor((rec.t_end_s - nav.s.t_origin) / o.aiding.odometer.calibration_interval_s)) + 1
+    assert 1 <= nav.s.block_keys.created("o") <= n_nodes
+    assert any(chr(gtsam.Symbol(k).chr()) == "o" for k in nav.s.key_time)
     sol = sink.solution("lag")
     m, _ = errors(sol, rec.truth)
     # positions within their own 3 sigma (velocity and attitude are not checked: on this short drive
@@ -624,15 +625,15 @@ def test_reweighting_at_a_converged_estimate_replaces_no_factor(demo):
     rec = cut(demo, 100.0)
     nav = replay(rec, online_options(lag_s=10.0), MemorySink(rec.frame))
     assert not nav.summary()["recoveries"]
-    win, t = nav._last_window, nav.kfs[-1].t
+    win, t = nav.s.last_window, nav.s.kfs[-1].t
     assert any(b.name == "nhc" for b in win.blocks)
     for _ in range(5):  # converges: each pass replaces only what moved by more than the tolerance
-        if nav._irls(win, t) == 0:
+        if nav.reweighter.now(nav.s, win, t) == 0:
             break
     else:
         raise AssertionError("re-weighting kept replacing factors at a fixed stream")
     n_before = nav.stats.irls_replacements
-    assert nav._irls(win, t) == 0
+    assert nav.reweighter.now(nav.s, win, t) == 0
     assert nav.stats.irls_replacements == n_before
 
 
@@ -682,7 +683,7 @@ def test_odometer_distance_windows_are_reported_as_not_used_online(demo, caplog)
     assert any("distance_window_m = 500 m is not used online" in n for n in s["notes"])
     assert "distance_window_m = 500 m is not used online" in caplog.text
     assert not s["recoveries"] and nav.stats.dropped_factors == 0
-    assert nav._delay_of.get("odometer", 0.0) > 0  # the odometer block ran, with its speed factors
+    assert nav.windows.delay_of.get("odometer", 0.0) > 0  # the odometer block ran, with its speed factors
 
 
 def test_startup_that_cannot_be_loaded_is_retried(demo, monkeypatch):

@@ -37,6 +37,7 @@ from .blocks import SensorBlock
 from .camera_block import CameraBlock
 from .lidar_block import LidarBlock
 from .gnss_block import GnssBlock
+from .initial import WindowedInitializer
 from .keyframes import choose_keyframes
 from .nhc_block import NhcBlock
 from .odometer_block import OdometerBlock
@@ -302,6 +303,10 @@ class Problem(BlockHost):
                 self.skipped[b.name] = str(exc)
                 self.blocks.remove(b)
         return self
+
+    def initializer(self, progress=None) -> WindowedInitializer:
+        """The initialiser of the inertial backbone (alignment, then growing windows solved forward)."""
+        return WindowedInitializer(self, progress=progress)
 
     # ------------------------------------------------------------------ checks
     def _check_imu_coverage(self):

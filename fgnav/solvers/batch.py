@@ -18,7 +18,6 @@ from tqdm.auto import tqdm
 from ..alignment import alignment_diagnostics
 from ..calibration import report as calibration_report
 from ..errors import UnderconstrainedError
-from ..graph.initial import WindowedInitializer
 from ..graph.problem import Problem
 from ..solution import Solution
 from .marginals import QrMarginals
@@ -127,24 +126,14 @@ def _linearization_change(old: list, new: list) -> float:
     return max(d, default=0.0)
 
 
-def smooth(problem: Problem, progress: bool = False) -> Solution:
-    """Full-trajectory smoothing of ``problem`` with marginal covariances of every state."""
-    opts = problem.opt.solver
-    timings = {}
-    t0 = time.perf_counter()
+def outer_loop(problem, values, opts, progress: bool = False):
+    """LM to convergence, then the linearised factors rebuilt, the robust weights and the gravity of
+    every IMU interval refreshed, until none of these moves (``opts.outer_tol_sigma``, weights by
+    1e-3, gravity by 1e-6 m/s^2) or ``opts.max_outer_iterations`` passes.
 
-    bar = tqdm(total=problem.K, desc="initialising", unit="kf", disable=not progress, leave=False)
-
-    def window_progress(n, total):
-        bar.update(n - bar.n)
-
-    make_init = getattr(problem, "initializer", None)  # a backbone may bring its own (IMU-less: issue 8)
-    init = make_init(progress=window_progress) if make_init else WindowedInitializer(problem, progress=window_progress)
-    values = init.run(lambda g, v: levenberg_marquardt(problem, g, v, opts)[0])
-    bar.close()
-    timings["initialisation_s"] = time.perf_counter() - t0
-
-    t1 = time.perf_counter()
+    Returns ``(values, LM iterations, outer passes)``.  The batch smoother and the online start-up
+    both solve this way.
+    """
     iterations, outer = 0, 0
     lin = problem.linearization_point(values)
     for outer in range(1, opts.max_outer_iterations + 1):
@@ -159,6 +148,27 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
         log.debug("outer %d: LM %d it, error %.6g, d_lin %.2e sigma, d_weight %.2e, d_gravity %.2e", outer, its, err, d_lin, d_w, d_grav)
         if d_lin < opts.outer_tol_sigma and d_w < 1e-3 and d_grav < 1e-6:
             break
+    return values, iterations, outer
+
+
+def smooth(problem: Problem, progress: bool = False) -> Solution:
+    """Full-trajectory smoothing of ``problem`` with marginal covariances of every state."""
+    opts = problem.opt.solver
+    timings = {}
+    t0 = time.perf_counter()
+
+    bar = tqdm(total=problem.K, desc="initialising", unit="kf", disable=not progress, leave=False)
+
+    def window_progress(n, total):
+        bar.update(n - bar.n)
+
+    init = problem.initializer(progress=window_progress)  # each backbone brings its own
+    values = init.run(lambda g, v: levenberg_marquardt(problem, g, v, opts)[0])
+    bar.close()
+    timings["initialisation_s"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    values, iterations, outer = outer_loop(problem, values, opts, progress=progress)
     graph = problem.graph(values)
     values, gn_steps, final_error = gauss_newton_polish(graph, values)
     timings["optimisation_s"] = time.perf_counter() - t1

@@ -36,15 +36,13 @@ from dataclasses import dataclass
 import gtsam
 import numpy as np
 
+from .gtsam_errors import MarginalisationError, is_marginalisation_failure
+
 log = logging.getLogger("fgnav")
 
 #: virtual timestamps of the IFLS engine
 _KEEP_TS = 1.0e12
 _DROP_TS = 0.0
-
-
-class MarginalisationError(RuntimeError):
-    """The requested variables could not be marginalised (the caller rebuilds the smoother)."""
 
 
 @dataclass
@@ -163,7 +161,7 @@ class FixedLagSmoother:
             try:
                 self._ifls.update(g, values, ts, remove)
             except RuntimeError as exc:
-                if marginalize and "arginaliz" in str(exc):
+                if marginalize and is_marginalisation_failure(exc):
                     raise MarginalisationError(str(exc)) from None
                 raise
             for k in marginalize:  # the elimination times of marginalised variables (it grew by 200 bytes an update)
