@@ -23,7 +23,6 @@ only, labelled as such.
 from __future__ import annotations
 
 import concurrent.futures
-import importlib
 import json
 import multiprocessing
 import resource
@@ -79,50 +78,22 @@ def run_online(rec: Recording, opt: RunOptions, kopt: KalmanOptions) -> Solution
 #: method name -> ``fn(recording, run_options, kalman_options) -> Solution``
 METHODS: dict[str, Callable] = {"batch": run_batch, "online": run_online, "ekf": run_ekf, "rts": run_rts}
 
-#: methods provided by optional modules: name -> (module, function); used as soon as the module has it
-PLANNED_METHODS: dict[str, tuple[str, str]] = {}
-
-
-def register_method(name: str, fn: Callable) -> None:
-    """Add a method ``fn(recording, run_options, kalman_options) -> Solution`` to :data:`METHODS`."""
-    METHODS[name] = fn
-
-
 def method_function(name: str) -> Callable:
-    """The function of a method name; planned methods are looked up in their module.
+    """The function of a method name.
 
     Raises
     ------
     FgnavError
-        Unknown method, or a planned one whose implementation has not landed yet.
+        Unknown method.
     """
     if name in METHODS:
         return METHODS[name]
-    if name in PLANNED_METHODS:
-        mod, fn = PLANNED_METHODS[name]
-        try:
-            f = getattr(importlib.import_module(mod), fn)
-        except (ImportError, AttributeError):
-            raise FgnavError(
-                f"method {name!r} is not available (it needs {mod}.{fn}); "
-                f"available: {', '.join(available_methods())}"
-            ) from None
-        METHODS[name] = f
-        return f
     raise FgnavError(f"unknown method {name!r}; available: {', '.join(available_methods())}")
 
 
 def available_methods() -> list[str]:
-    """Names of the methods that can run now."""
-    out = list(METHODS)
-    for name, (mod, fn) in PLANNED_METHODS.items():
-        if name not in out:
-            try:
-                getattr(importlib.import_module(mod), fn)
-                out.append(name)
-            except (ImportError, AttributeError):
-                pass
-    return out
+    """Names of the methods that can run."""
+    return list(METHODS)
 
 
 def parse_methods(text) -> list[str]:
@@ -215,10 +186,8 @@ def _jsonable(d):
 
 def used_gnss_epochs(rec: Recording, opt: RunOptions) -> np.ndarray:
     """Epochs of the GNSS the methods use: outages withheld, inside the IMU span."""
-    try:
-        from .graph.gnss_block import withhold_outages
-    except ImportError:  # older layout
-        from .graph.problem import withhold_outages
+    from .graph.gnss_block import withhold_outages
+
     g = withhold_outages(rec.gnss, opt.gnss.outages)
     t = g.t_s
     return t[(t >= rec.t_start_s) & (t <= rec.t_end_s)]

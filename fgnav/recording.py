@@ -5,7 +5,7 @@ A :class:`Recording` knows nothing of files (see :mod:`fgnav.io`) nor of GTSAM (
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field, replace
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -148,7 +148,3 @@ class Recording:
         if not ts:
             raise ValueError("a recording without IMU needs at least one timed stream")
         return ts
-
-    def with_gnss(self, gnss: GnssStream | None) -> "Recording":
-        """A copy with another GNSS stream (e.g. with outages cut out)."""
-        return replace(self, gnss=gnss)

@@ -113,7 +113,7 @@ def vio(tmp_path_factory):
     from fgnav.io.dataset import read_dataset
     from fgnav.sim import runner
     from fgnav.sim.camera import CameraSim
-    from fgnav.sim.scenarios import CarS1
+    from fgnav.sim.car_s1 import CarS1
 
     folder = tmp_path_factory.mktemp("vio")
     runner.write(runner.run(CarS1(duration_s=240.0, sensors=(CameraSim(),)), seed=3), folder)

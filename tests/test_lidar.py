@@ -259,7 +259,7 @@ def street(tmp_path_factory):
     from fgnav.io.dataset import read_dataset
     from fgnav.sim import runner
     from fgnav.sim.lidar import LidarSim
-    from fgnav.sim.scenarios import CarS1
+    from fgnav.sim.car_s1 import CarS1
 
     folder = tmp_path_factory.mktemp("street")
     # a sparse lidar mounted turned and offset, so that a wrong extrinsic would show

@@ -15,7 +15,7 @@ from fgnav.recording import ImuStream
 from fgnav.sensors.imu import ImuModel
 from fgnav.sim.imu import ideal_imu
 from fgnav.sim.motion import InitialMotion, MotionProfile, Segment
-from fgnav.sim.scenarios import PRESETS
+from fgnav.sim.presets import PRESETS
 from fgnav.sim.trajectory import Trajectory, VehicleModel
 from fgnav.solution import Solution
 from fgnav.transform import R_nb_to_euler, log_so3, wrap_deg

@@ -459,7 +459,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
     """A block that brings a variable nothing determines: the update fails (QR raises
     IndeterminantLinearSystem), the message names the variable and its time, the smoother is
     re-anchored on the last good marginals and the run goes on."""
-    from fgnav.graph import problem as problem_mod
+    from fgnav import registry
     from fgnav.graph.blocks import SensorBlock
 
     class Floating(SensorBlock):
@@ -493,7 +493,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
             return [gtsam.BetweenFactorVector(gtsam.symbol("y", 0), gtsam.symbol("y", 1), np.zeros(3),
                                               gtsam.noiseModel.Isotropic.Sigma(3, 1.0))]
 
-    monkeypatch.setitem(problem_mod.BLOCKS, "floating", (lambda rec: True, Floating))
+    monkeypatch.setattr(registry, "SENSORS", registry.SENSORS + (registry.Sensor("floating", lambda rec: True, Floating),))
     rec = cut(demo, 160.0)
     sink = MemorySink(rec.frame)
     with caplog.at_level("WARNING", logger="fgnav"):

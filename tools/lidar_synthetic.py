@@ -29,7 +29,7 @@ from fgnav.options import RunOptions
 from fgnav.pipeline import run
 from fgnav.sim import runner
 from fgnav.sim.lidar import LidarSim
-from fgnav.sim.scenarios import CarS1
+from fgnav.sim.car_s1 import CarS1
 from fgnav.transform import log_so3
 
 

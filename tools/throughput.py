@@ -21,7 +21,7 @@ from fgnav.options import RunOptions
 from fgnav.pipeline import run
 from fgnav.sim import runner
 from fgnav.sim.camera import CameraSim
-from fgnav.sim.scenarios import CarS1
+from fgnav.sim.car_s1 import CarS1
 from fgnav.vision.frontend import FeatureTracker
 
 

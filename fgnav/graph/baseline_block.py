@@ -22,6 +22,8 @@ reports its marginal sigma.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import gtsam
 import numpy as np
 import pandas as pd
@@ -59,6 +61,25 @@ def _runs(mask) -> list[tuple[int, int]]:
     """``(start, stop)`` index ranges where a boolean array is true."""
     edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, int), [0]])))
     return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
+
+
+@dataclass(frozen=True)
+class BaselineKalmanView:
+    """What the Kalman baselines use of the dual-antenna baseline: angles (the direction model and the
+    prepared epochs ``meas`` at keyframes ``kf``) or carrier phases (the phase model, each phase's epoch,
+    line of sight ``ph_los_w``, value ``ph_z`` [cycles], sigma), and the robust kernel."""
+
+    use_phases: bool
+    kf: np.ndarray
+    model: object
+    meas: object
+    phase_model: object | None
+    ph_t: np.ndarray | None
+    ph_epoch: np.ndarray | None
+    ph_los_w: np.ndarray | None
+    ph_z: np.ndarray | None
+    ph_sigma: np.ndarray | None
+    robust: str
 
 
 class BaselineBlock(SensorBlock):
@@ -113,26 +134,33 @@ class BaselineBlock(SensorBlock):
     def required_epochs(self) -> np.ndarray:
         return self.ph_t if self.use_phases else self.t_s
 
-    def _C_wn(self, problem, t_s) -> np.ndarray:
-        p = problem.gnss.position_guess(t_s)
-        lat, lon, _ = problem.frame.w_to_geodetic(p)
-        return problem.frame.R_wn(lat, lon)
+    def _C_wn(self, ctx, t_s) -> np.ndarray:
+        p = ctx.position_guess(t_s)
+        lat, lon, _ = ctx.frame.w_to_geodetic(p)
+        return ctx.frame.R_wn(lat, lon)
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        C = self._C_wn(problem, self.t_s)
+    def kalman_view(self) -> BaselineKalmanView:
+        """The baseline epochs for the Kalman baselines (:mod:`fgnav.kalman.aiding`)."""
+        if self.use_phases:
+            return BaselineKalmanView(True, self.kf, self.model, self.meas, self.phase_model, self.ph_t, self.ph_epoch,
+                                      self.ph_los_w, self.ph_z, self.ph_sigma, self.opt.robust)
+        return BaselineKalmanView(False, self.kf, self.model, self.meas, None, None, None, None, None, None, self.opt.robust)
+
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        C = self._C_wn(ctx, self.t_s)
         self.meas = BaselineMeasurements.from_angles(self.az, self.el, self.P_t, C)
         self.cov_u3 = self.meas.covariance_unit3()
         self.kf_at = None
         self._unit_b = gtsam.Unit3(self.model.unit_b)
         if self.use_phases:
-            self.kf = index_of(problem.t_kf, self.ph_t)
-            Cp = self._C_wn(problem, self.ph_t)[self.ph_epoch]
+            self.kf = index_of(ctx.t_kf, self.ph_t)
+            Cp = self._C_wn(ctx, self.ph_t)[self.ph_epoch]
             self.ph_los_w = np.einsum("nij,nj->ni", Cp, direction_enu(self.ph_az, self.ph_el))
             self._rows_of = np.split(np.arange(len(self.ph_z)), np.flatnonzero(np.diff(self.ph_epoch)) + 1)
             self._epoch_of_rows = np.array([int(self.ph_epoch[r[0]]) for r in self._rows_of])
         else:
-            self.kf = index_of(problem.t_kf, self.t_s)
+            self.kf = index_of(ctx.t_kf, self.t_s)
 
     def epochs(self, i0: int, i1: int) -> np.ndarray:
         """Indices of the block's epochs (angle epochs, or phase epochs) with keyframes in ``[i0, i1]``."""
@@ -191,7 +219,7 @@ class BaselineBlock(SensorBlock):
         Needs keyframes at the angle epochs; in phase mode the states are interpolated from the
         nearest keyframe (for the output table only).
         """
-        kf = self.kf if not self.use_phases else np.clip(np.searchsorted(self.problem.t_kf, self.t_s), 0, self.problem.K - 1)
+        kf = self.kf if not self.use_phases else np.clip(np.searchsorted(self.ctx.t_kf, self.t_s), 0, self.ctx.K - 1)
         R = self._R_at(values, kf)
         return self.model.tangent_error(R, self.meas), self.model.residual(R, self.meas)
 
@@ -305,10 +333,5 @@ class BaselineBlock(SensorBlock):
             msgs.append(f"baseline: the rotation about the baseline itself is unobservable from the baseline; its 1-sigma "
                         f"here (median {np.median(s_about):.3f} deg) comes from the IMU (gravity, turns)")
         return msgs
-
-    def sigma_about_baseline_deg(self, sol) -> np.ndarray:
-        """1-sigma of the rotation about the baseline axis at every keyframe [deg]."""
-        return np.degrees(np.sqrt(np.einsum("i,kij,j->k", self.model.unit_b, sol.P_pose[:, :3, :3], self.model.unit_b)))
-
 
 __all__ = ["BaselineBlock", "azimuth_elevation", "window_means"]

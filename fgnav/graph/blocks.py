@@ -38,9 +38,10 @@ class SensorBlock:
         """Times [s] that must be keyframes (measurements that tie to one exact state)."""
         return np.empty(0)
 
-    def attach(self, problem) -> None:
-        """Called once the keyframes exist: map epochs to keyframes, build what never changes."""
-        self.problem = problem
+    def attach(self, ctx) -> None:
+        """Called once the keyframes exist (``ctx``: a :class:`~fgnav.graph.context.BlockContext`, all
+        the block may read of the problem): map epochs to keyframes, build what never changes."""
+        self.ctx = ctx
 
     def insert_initial(self, values, i0: int, i1: int) -> None:
         """Insert initial values of the block's own variables touched by keyframes ``i0..i1``."""
@@ -92,14 +93,14 @@ class SensorBlock:
         a block whose factors tie to one or two neighbouring keyframes says so and is not linearised
         over its whole window to keep one factor.  Default: every keyframe (always correct).
         """
-        return 0, self.problem.K - 1
+        return 0, self.ctx.K - 1
 
     def keyframe_span(self, t0_s: float, t1_s: float, back: int = 1, ahead: int = 0) -> tuple[int, int] | None:
         """The keyframes in ``(t0_s, t1_s]`` widened by ``back`` before and ``ahead`` after (clipped), or
         None when none lies there: a :meth:`due_range` for factors on at most ``back + 1``
         consecutive keyframes (``ahead``: a block variable's factor placed at the first keyframe after
         the variable's time)."""
-        t = self.problem.t_kf
+        t = self.ctx.t_kf
         a = int(np.searchsorted(t, t0_s, side="right"))
         b = int(np.searchsorted(t, t1_s, side="right")) - 1
         if b < a and not ahead:

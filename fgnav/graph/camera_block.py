@@ -104,9 +104,9 @@ class CameraBlock(SensorBlock):
     def required_epochs(self) -> np.ndarray:
         return self.t_frames
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        self.kf_obs = index_of(problem.t_kf, self.t_obs)
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        self.kf_obs = index_of(ctx.t_kf, self.t_obs)
 
     # ------------------------------------------------------------------ geometry at an estimate
     def _check_tracks(self, values, in_window: np.ndarray):
@@ -134,8 +134,8 @@ class CameraBlock(SensorBlock):
         tracks_here = tr_sorted[starts]
         track_of = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(order))))
         kfs = np.unique(kf[order])
-        R_wc = np.zeros((self.problem.K, 3, 3))
-        c_w = np.zeros((self.problem.K, 3))
+        R_wc = np.zeros((self.ctx.K, 3, 3))
+        c_w = np.zeros((self.ctx.K, 3))
         for i in kfs:
             pose = values.atPose3(X(int(i)))
             R = pose.rotation().matrix()

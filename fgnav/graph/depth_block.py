@@ -5,6 +5,8 @@ in a ``LinearContainerFactor`` rebuilt by the outer loop, like the GNSS factors.
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 import pandas as pd
 from gtsam.symbol_shorthand import X
@@ -16,6 +18,19 @@ from .linear import linear_container, robust_weight
 
 #: Huber threshold on whitened depth residuals [sigmas]
 HUBER_K = 5.0
+
+
+@dataclass(frozen=True)
+class DepthKalmanView:
+    """What the Kalman baselines use of the depth sensor: the model, the epochs' keyframes ``kf``, depths
+    ``z`` [m] and sigmas [m], the frame, and the robust kernel (always Huber here)."""
+
+    model: DepthModel
+    kf: np.ndarray
+    z: np.ndarray
+    sigma: np.ndarray
+    frame: object
+    robust: str = "huber"
 
 
 class DepthBlock(SensorBlock):
@@ -34,9 +49,13 @@ class DepthBlock(SensorBlock):
     def required_epochs(self) -> np.ndarray:
         return self.t_s
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        self.kf = index_of(problem.t_kf, self.t_s)
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        self.kf = index_of(ctx.t_kf, self.t_s)
+
+    def kalman_view(self) -> DepthKalmanView:
+        """The depth epochs for the Kalman baselines (:mod:`fgnav.kalman.aiding`)."""
+        return DepthKalmanView(self.model, self.kf, self.z, self.sigma, self.frame)
 
     def _eval(self, values, rows):
         poses = [values.atPose3(X(int(i))) for i in self.kf[rows]]

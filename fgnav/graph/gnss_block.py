@@ -8,6 +8,7 @@ linear bias process.
 """
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass
 
 import gtsam
@@ -15,7 +16,7 @@ import numpy as np
 import pandas as pd
 from gtsam.symbol_shorthand import G, L, V, X
 
-from ..errors import InitialisationError
+from ..errors import ConfigError, InitialisationError
 from ..recording import GnssStream
 from ..sensors.gnss import GnssPositionModel, GnssVelocityModel
 from .blocks import SensorBlock
@@ -48,6 +49,31 @@ def withhold_outages(gnss: GnssStream, outages) -> GnssStream:
     return gnss.select(keep)
 
 
+@dataclass(frozen=True)
+class GnssView:
+    """What the filter uses of the GNSS sensor.
+
+    Attributes
+    ----------
+    gd : prepared epochs (``t_s``, ``kf``, ``z_w``, ``C_wn``, ``sigma_p``, ``vel_n``, ``sigma_v``)
+    pos_model, vel_model : :mod:`fgnav.sensors.gnss` models (shared with the graph's factors)
+    use_velocity : bool
+    bias : fgnav.config.GnssBias or None
+        Configured receiver position bias (Gauss-Markov, ENU).
+    """
+
+    gd: object
+    pos_model: object
+    vel_model: object
+    use_velocity: bool
+    bias: object | None
+
+    @property
+    def bias_sigma(self) -> np.ndarray | None:
+        b = self.bias
+        return None if b is None else np.array([b.sigma_e_m, b.sigma_n_m, b.sigma_u_m], float)
+
+
 class GnssBlock(SensorBlock):
     """GNSS receiver solution: antenna position (and velocity) with lever arm.
 
@@ -70,6 +96,10 @@ class GnssBlock(SensorBlock):
             raise InitialisationError("no GNSS epoch inside the IMU time span after outages were withheld")
         self.stream = gnss
         self.opt = options.gnss
+        #: per-sensor kernels (position, velocity) with optional GNC (fgnav.graph.robust, docs/ranges.md)
+        self._kernels = (kernel_from_options(self.opt), kernel_from_options(self.opt))
+        #: the GNSS screening's window scatter of every epoch (fgnav.graph.gnss_qc), None before it ran
+        self.qc_scatter = None
         cfg = rec.config.gnss
         self.lever_b = np.asarray(cfg.lever_arm_b_m, dtype=float)
         self.pos_model = GnssPositionModel(self.lever_b)
@@ -94,12 +124,25 @@ class GnssBlock(SensorBlock):
     def required_epochs(self) -> np.ndarray:
         return self.gd.t_s
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        self.gd.kf = index_of(problem.t_kf, self.gd.t_s)
-        self._epoch_at_kf = np.full(problem.K, -1)
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        self.gd.kf = index_of(ctx.t_kf, self.gd.t_s)
+        self._epoch_at_kf = np.full(ctx.K, -1)
         self._epoch_at_kf[self.gd.kf] = np.arange(len(self.gd.kf))
         self._bias_factors = self._build_bias_factors() if self.bias is not None else []
+
+    def kalman_view(self):
+        """What the Kalman baselines use of the GNSS (:class:`fgnav.kalman.problem_view.GnssView`).
+
+        Raises
+        ------
+        ConfigError
+            With the antenna lever arm as a state: the filter has no update for it.
+        """
+        if self.estimate_lever:
+            raise ConfigError("gnss: the antenna lever arm as a state (aiding.gnss_lever_arm.estimate) has no Kalman update; "
+                              "set it to false for a comparison")
+        return GnssView(self.gd, self.pos_model, self.vel_model, bool(self.use_velocity), self.bias)
 
     def position_guess(self, t_s: np.ndarray) -> np.ndarray:
         """Antenna positions interpolated at ``t_s`` (a rough trajectory for gravity), ``(N, 3)``."""
@@ -211,7 +254,7 @@ class GnssBlock(SensorBlock):
         ``Jp_bias`` (whitened, (N,3,3)), and for velocity ``rv``, ``Jv_rot``, ``Jv_vel``, ``rows_v``
         (boolean (N,3): components measured).
         """
-        gd, p = self.gd, self.problem
+        gd, p = self.gd, self.ctx
         kf = gd.kf[epochs]
         poses = [values.atPose3(X(int(i))) for i in kf]
         R_wb = np.array([q.rotation().matrix() for q in poses])
@@ -240,14 +283,11 @@ class GnssBlock(SensorBlock):
         return out
 
     def update_weights(self, values) -> float:
-        g = self.opt
         screened = False
         if self.qc_opt.two_pass and not self._screened:  # S1's second pass, once, after the first (issue 3)
             self._screened = True
             screened = gnss_qc.screen(self, values, self.qc_opt)
         r = self.residuals(values, np.arange(len(self.gd.t_s)))
-        if not hasattr(self, "_kernels"):  # per-sensor kernel with optional GNC (fgnav.graph.robust, issue 8)
-            self._kernels = (kernel_from_options(g), kernel_from_options(g))
         wp = self._kernels[0].weights(np.linalg.norm(r["rp"], axis=1)) * self.accept
         change = float(np.max(np.abs(wp - self.weights_p))) if len(wp) else 0.0
         self.weights_p = wp
@@ -302,26 +342,24 @@ class GnssBlock(SensorBlock):
         p = self.gd.z_w[m] - R_wb @ self.lever_b
         return p, self._velocity_guess[m] if np.isfinite(self._velocity_guess[m]).all() else None
 
-    @property
+    @functools.cached_property
     def _velocity_guess(self) -> np.ndarray:
         """Velocity guess in ``w`` at each epoch (NaN where none): measured, else differenced positions."""
-        if not hasattr(self, "_vg"):
-            gd = self.gd
-            n = len(gd.t_s)
-            v_n = np.full((n, 3), np.nan)
-            if n >= 2:
-                dpos = np.gradient(gd.z_w, gd.t_s, axis=0)
-                dt = np.diff(gd.t_s)
-                close = np.ones(n, bool)
-                close[1:] &= dt < 2.5
-                close[:-1] &= dt < 2.5
-                v_n[close] = np.einsum("nji,nj->ni", gd.C_wn, dpos)[close]
-            if gd.vel_n is not None:
-                v_n = np.where(np.isfinite(gd.vel_n), gd.vel_n, v_n)
-            out = np.einsum("nij,nj->ni", gd.C_wn, np.nan_to_num(v_n))
-            out[~np.isfinite(v_n).all(axis=1)] = np.nan
-            self._vg = out
-        return self._vg
+        gd = self.gd
+        n = len(gd.t_s)
+        v_n = np.full((n, 3), np.nan)
+        if n >= 2:
+            dpos = np.gradient(gd.z_w, gd.t_s, axis=0)
+            dt = np.diff(gd.t_s)
+            close = np.ones(n, bool)
+            close[1:] &= dt < 2.5
+            close[:-1] &= dt < 2.5
+            v_n[close] = np.einsum("nji,nj->ni", gd.C_wn, dpos)[close]
+        if gd.vel_n is not None:
+            v_n = np.where(np.isfinite(gd.vel_n), gd.vel_n, v_n)
+        out = np.einsum("nij,nj->ni", gd.C_wn, np.nan_to_num(v_n))
+        out[~np.isfinite(v_n).all(axis=1)] = np.nan
+        return out
 
     def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
         """Horizontal speed at the epochs (from velocity, or from position differences) [m/s]."""

@@ -65,8 +65,7 @@ def qc_table(gnss, values) -> pd.DataFrame:
     rejected = ~gnss.accept
     wp = gnss.weights_p
     wv = gnss.weights_v if gnss.use_velocity else np.ones(n)
-    scatter = getattr(gnss, "qc_scatter", None)
-    scatter = scatter if scatter is not None else np.full(n, np.nan)
+    scatter = gnss.qc_scatter if gnss.qc_scatter is not None else np.full(n, np.nan)
     sel = rejected | (wp < 1.0 - 1e-9) | (wv < 1.0 - 1e-9)
     reason = np.where(rejected, "two-pass: window scatter above threshold", "robust kernel")
     return pd.DataFrame({

@@ -44,14 +44,14 @@ import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import V, X
 
-from ..errors import ConfigError, InitialisationError
+from ..errors import InitialisationError
 from ..multilateration import least_squares_fix
 from ..options import RunOptions
 from ..recording import Recording
 from .blocks import SensorBlock
 from .initial import GrowingWindows, next_window
 from .keyframes import choose_keyframes
-from .problem import BlockHost
+from .problem import BlockHost, build_blocks
 
 log = logging.getLogger("fgnav")
 
@@ -68,21 +68,8 @@ _FREE_ROTATION = 1e3
 _WINDOW_PASSES = 5
 #: attitude held at its initial guess when nothing measures or needs it [rad]
 _HOLD_NOISE = gtsam.noiseModel.Isotropic.Sigma(3, 1e-4)
-#: blocks that need an IMU (left out of a kinematic problem)
-_NEEDS_IMU = ("zupt",)
 #: gauge prior of range-only SLAM (the first pose defines the map frame) [m, rad]
 _GAUGE_SIGMA = 1e-3
-
-
-def build_kinematic_blocks(rec: Recording, options: RunOptions) -> list[SensorBlock]:
-    """Sensor blocks of an IMU-less recording (those needing an IMU left out)."""
-    from .problem import BLOCKS
-
-    unknown = set(options.without) - set(BLOCKS)
-    if unknown:
-        raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(BLOCKS)}")
-    skip = set(options.without) | set(_NEEDS_IMU)
-    return [make(rec, options) for name, (present, make) in BLOCKS.items() if name not in skip and present(rec)]
 
 
 class KinematicProblem(BlockHost):
@@ -103,7 +90,7 @@ class KinematicProblem(BlockHost):
         self.kopt = options.ranging.kinematic
         self.frame = rec.frame
         self.imu = None
-        self.blocks = build_kinematic_blocks(rec, options) if blocks is None else blocks
+        self.blocks = build_blocks(rec, options, with_imu=False) if blocks is None else blocks
         if not self.blocks:
             raise InitialisationError("no sensor to estimate the trajectory from (no IMU, GNSS, ranges or wheels)")
         t0, t1 = rec.t_start_s, rec.t_end_s
@@ -116,8 +103,10 @@ class KinematicProblem(BlockHost):
         self.J = 0
         self.t_node = np.empty(0)
         self.use_M = False
+        self.node_of = np.empty(0, int)
+        self.ctx = self.block_context(None)
         for b in self.blocks:
-            b.attach(self)
+            b.attach(self.ctx)
         self.rotation_measured = any(b.constrains_rotation for b in self.blocks)
         # nothing measures the attitude and nothing depends on it (ranges from the body origin, no GNSS):
         # it is held at its initial guess (heading along the course), so that the linearised factors'

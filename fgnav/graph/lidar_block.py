@@ -65,9 +65,9 @@ class LidarBlock(SensorBlock):
     def required_epochs(self) -> np.ndarray:
         return self.t_sel
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        self.kf = index_of(problem.t_kf, self.t_sel)
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        self.kf = index_of(ctx.t_kf, self.t_sel)
         self.huber = gtsam.noiseModel.mEstimator.Huber.Create(self.opt.robust_threshold)
 
     # ------------------------------------------------------------------ scans
@@ -77,8 +77,8 @@ class LidarBlock(SensorBlock):
             if t_rel is not None and self.opt.deskew:
                 i = int(self.kf[n])
                 pose = values.atPose3(X(i))
-                w_ib = self.problem.gyro_at(values, np.array([self.t_sel[n]]), np.array([i]))[0]
-                w_b = w_ib - pose.rotation().matrix().T @ self.problem.frame.omega_ie_w
+                w_ib = self.ctx.gyro_at(values, np.array([self.t_sel[n]]), np.array([i]))[0]
+                w_b = w_ib - pose.rotation().matrix().T @ self.ctx.frame.omega_ie_w
                 v_b = pose.rotation().matrix().T @ values.atVector(V(i)) + np.cross(w_b, self.T_bl[:3, 3])
                 R_bl = self.T_bl[:3, :3]
                 pts = deskew(pts, t_rel, R_bl.T @ w_b, R_bl.T @ v_b)
@@ -89,7 +89,7 @@ class LidarBlock(SensorBlock):
         """Body motion from keyframe ``a`` to ``b`` predicted by the preintegrated IMU from the estimate at
         ``a`` (attitude, velocity, bias): the registration's initial guess, immune to the GNSS noise
         that the initial positions of neighbouring keyframes carry."""
-        p = self.problem
+        p = self.ctx
         pose = values.atPose3(X(a))
         R, pw, vw = pose.rotation().matrix(), pose.translation(), values.atVector(V(a))
         for i in range(a, b):
@@ -100,9 +100,6 @@ class LidarBlock(SensorBlock):
         Tb = np.eye(4)
         Tb[:3, :3], Tb[:3, 3] = R, pw
         return np.linalg.inv(pose.matrix()) @ Tb
-
-    def _T_wl(self, values, n: int) -> np.ndarray:
-        return values.atPose3(X(int(self.kf[n]))).matrix() @ self.T_bl
 
     def _register(self, values, n: int):
         import time

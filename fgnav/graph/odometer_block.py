@@ -2,14 +2,9 @@
 
 Variables
 ---------
-``O(j)``  odometer calibration node ``j``: ``[k, theta_m, psi_m]`` -- scale-factor error (true speed =
-          (1 + k) x measured), pitch and heading of the vehicle axis relative to the IMU [rad] --
-          constant over the keyframes of its span (``odometer.calibration_interval_s``, default 60 s).
-
-Process (exactly linear, built once): ``k`` a random walk (S1) or first-order Gauss-Markov process (S2);
-the mounting angles a random walk of ``mounting_rw_deg_per_sqrt_h`` (default 0: constant, held by a
-numerically tight 1e-6 rad link between nodes).  One vector per node keeps every measurement factor
-on three keys (``X``, ``V``, ``O``), which GTSAM builds directly in C++.
+The calibration nodes ``O(j) = [k, theta_m, psi_m]`` are the problem's vehicle calibration
+(:mod:`fgnav.graph.vehicle`, handed to the block in its :class:`~fgnav.graph.context.BlockContext`);
+the block's own variables are the path lengths of the distance windows (below).
 
 Measurements
 ------------
@@ -34,10 +29,12 @@ Measurements
 """
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import gtsam
 import numpy as np
 import pandas as pd
-from gtsam.symbol_shorthand import B, D, E, O, V, X
+from gtsam.symbol_shorthand import D, E, O, V, X
 
 from ..errors import ConfigError
 from ..sensors.odometer import DistanceModel, OdometerSpeedModel, R_vb, keyframe_speeds
@@ -45,8 +42,6 @@ from .blocks import SensorBlock
 from ..transform import skew as _skew
 from .linear import linear_container, robust_weight, unit_noise
 
-#: link between consecutive nodes of a constant state [rad]: tight, yet conditioned like the IMU bias chain
-_CONSTANT_LINK_RAD = 1e-6
 #: compliance of one path-length link, relative to its chord, and its floor [m]: the chord-to-arc model
 #: itself is good to 1e-5, but a link that stiff resists the rotation of a GNSS-free stretch between
 #: relinearisations (chord x dpsi^2 / 2) and the outer loop crawls; 1e-3 of the chord adds only 0.12 m
@@ -60,82 +55,15 @@ _TIE_SIGMA_M = 1e-3
 _ARC_MIN_MOVE_M = 0.05
 
 
-class CalibrationNodes:
-    """Nodes of a slowly varying calibration vector over the keyframes, and their exactly linear process.
+@dataclass(frozen=True)
+class OdometerKalmanView:
+    """What the Kalman baselines use of the odometer: the speed model and the keyframe speeds
+    (:func:`~fgnav.sensors.odometer.keyframe_speeds`: ``kf``, ``speed_mps``, ``sigma_mps``), and the
+    robust kernel (the filter's gating follows it)."""
 
-    Parameters
-    ----------
-    t_kf : (K,) float
-        Keyframe times [s].
-    interval_s : float
-        Node spacing; node ``j`` holds the keyframes with ``floor((t - t0) / interval_s) == j``.
-    symbol : callable
-        Key of node ``j`` (e.g. ``gtsam.symbol_shorthand.O``).
-    t_origin : float, optional
-        Start of the node grid.  None (a whole problem): the first keyframe, and a node's time is its
-        first keyframe's.  A window of a stream (online mode) passes the stream's origin: the nodes
-        are then those of the whole stream and a node's time is its start on the grid, which the
-        window's keyframes cannot tell (the window may begin inside the node).
-    """
-
-    def __init__(self, t_kf: np.ndarray, interval_s: float, symbol, t_origin: float | None = None):
-        origin = float(t_kf[0]) if t_origin is None else float(t_origin)
-        raw = np.floor((t_kf - origin) / interval_s + 1e-9).astype(int)
-        u, self.node_of_kf = np.unique(raw, return_inverse=True)
-        self.J = int(self.node_of_kf.max()) + 1
-        self.node_kf = np.array([int(np.flatnonzero(self.node_of_kf == j)[0]) for j in range(self.J)])
-        #: start of each node on the grid: the same node has the same time in every window of a stream
-        self.t_grid = origin + u * float(interval_s)
-        self.t_node = t_kf[self.node_kf] if t_origin is None else self.t_grid
-        self.symbol = symbol
-
-    def key(self, j: int) -> int:
-        return self.symbol(int(j))
-
-    def nodes(self, i0: int, i1: int) -> np.ndarray:
-        """Nodes touched by keyframes ``i0..i1``."""
-        return np.arange(int(self.node_of_kf[i0]), int(self.node_of_kf[i1]) + 1)
-
-    def process_factors(self, phi_sigma) -> list:
-        """``(keyframe, factor)`` pairs linking node ``j`` to ``j+1``: ``O(j+1) - phi O(j) = w``.
-
-        ``phi_sigma(dt_s) -> (phi, sigma_w)`` per component.
-        """
-        dim = len(phi_sigma(1.0)[0])
-        lin = gtsam.Values()
-        for j in range(self.J):
-            lin.insert(self.key(j), np.zeros(dim))
-        out = []
-        for j in range(self.J - 1):
-            phi, sw = phi_sigma(float(self.t_node[j + 1] - self.t_node[j]))
-            f = linear_container([self.key(j + 1), self.key(j)], [np.diag(1 / sw), np.diag(-phi / sw)], np.zeros(dim), lin)
-            out.append((int(self.node_kf[j + 1]), f))
-        return out
-
-    def select(self, factors, i0: int, i1: int) -> list:
-        """Process factors inside keyframes ``i0..i1`` (both of their nodes touched by the window)."""
-        return [f for kf, f in factors if i0 < kf <= i1]
-
-
-def corrected_gyro(problem, values, kf: np.ndarray) -> np.ndarray:
-    """Bias-corrected gyro at keyframes ``kf``: what :meth:`Problem.gyro_at` gives, one bias lookup per node."""
-    imu = problem.imu
-    kf = np.asarray(kf, int)
-    k = np.clip(np.searchsorted(imu.t_s, problem.t_kf[kf], side="left"), 0, len(imu.t_s) - 1)
-    nodes = problem.node_of[np.minimum(kf, problem.K - 2)]
-    u, inv = np.unique(nodes, return_inverse=True)
-    bias = np.array([values.atConstantBias(B(int(j))).gyroscope() for j in u]).reshape(-1, 3)
-    return imu.gyro_radps[k] - bias[inv]
-
-
-def _gm_or_rw(sigma0: float, rw_per_sqrt_s: float, tau_s: float | None):
-    """``(phi, sigma_w)`` of a scalar random walk (``tau_s`` None) or Gauss-Markov process (stationary sigma0)."""
-    def f(dt):
-        if tau_s is None:
-            return 1.0, rw_per_sqrt_s * np.sqrt(dt)
-        phi = np.exp(-dt / tau_s)
-        return phi, sigma0 * np.sqrt(max(1.0 - phi * phi, 1e-18))
-    return f
+    model: OdometerSpeedModel
+    meas: object
+    robust: str
 
 
 class OdometerBlock(SensorBlock):
@@ -164,70 +92,44 @@ class OdometerBlock(SensorBlock):
         self.lever_b = np.asarray(cfg.lever_arm_b_m, float)
         self.model = OdometerSpeedModel(self.lever_b)
         self.distance_model = DistanceModel(self.lever_b)
-        sf = cfg.scale_factor
-        self.sigma_k0 = sf.initial_sigma
-        self.k_process = _gm_or_rw(sf.initial_sigma, sf.rw_per_sqrt_h / 60.0, sf.corr_time_s)
         self.mount0 = np.radians([cfg.mounting_pitch_deg, cfg.mounting_heading_deg])
-        self.sigma_mount = np.radians(cfg.mounting_sigma_deg)
-        self.mount_rw = np.radians(self.opt.mounting_rw_deg_per_sqrt_h) / 60.0  # rad/sqrt(s)
+        self.keyframes = options.keyframes
+        self.period_s = 1.0 / float(cfg.rate_hz) if cfg.rate_hz else (
+            float(np.median(np.diff(stream.t_s))) if len(stream.t_s) > 1 else np.inf)
 
     # ------------------------------------------------------------------ setup
-    @property
-    def prior_mean(self) -> np.ndarray:
-        return np.array([0.0, *self.mount0])
-
-    @property
-    def prior_sigma(self) -> np.ndarray:
-        return np.array([self.sigma_k0, self.sigma_mount, self.sigma_mount])
-
-    def _phi_sigma(self, dt):
-        phi_k, s_k = self.k_process(dt)
-        s_m = max(self.mount_rw * np.sqrt(dt), _CONSTANT_LINK_RAD)
-        return np.array([phi_k, 1.0, 1.0]), np.array([max(s_k, 1e-12), s_m, s_m])
-
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        # a window of a stream (online mode) has the stream's time origin: nodes on the stream's grid
-        self.nodes = CalibrationNodes(problem.t_kf, self.opt.calibration_interval_s, O, getattr(problem, "t_origin", None))
-        self.meas = keyframe_speeds(self.stream, problem.t_kf, self.opt.keyframe_speed, self.opt.min_samples,
-                                    group_s=self._group_s(problem))
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        self.vehicle = ctx.vehicle
+        self.meas = keyframe_speeds(self.stream, ctx.t_kf, self.opt.keyframe_speed, self.opt.min_samples,
+                                    group_s=self._group_s())
         self.weights = np.ones(len(self.meas.kf))
-        self._process = self.nodes.process_factors(self._phi_sigma)
-        self._prior_noise = gtsam.noiseModel.Diagonal.Sigmas(self.prior_sigma)
-        self._meas_at_kf = np.full(problem.K, -1)
+        self._meas_at_kf = np.full(ctx.K, -1)
         self._meas_at_kf[self.meas.kf] = np.arange(len(self.meas.kf))
-        #: measurements whose row the non-holonomic block stacks into its own factor (same keys), set by it
-        self.merged = np.zeros(len(self.meas.kf), bool)
-        self.windows = self._distance_windows(problem) if self.stream.kind == "distance" and self.opt.distance_window_m > 0 else []
+        self.windows = self._distance_windows(ctx) if self.stream.kind == "distance" and self.opt.distance_window_m > 0 else []
         if self.windows:
             self.chain = (self.windows[0]["a"], self.windows[-1]["b"])
-            self.alpha = self._turn_angles(problem)
-            self.moving = np.diff(self.stream.distance_at(problem.t_kf)) >= _ARC_MIN_MOVE_M
+            self.alpha = self._turn_angles(ctx)
+            self.moving = np.diff(self.stream.distance_at(ctx.t_kf)) >= _ARC_MIN_MOVE_M
             self.ends = np.unique([w["a"] for w in self.windows] + [w["b"] for w in self.windows])
             self.window_weights = np.ones(len(self.windows))
         else:
             self.chain = None
 
-    def _period_s(self) -> float:
-        rate = getattr(self.cfg, "rate_hz", None)
-        if rate:
-            return 1.0 / float(rate)
-        return float(np.median(np.diff(self.stream.t_s))) if len(self.stream.t_s) > 1 else np.inf
-
-    def _group_s(self, problem) -> float | None:
+    def _group_s(self) -> float | None:
         """Span of the sample groups when keyframes are too dense for a speed per keyframe (the regular
         keyframe interval holds fewer than ``min_samples`` samples: 10 Hz keyframes, 10 Hz odometer),
         else None (:func:`~fgnav.sensors.odometer.keyframe_speeds`).  Half a sample more than
         ``min_samples`` periods, so that every group holds at least ``min_samples`` samples."""
-        period = self._period_s()
-        k = problem.opt.keyframes
+        period = self.period_s
+        k = self.keyframes
         if self.opt.keyframe_speed != "window" or not np.isfinite(period) or k.max_interval_s >= self.opt.min_samples * period:
             return None
         return (self.opt.min_samples + 0.5) * period
 
-    def _distance_windows(self, problem) -> list[dict]:
+    def _distance_windows(self, ctx) -> list[dict]:
         """Consecutive keyframe windows of about ``distance_window_m`` measured distance."""
-        t = problem.t_kf
+        t = ctx.t_kf
         D = self.stream.distance_at(t)
         ok = np.isfinite(D)
         out, a = [], None
@@ -237,24 +139,24 @@ class OdometerBlock(SensorBlock):
                 a = i
                 continue
             if D[i] - D[a] >= W:
-                out.append(self._window(problem, int(a), int(i), float(D[i] - D[a])))
+                out.append(self._window(ctx, int(a), int(i), float(D[i] - D[a])))
                 a = i
         return out
 
-    def _window(self, problem, a: int, b: int, D: float) -> dict:
+    def _window(self, ctx, a: int, b: int, D: float) -> dict:
         # both ends interpolated in the cumulative distance (quantisation included in stream.sigma), and
         # the odometer's own distance error beyond its scale factor (tyre slip, uneven road)
         sigma = float(np.sqrt(2.0 * self.stream.sigma**2 + (self.opt.distance_sigma_rel * D) ** 2))
-        node = int(self.nodes.node_of_kf[(a + b) // 2])
+        node = int(self.vehicle.nodes.node_of_kf[(a + b) // 2])
         return {"a": a, "b": b, "D_m": D, "sigma_m": max(sigma, 1e-4), "node": node}
 
     @staticmethod
-    def _turn_angles(problem) -> np.ndarray:
+    def _turn_angles(ctx) -> np.ndarray:
         """Change of the travel direction over every keyframe interval: the gyro's pitch and yaw angles [rad]."""
-        imu = problem.imu
+        imu = ctx.imu
         cum = np.concatenate([np.zeros((1, 2)), np.cumsum(imu.gyro_radps[:, 1:] * imu.dt_s[:, None], axis=0)])
         t_cum = np.concatenate([[imu.t_s[0] - imu.dt_s[0]], imu.t_s])
-        ang = np.column_stack([np.interp(problem.t_kf, t_cum, cum[:, c]) for c in range(2)])
+        ang = np.column_stack([np.interp(ctx.t_kf, t_cum, cum[:, c]) for c in range(2)])
         return np.linalg.norm(np.diff(ang, axis=0), axis=1)
 
     def window_residuals(self, values) -> np.ndarray:
@@ -275,39 +177,13 @@ class OdometerBlock(SensorBlock):
 
     # ------------------------------------------------------------------ keys
     def key_kinds(self) -> dict[str, str]:
-        return {"o": "odometer calibration (scale factor, mounting angles)", "d": "odometer path length at a window end",
-                "e": "odometer path-length helper"}
+        return {"d": "odometer path length at a window end", "e": "odometer path-length helper"}
 
     def key_getters(self) -> dict[str, str]:
-        return {"o": "atVector", "d": "atVector", "e": "atVector"}
+        return {"d": "atVector", "e": "atVector"}
 
     def key_time(self, char: str, index: int) -> float | None:
-        if char == "o":  # the node's start on its grid: the same in every window (online mode)
-            return float(self.nodes.t_grid[index])
-        return float(self.problem.t_kf[index]) if char in "de" else None
-
-    def calibration_key(self, i: int) -> int:
-        """Key of the calibration node used at keyframe ``i``."""
-        return O(int(self.nodes.node_of_kf[i]))
-
-    def calibration_at(self, values, kf: np.ndarray) -> np.ndarray:
-        """Calibration ``[k, theta_m, psi_m]`` at keyframes ``kf``, ``(N, 3)`` (one lookup per node)."""
-        nodes = self.nodes.node_of_kf[np.asarray(kf, int)]
-        u, inv = np.unique(nodes, return_inverse=True)
-        c = np.array([values.atVector(O(int(j))) for j in u]).reshape(-1, 3)
-        return c[inv]
-
-    def mount_at(self, values, kf: np.ndarray) -> np.ndarray:
-        """Mounting angles ``[theta_m, psi_m]`` [rad] at keyframes ``kf``, ``(N, 2)``."""
-        return self.calibration_at(values, kf)[:, 1:]
-
-    # ------------------------------------------------------------------ static part
-    def insert_initial(self, values, i0: int, i1: int) -> None:
-        for j in self.nodes.nodes(i0, i1):
-            k = self.nodes.key(j)
-            if not values.exists(k):
-                prev = self.nodes.key(j - 1) if j > 0 else None
-                values.insert(k, values.atVector(prev) if prev is not None and values.exists(prev) else self.prior_mean)
+        return float(self.ctx.t_kf[index]) if char in "de" else None
 
     def _insert_chain(self, values) -> None:
         """The path-length helpers, from the (initialised) trajectory: every link and tie at zero residual."""
@@ -321,53 +197,37 @@ class OdometerBlock(SensorBlock):
                 values.insert(D(i), np.array([e[n]]))
 
     def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
-        out = [gtsam.PriorFactorVector(O(0), self.prior_mean, self._prior_noise)] if first_window else []
-        out += self.nodes.select(self._process, i0, i1)
-        if self.chain is not None and i0 == 0 and i1 == self.problem.K - 1:
+        if self.chain is not None and i0 == 0 and i1 == self.ctx.K - 1:
             # the path length's origin (a gauge: only differences are measured); global solve only
-            out.append(gtsam.PriorFactorVector(D(self.chain[0]), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, 1.0)))
-        return out
+            return [gtsam.PriorFactorVector(D(self.chain[0]), np.zeros(1), gtsam.noiseModel.Isotropic.Sigma(1, 1.0))]
+        return []
 
     def due_range(self, t0_s: float, t1_s: float) -> tuple[int, int] | None:
-        """Speed at one keyframe; a node's process factor at the node's first keyframe (at or after
-        the node's start on its grid, hence ``ahead=1``); the distance chain spans the whole window."""
+        """Speed at one keyframe; the distance chain spans the whole window."""
         if self.chain is not None:
-            return 0, self.problem.K - 1
+            return 0, self.ctx.K - 1
         return self.keyframe_span(t0_s, t1_s, back=1, ahead=1)
-
-    def window_priors(self, values, i0: int, i1: int) -> list:
-        k = self.calibration_key(i0)
-        return [gtsam.PriorFactorVector(k, values.atVector(k), self._prior_noise)]
 
     # ------------------------------------------------------------------ speed measurements
     def _states(self, values, kf):
-        p = self.problem
         poses = [values.atPose3(X(int(i))) for i in kf]
         R = np.array([q.rotation().matrix() for q in poses]).reshape(-1, 3, 3)
         v = np.array([values.atVector(V(int(i))) for i in kf]).reshape(-1, 3)
-        w = corrected_gyro(p, values, kf)
-        return R, v, w, self.calibration_at(values, kf)
-
-    def speed_rows(self, values, m: np.ndarray) -> dict:
-        """Whitened, robust-weighted rows of measurements ``m``: ``r`` (M,), ``A_x`` (M,6), ``A_v``, ``A_c`` (M,3)."""
-        r = self.residuals(values, m)
-        sw = np.sqrt(self.weights[m])[:, None]
-        A_x = np.hstack([r["Jr"], np.zeros((len(m), 3))]) * sw
-        return {"r": r["r"] * sw[:, 0], "A_x": A_x, "A_v": r["Jv"] * sw, "A_c": r["Jc"] * sw}
+        return R, v, self.ctx.corrected_gyro(values, kf), self.vehicle.at(values, kf)
 
     def residuals(self, values, m: np.ndarray) -> dict:
         """Whitened speed residuals and Jacobians at ``values`` for measurements ``m``."""
         kf = self.meas.kf[m]
         R, v, w, c = self._states(values, kf)
         s, sig = self.meas.speed_mps[m], self.meas.sigma_mps[m]
-        w_ie = self.problem.frame.omega_ie_w
+        w_ie = self.ctx.frame.omega_ie_w
         r = self.model.residual(R, v, w, w_ie, c, s) / sig
         Jr, Jv, Jc = self.model.jacobians(R, v, w, w_ie, c, s)
         return {"r": r, "Jr": Jr / sig[:, None], "Jv": Jv / sig[:, None], "Jc": Jc / sig[:, None], "kf": kf}
 
     def linearized_factors(self, values, i0: int, i1: int) -> list:
         out = self._speed_factors(values, i0, i1)
-        if self.chain is not None and i0 == 0 and i1 == self.problem.K - 1:
+        if self.chain is not None and i0 == 0 and i1 == self.ctx.K - 1:
             # the distance chain in the global solve only: the forward initialisation resets its
             # dead reckoning to every GNSS fix (metre-level chords on a stop) and has no robust
             # weights yet (a slipping wheel would bend it).  Its variables are created here, the first
@@ -438,7 +298,7 @@ class OdometerBlock(SensorBlock):
         return out
 
     def _speed_factors(self, values, i0: int, i1: int) -> list:
-        m = np.flatnonzero((self.meas.kf >= i0) & (self.meas.kf <= i1) & ~self.merged)
+        m = np.flatnonzero((self.meas.kf >= i0) & (self.meas.kf <= i1))
         if len(m) == 0:
             return []
         r = self.residuals(values, m)
@@ -448,7 +308,7 @@ class OdometerBlock(SensorBlock):
             i = int(r["kf"][n])
             sw = np.sqrt(self.weights[mm])
             A_x = np.concatenate([r["Jr"][n], z3])[None, :] * sw
-            out.append(linear_container([X(i), V(i), self.calibration_key(i)],
+            out.append(linear_container([X(i), V(i), self.vehicle.key(i)],
                                         [A_x, r["Jv"][n][None, :] * sw, r["Jc"][n][None, :] * sw],
                                         np.array([r["r"][n] * sw]), values))
         return out
@@ -471,17 +331,17 @@ class OdometerBlock(SensorBlock):
         if len(self.meas.kf) == 0:
             return None
         R, v, w, c = self._states(values, self.meas.kf)
-        u = self.model.velocity.velocity_v(R, v, w, self.problem.frame.omega_ie_w, c[:, 1], c[:, 2])
+        u = self.model.velocity.velocity_v(R, v, w, self.ctx.frame.omega_ie_w, c[:, 1], c[:, 2])
         return u / self.meas.sigma_mps[:, None]
 
     # ------------------------------------------------------------------ initial guesses, evidence, outputs
     def fix(self, i: int, R_wb: np.ndarray):
         """Velocity guess at keyframe ``i`` from the measured speed along the nominal vehicle axis."""
-        m = self._meas_at_kf[i] if hasattr(self, "_meas_at_kf") else -1
+        m = self._meas_at_kf[i]
         if m < 0:
             return None, None
         u_b = R_vb(*self.mount0).T @ np.array([self.meas.speed_mps[m], 0.0, 0.0])
-        p = self.problem
+        p = self.ctx
         k = int(np.clip(np.searchsorted(p.imu.t_s, p.t_kf[i]), 0, len(p.imu.t_s) - 1))
         w_b = p.imu.gyro_radps[k]
         return None, R_wb @ (u_b - np.cross(w_b, self.lever_b))
@@ -492,10 +352,24 @@ class OdometerBlock(SensorBlock):
         (at most ``max_interval_s + min_interval_s`` later) and one more sample has arrived.  With
         sample groups (dense keyframes) the group containing the keyframe must be complete as well: up
         to ``group_s`` later."""
-        k = self.problem.opt.keyframes
-        period = self._period_s()
-        group = self._group_s(self.problem) or 0.0
+        k = self.keyframes
+        period = self.period_s
+        group = self._group_s() or 0.0
         return float(k.max_interval_s + k.min_interval_s + period + group)
+
+    def kalman_view(self) -> OdometerKalmanView:
+        """The prepared speeds for the Kalman baselines (:mod:`fgnav.kalman.aiding`).
+
+        Raises
+        ------
+        ConfigError
+            With distance windows: they need the path length over many past poses, which the filter does
+            not keep.
+        """
+        if self.windows:
+            raise ConfigError("odometer: distance windows (aiding.odometer.distance_window_m > 0) need the path length over "
+                              "many past poses, which the filter does not keep; set distance_window_m to 0 (speed updates only)")
+        return OdometerKalmanView(self.model, self.meas, self.opt.robust)
 
     def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
         t, v = self.stream.speeds()
@@ -504,52 +378,15 @@ class OdometerBlock(SensorBlock):
     def factor_counts(self) -> dict[str, int]:
         n_links = 0 if self.chain is None else (self.chain[1] - self.chain[0]) + len(self.ends)
         return {"odometer_speed": int(len(self.meas.kf)), "odometer_distance": len(self.windows),
-                "odometer_path_links": n_links, "odometer_calibration_process": len(self._process)}
-
-    def node_estimates(self, values, marginals) -> tuple[np.ndarray, np.ndarray]:
-        """Calibration ``[k, theta_m, psi_m]`` and 1-sigma at every node, ``(J, 3)`` each."""
-        est = np.array([values.atVector(O(j)) for j in range(self.nodes.J)])
-        if marginals is None:
-            return est, np.full_like(est, np.nan)
-        sig = np.array([np.sqrt(np.diag(marginals.covariance(O(j)))) for j in range(self.nodes.J)])
-        return est, sig
-
-    def prior_sigma_nodes(self) -> np.ndarray:
-        """Prior 1-sigma of ``[k, theta_m, psi_m]`` at every node (the process alone), ``(J, 3)``."""
-        t = self.nodes.t_node - self.nodes.t_node[0]
-        sf = self.cfg.scale_factor
-        if sf.corr_time_s is None:
-            sk = np.sqrt(self.sigma_k0**2 + (sf.rw_per_sqrt_h / 60.0) ** 2 * t)
-        else:
-            sk = np.full(len(t), self.sigma_k0)
-        sm = np.sqrt(self.sigma_mount**2 + self.mount_rw**2 * t)
-        return np.column_stack([sk, sm, sm])
-
-    def calibration_entries(self, values, marginals) -> list[dict]:
-        """Scale factor and mounting angles for :mod:`fgnav.calibration` (first node; all nodes summarised)."""
-        est, sig = self.node_estimates(values, marginals)
-        prior = self.prior_sigma_nodes()
-        names = [("odometer.scale_factor", "1", 1.0), ("odometer.mounting_pitch", "deg", np.degrees(1.0)),
-                 ("odometer.mounting_heading", "deg", np.degrees(1.0))]
-        out = []
-        for c, (name, unit, f) in enumerate(names):
-            out.append({"name": name, "unit": unit, "estimate": est[:, c] * f, "sigma": sig[:, c] * f,
-                        "prior_sigma": prior[:, c] * f, "t_s": self.nodes.t_node,
-                        "constant": c > 0 and self.mount_rw == 0.0})
-        return out
+                "odometer_path_links": n_links}
 
     def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
-        """``odometer_residuals`` (speed at keyframes, normalised residual, weight) and ``odometer_calibration``."""
+        """``odometer_residuals``: speed at keyframes, normalised residual, weight (the calibration is the
+        vehicle calibration's table)."""
         out = {}
         if len(self.meas.kf):
             r = self.residuals(values, np.arange(len(self.meas.kf)))["r"]
             out["odometer_residuals"] = pd.DataFrame({
-                "t_s": self.problem.t_kf[self.meas.kf], "speed_mps": self.meas.speed_mps, "sigma_mps": self.meas.sigma_mps,
+                "t_s": self.ctx.t_kf[self.meas.kf], "speed_mps": self.meas.speed_mps, "sigma_mps": self.meas.sigma_mps,
                 "n_samples": self.meas.n_samples, "residual_sigma": r, "weight": self.weights})
-        est, sig = self.node_estimates(values, marginals)
-        d = np.degrees(1.0)
-        out["odometer_calibration"] = pd.DataFrame({
-            "t_s": self.nodes.t_node, "scale_factor": est[:, 0], "mounting_pitch_deg": est[:, 1] * d,
-            "mounting_heading_deg": est[:, 2] * d, "sigma_scale_factor": sig[:, 0],
-            "sigma_mounting_pitch_deg": sig[:, 1] * d, "sigma_mounting_heading_deg": sig[:, 2] * d})
         return out

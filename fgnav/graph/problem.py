@@ -32,20 +32,13 @@ from ..errors import ConfigError, FgnavError, InitialisationError, Underconstrai
 from ..options import RunOptions
 from ..recording import Recording
 from ..sensors.imu import ImuModel
-from .baseline_block import BaselineBlock
 from .blocks import SensorBlock
-from .camera_block import CameraBlock
-from .lidar_block import LidarBlock
 from .gnss_block import GnssBlock
 from .initial import WindowedInitializer
 from .keyframes import choose_keyframes
-from .nhc_block import NhcBlock
-from .odometer_block import OdometerBlock
-from .zupt_block import ZuptBlock
-from .range_block import RangeBlock
-from .wheel_block import WheelBlock
-from .depth_block import DepthBlock
+from .context import BlockContext
 from .linear import linear_container
+from .vehicle import VehicleCalibration
 
 log = logging.getLogger("fgnav")
 
@@ -56,28 +49,46 @@ _BACKBONE_KINDS = {"x": "pose", "v": "velocity", "b": "IMU bias", "m": "IMU turn
 _BACKBONE_GETTERS = {"x": "atPose3", "v": "atVector", "b": "atConstantBias", "m": "atConstantBias"}
 
 
-#: aiding sensors: name -> (does the recording have it?, block factory); a new sensor adds one line
-BLOCKS = {
-    "gnss": (lambda rec: rec.gnss is not None and rec.config.gnss is not None, GnssBlock),
-    "zupt": (lambda rec: True, ZuptBlock),
-    "ranges": (lambda rec: "ranges" in rec.streams, RangeBlock),  # range beacons (issue 8)
-    "wheels": (lambda rec: "wheels" in rec.streams, WheelBlock),  # differential-drive odometry (issue 8)
-    "depth": (lambda rec: "depth" in rec.streams, DepthBlock),  # pressure depth (issue 8)
-    "baseline": (lambda rec: rec.config.baseline is not None and "baseline" in rec.streams, BaselineBlock),  # issue 4
-    "camera": (lambda rec: "camera" in rec.streams, CameraBlock),  # tracked features, smart projection factors (issue 7)
-    "lidar": (lambda rec: "lidar" in rec.streams, LidarBlock),  # scan registration factors (issue 7)
-    "odometer": (lambda rec: rec.config.odometer is not None and "odometer" in rec.streams, OdometerBlock),  # issue 3
-    "nhc": (lambda rec: rec.config.odometer is not None, NhcBlock),  # non-holonomic constraint of a road vehicle (issue 3)
-}
+#: blocks that read the vehicle calibration (odometer scale factor, mounting angles)
+VEHICLE_USERS = frozenset({"odometer", "nhc"})
+
+#: blocks that need an IMU (left out of an IMU-less problem)
+NEEDS_IMU = frozenset({"zupt"})
 
 
-def build_blocks(rec: Recording, options: RunOptions) -> list[SensorBlock]:
-    """The sensor blocks a recording calls for (one per configured aiding sensor not in ``options.without``)."""
-    unknown = set(options.without) - set(BLOCKS)
+def build_blocks(rec: Recording, options: RunOptions, with_imu: bool = True, skipped: dict | None = None) -> list[SensorBlock]:
+    """The sensor blocks a recording calls for (one per configured aiding sensor not in ``options.without``),
+    with the vehicle calibration they share (:class:`~fgnav.graph.vehicle.VehicleCalibration`, just
+    before the first block that uses it) -- the one place blocks are made.
+
+    ``with_imu`` False: the blocks that need an IMU are left out.  ``skipped``: a block that cannot be
+    built (too little data on a short stretch of a stream: an online window) is left out and its reason
+    recorded there instead of raising.
+    """
+    from ..registry import SENSORS  # the registry imports every block
+
+    unknown = set(options.without) - {s.name for s in SENSORS}
     if unknown:
-        raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(BLOCKS)}")
-    skip = set(options.without) | (set() if options.zupt.enabled else {"zupt"})
-    return [make(rec, options) for name, (present, make) in BLOCKS.items() if present(rec) and name not in skip]
+        raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(s.name for s in SENSORS)}")
+    skip = set(options.without) | (set() if options.zupt.enabled else {"zupt"}) | (set() if with_imu else NEEDS_IMU)
+    blocks = []
+    for sensor in SENSORS:
+        if sensor.name in skip or not sensor.present(rec):
+            continue
+        if skipped is None:
+            blocks.append(sensor.block(rec, options))
+            continue
+        try:
+            blocks.append(sensor.block(rec, options))
+        except (FgnavError, ValueError, KeyError, IndexError) as exc:  # too little data on a short stretch
+            skipped[sensor.name] = str(exc)
+    users = [n for n, b in enumerate(blocks) if b.name in VEHICLE_USERS]
+    if users:
+        odo = next((b for b in blocks if b.name == "odometer"), None)
+        vehicle = VehicleCalibration(rec, options, with_odometer=odo is not None,
+                                     delay_s=odo.online_delay_s() if odo is not None else 0.0)
+        blocks.insert(users[0], vehicle)
+    return blocks
 
 
 def _zero_bias_values(keys) -> gtsam.Values:
@@ -143,6 +154,20 @@ class BlockHost:
     def backbone_time(self, c: str, i: int) -> float:
         """Time [s] of the backbone variable ``c i``."""
         raise NotImplementedError
+
+    def block_context(self, t_origin: float | None) -> BlockContext:
+        """What the blocks attach to (:class:`~fgnav.graph.context.BlockContext`): the keyframes, the
+        vehicle calibration, every block's speed evidence, a rough position from GNSS."""
+        ts, vs = [], []
+        for b in self.blocks:
+            t, v = b.speed_evidence()
+            ts.append(t)
+            vs.append(v)
+        evidence = (np.concatenate(ts), np.concatenate(vs)) if ts else (np.empty(0), np.empty(0))
+        gnss = self.block("gnss")
+        return BlockContext(self.t_kf, self.node_of, t_origin, self.imu, self.frame, self.opt,
+                            vehicle=self.block("vehicle"), speed_evidence=evidence,
+                            position_guess=gnss.position_guess if gnss is not None else None)
 
     def block_factors(self, values: gtsam.Values, i0: int, i1: int, first: bool):
         """Every block's factors over keyframes ``i0..i1``: static ones, then those linearised at ``values``."""
@@ -227,9 +252,10 @@ class Problem(BlockHost):
         self.J = int(self.node_of.max()) + 1
         self.node_kf = np.array([int(np.flatnonzero(self.node_of == j)[0]) for j in range(self.J)])
         self.t_node = self.t_kf[self.node_kf]
+        self.ctx = self.block_context(None)
 
         for b in self.blocks:
-            b.attach(self)
+            b.attach(self.ctx)
 
         # IMU: gravity from a rough position guess; refreshed by the solvers as the estimate moves
         p_kf = self.gnss.position_guess(self.t_kf)
@@ -255,7 +281,7 @@ class Problem(BlockHost):
 
     @classmethod
     def window(cls, rec: Recording, options: RunOptions, t_kf: np.ndarray, node_of: np.ndarray,
-               blocks: list[SensorBlock] | None = None) -> Problem:
+               t_origin: float | None = None) -> Problem:
         """The blocks of a stretch of a stream, attached to given keyframes (the online mode's view).
 
         Unlike a full problem it has no backbone factors (the online smoother builds those as
@@ -272,23 +298,14 @@ class Problem(BlockHost):
             Keyframe times [s], increasing.
         node_of : (K-1,) int
             Global bias node of each interval.
+        t_origin : float, optional
+            Start of the stream's time grids (the first keyframe of the start-up problem): blocks whose
+            variables live on a grid (the vehicle calibration's nodes) place them on the stream's grid,
+            so that a node is the same in every window.
         """
         self = cls.__new__(cls)
         self.skipped = {}  #: block name -> why it could not be built on this stretch
-        if blocks is None:
-            blocks = []
-            unknown = set(options.without) - set(BLOCKS)
-            if unknown:
-                raise ConfigError(f"--without {', '.join(sorted(unknown))}: unknown sensor; known: {', '.join(BLOCKS)}")
-            skip = set(options.without) | (set() if options.zupt.enabled else {"zupt"})
-            for name, (present, make) in BLOCKS.items():
-                if name in skip or not present(rec):
-                    continue
-                try:
-                    blocks.append(make(rec, options))
-                except (FgnavError, ValueError, KeyError, IndexError) as exc:  # too little data on a short stretch
-                    self.skipped[name] = str(exc)
-        self._setup(rec, options, blocks)
+        self._setup(rec, options, build_blocks(rec, options, skipped=self.skipped))
         self.t_kf = np.asarray(t_kf, dtype=float)
         self.K = len(self.t_kf)
         self.node_of = np.asarray(node_of, dtype=int)
@@ -296,9 +313,10 @@ class Problem(BlockHost):
         self.J = len(nodes)
         self.node_kf = first
         self.t_node = self.t_kf[first]
+        self.ctx = self.block_context(t_origin)
         for b in list(self.blocks):
             try:
-                b.attach(self)
+                b.attach(self.ctx)
             except (FgnavError, ValueError, KeyError, IndexError, RuntimeError) as exc:
                 self.skipped[b.name] = str(exc)
                 self.blocks.remove(b)
@@ -339,15 +357,6 @@ class Problem(BlockHost):
     def bias_key_of_kf(self, i: int) -> int:
         """Bias node key used by the interval starting at keyframe ``i``."""
         return B(int(self.node_of[min(i, self.K - 2)]))
-
-    def gyro_at(self, values: gtsam.Values, t_s: np.ndarray, kf: np.ndarray) -> np.ndarray:
-        """Bias-corrected gyro rate at times ``t_s``: the sample covering each time minus the bias node of keyframe ``kf``."""
-        imu = self.imu
-        k = np.clip(np.searchsorted(imu.t_s, t_s, side="left"), 0, len(imu.t_s) - 1)
-        w_ib = imu.gyro_radps[k].copy()
-        for n, i in enumerate(kf):
-            w_ib[n] -= values.atConstantBias(self.bias_key_of_kf(int(i))).gyroscope()
-        return w_ib
 
     # ------------------------------------------------------------------ backbone factors
     def _build_bias_factors(self) -> list:

@@ -27,14 +27,14 @@ then its ranges stay out of the initialisation windows.
 from __future__ import annotations
 
 import logging
-from dataclasses import replace
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
 import pandas as pd
 from gtsam.symbol_shorthand import X
 
-from ..errors import InitialisationError
+from ..errors import ConfigError, InitialisationError
 from ..multilateration import fix_sigma, least_squares_fix, linear_fix, raim_fix, robust_fix
 from ..sensors.ranges import RangeModel, TdoaModel, dilution_of_precision
 from .blocks import SensorBlock
@@ -43,6 +43,35 @@ from .linear import linear_container, robust_weight
 from .robust import kernel_from_options
 
 log = logging.getLogger("fgnav")
+
+
+@dataclass(frozen=True)
+class RangeKalmanView:
+    """What the Kalman baselines use of the ranges (two-way ranges to beacons of known or uncertain
+    position): the model, each range's beacon index, value ``z`` [m], variance ``var`` [m^2] and
+    keyframe ``kf``; the beacons' positions ``b_w``, prior sigmas and status; the calibration layout
+    (``off_col``/``scale_col``: the column of each beacon's offset and scale in the calibration vector,
+    -1 for none; ``cal_sigma``) and its keys; the robust kernel."""
+
+    model: object
+    beacon: np.ndarray
+    z: np.ndarray
+    var: np.ndarray
+    kf: np.ndarray
+    dims: int
+    b_w: np.ndarray
+    prior_sigma: np.ndarray
+    status: np.ndarray
+    off_col: np.ndarray
+    scale_col: np.ndarray
+    cal_sigma: np.ndarray
+    key_cal: int
+    key_beacon: object
+    robust: str
+
+    @property
+    def n_cal(self) -> int:
+        return len(self.cal_sigma)
 
 
 class RangeBlock(SensorBlock):
@@ -141,6 +170,29 @@ class RangeBlock(SensorBlock):
         self.cal_sigma = np.array(sig, float)
         self.n_cal = len(names)
 
+    def kalman_view(self) -> RangeKalmanView:
+        """The ranges for the Kalman baselines (:mod:`fgnav.kalman.aiding`).
+
+        Raises
+        ------
+        ConfigError
+            For what the filter has no update for: TOA / TDOA (a clock term per epoch, differences to a
+            reference beacon), beacons of unknown position (initialised by multilateration in the graph).
+        """
+        if self.kind != "range":
+            raise ConfigError(f"ranges: {self.kind.upper()} measurements (a clock term per epoch"
+                              f"{'' if self.kind == 'toa' else ', differences to a reference beacon'}) have no Kalman update; "
+                              "only two-way ranges ('range') do")
+        unknown = self.ids[self.status == "unknown"]
+        if len(unknown):
+            raise ConfigError(f"ranges: beacon(s) {', '.join(str(int(i)) for i in unknown)} of unknown position (range-only "
+                              "SLAM, initialised by multilateration in the graph) have no Kalman update; give their positions "
+                              "(known or uncertain) in the ranges file")
+        st = self.stream
+        return RangeKalmanView(self.model, st.beacon, st.range_m, st.sigma_m**2, self.kf, self.dims, self.b_w,
+                               self.prior_sigma, self.status, self.off_col, self.scale_col, self.cal_sigma,
+                               self.key_cal, self.key_beacon, self.kernel.kind)
+
     # ------------------------------------------------------------------ keys
     def key_beacon(self, j: int) -> int:
         return gtsam.symbol(self.CHR_BEACON, int(j))
@@ -170,18 +222,18 @@ class RangeBlock(SensorBlock):
     def required_epochs(self) -> np.ndarray:
         return self.epoch_t
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        self.kf_of_epoch = index_of(problem.t_kf, self.epoch_t)
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        self.kf_of_epoch = index_of(ctx.t_kf, self.epoch_t)
         self.kf = self.kf_of_epoch[self.epoch_of]
-        self._epoch_at_kf = np.full(problem.K, -1)
+        self._epoch_at_kf = np.full(ctx.K, -1)
         self._epoch_at_kf[self.kf_of_epoch] = np.arange(len(self.epoch_t))
         if self.kernel.gnc:
             need = self.kernel.max_steps() + 4
-            if problem.opt.solver.max_outer_iterations < need:
+            if ctx.opt.solver.max_outer_iterations < need:
                 self.notes.append(f"GNC on ranges: solver.max_outer_iterations raised from "
-                                  f"{problem.opt.solver.max_outer_iterations} to {need}")
-                problem.opt.solver.max_outer_iterations = need
+                                  f"{ctx.opt.solver.max_outer_iterations} to {need}")
+                ctx.opt.solver.max_outer_iterations = need
         self._fixes = self._snapshot_fixes()
 
     # ------------------------------------------------------------------ geometry helpers
@@ -313,7 +365,7 @@ class RangeBlock(SensorBlock):
         for j in np.flatnonzero(self.status == "uncertain"):
             if not values.exists(self.key_beacon(j)):
                 values.insert(self.key_beacon(j), self.b_w[j, : self.dims].copy())
-        last = i1 >= self.problem.K - 1
+        last = i1 >= self.ctx.K - 1
         for j in np.flatnonzero(~self.ready):
             self._init_beacon(values, int(j), i1, force=last)
         if self.kind == "toa":
@@ -397,7 +449,7 @@ class RangeBlock(SensorBlock):
         self.ready[j] = True
         self.init_sigma[j] = max(sigma, float(np.median(sig)))
         msg = (f"beacon {self.ids[j]}: initialised by multilateration from {len(rng)} ranges at "
-               f"t <= {float(self.problem.t_kf[i1]):.1f} s (predicted 1-sigma {sigma:.3g} m)")
+               f"t <= {float(self.ctx.t_kf[i1]):.1f} s (predicted 1-sigma {sigma:.3g} m)")
         if sigma > limit:
             msg += f"; the geometry is weak (limit {limit:.3g} m): its position may be ambiguous"
         self.notes.append(msg)

@@ -16,7 +16,6 @@ Nothing here knows about GTSAM's solvers; :mod:`fgnav.solvers.fixed_lag` runs th
 """
 from __future__ import annotations
 
-import contextvars
 import dataclasses
 import logging
 
@@ -24,6 +23,7 @@ import gtsam
 import numpy as np
 
 from ..errors import FgnavError
+from ..solvers.gtsam_errors import is_missing_value
 from ..recording import ImuStream
 from .linear import jacobian_factor
 from .problem import Problem
@@ -339,31 +339,11 @@ def value_of(values: gtsam.Values, key: int, getter: str):
 
 # ------------------------------------------------------------------ one window of the blocks
 
-_ORIGIN: contextvars.ContextVar = contextvars.ContextVar("fgnav_stream_origin", default=None)
-
-
-class _StreamWindowProblem(Problem):
-    """:meth:`Problem.window` whose ``t_origin`` (the stream's origin: start of the time grids of the
-    IMU-bias nodes and of the blocks' calibration nodes) is set before the blocks attach."""
-
-    def _setup(self, rec, options, blocks) -> None:
-        super()._setup(rec, options, blocks)
-        self.t_origin = _ORIGIN.get()
-
-
 def window_problem(rec, options, t_kf: np.ndarray, node_of: np.ndarray, t_origin: float) -> Problem:
     """:meth:`Problem.window <fgnav.graph.problem.Problem.window>` over a stretch of a stream whose
-    grids start at ``t_origin`` (the first keyframe of the start-up problem).
-
-    Blocks whose variables live on a time grid (the odometer's calibration nodes every
-    ``calibration_interval_s``) read ``problem.t_origin`` when they attach, so that a node is the same
-    in every window; a whole problem has no ``t_origin`` (its grids start at its first keyframe).
-    """
-    token = _ORIGIN.set(float(t_origin))
-    try:
-        return _StreamWindowProblem.window(rec, options, t_kf, node_of)
-    finally:
-        _ORIGIN.reset(token)
+    grids start at ``t_origin`` (the first keyframe of the start-up problem): the blocks' grid
+    variables (the vehicle calibration's nodes) are then the same in every window."""
+    return Problem.window(rec, options, t_kf, node_of, t_origin=float(t_origin))
 
 
 @dataclasses.dataclass
@@ -485,7 +465,7 @@ class BlockWindow:
         try:
             return fn(self.local, *args)
         except RuntimeError as exc:
-            if self.full or "does not exist" not in str(exc):
+            if self.full or not is_missing_value(exc):
                 raise
         self.full = True
         self.local = self._local_values()

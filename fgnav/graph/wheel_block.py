@@ -36,16 +36,16 @@ class WheelBlock(SensorBlock):
         self.opt = options.ranging.wheels
         self.T_bo = gtsam.Pose3(gtsam.Rot3(), np.asarray(self.stream.lever_b, float))
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
         w, o = self.stream, self.opt
-        t = problem.t_kf
+        t = ctx.t_kf
         self.increments = []
         self._factors = []
         self._rel = []
         Ad = self.T_bo.AdjointMap()
         T_ob = self.T_bo.inverse()
-        for i in range(problem.K - 1):
+        for i in range(ctx.K - 1):
             inc = integrate(w.t_s, w.dt_s, w.v_left_mps, w.v_right_mps, w.sigma_left_mps, w.sigma_right_mps,
                             w.track_width_m, float(t[i]), float(t[i + 1]))
             self.increments.append(inc)
@@ -85,6 +85,6 @@ class WheelBlock(SensorBlock):
             if f is None or not (values.exists(X(i)) and values.exists(X(i + 1))):
                 continue
             e = float(np.sqrt(2.0 * f.error(values)))
-            rows.append({"t_s": float(self.problem.t_kf[i + 1]), "sensor": "wheels", "residual_sigma": e,
+            rows.append({"t_s": float(self.ctx.t_kf[i + 1]), "sensor": "wheels", "residual_sigma": e,
                          "dof": 6, "weight": 1.0})
         return {"wheel_residuals": pd.DataFrame(rows, columns=["t_s", "sensor", "residual_sigma", "dof", "weight"])}

@@ -1,13 +1,15 @@
 """Zero-velocity and heading-hold constraints while the vehicle stands still (ZUPT / ZARU).
 
-Stationary intervals come from :class:`fgnav.motion.StationaryDetector` with the speed evidence of
-the other blocks (GNSS speed, odometer).  At every keyframe inside an interval the velocity is zero
+Stationary intervals come from :class:`fgnav.motion.StationaryDetector` with the speed evidence the
+problem gathers from every block (GNSS speed, odometer; :class:`~fgnav.graph.context.BlockContext`).  At every keyframe inside an interval the velocity is zero
 (``PriorFactorVector`` on ``V(i)``), and between consecutive such keyframes the pose does not change
 (``BetweenFactorPose3`` with identity: no rotation, no displacement in the Earth-fixed frame).  The
 heading hold is what lets a MEMS gyro's vertical bias be estimated on a stop, where the heading itself
 stays unobservable.  Both are GTSAM C++ factors, built once.
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import gtsam
 import numpy as np
@@ -16,6 +18,17 @@ from gtsam.symbol_shorthand import V, X
 
 from ..motion import StationaryDetector
 from .blocks import SensorBlock
+
+
+@dataclass(frozen=True)
+class ZuptKalmanView:
+    """What the Kalman baselines use of the stationary constraints: the keyframes standing still
+    ``kf_still``, the consecutive still pairs ``(i, i+1)`` (``pairs``: ``i``), the sigmas."""
+
+    kf_still: np.ndarray
+    pairs: np.ndarray
+    sigma_velocity_mps: float
+    sigma_rotation_deg: float
 
 
 class ZuptBlock(SensorBlock):
@@ -39,22 +52,15 @@ class ZuptBlock(SensorBlock):
         #: (an online window inside an outage): then no speed evidence means "moving", not "IMU decides"
         self._gnss_configured = rec.config.gnss is not None and "gnss" not in options.without
 
-    def attach(self, problem) -> None:
-        super().attach(problem)
-        ts, vs = [], []
-        for b in problem.blocks:
-            if b is not self:
-                t, v = b.speed_evidence()
-                ts.append(t)
-                vs.append(v)
-        t = np.concatenate(ts) if ts else np.empty(0)
-        v = np.concatenate(vs) if vs else np.empty(0)
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        t, v = ctx.speed_evidence  # every block's (GNSS speed, odometer, wheels)
         if len(t) == 0 and self._gnss_configured:
             t, v = np.array([-np.inf]), np.zeros(1)  # a silent speed sensor: nothing counts as slow
-        self.intervals = self.detector.intervals(problem.imu, self.rec.config.imu.noise, t, v)
+        self.intervals = self.detector.intervals(ctx.imu, self.rec.config.imu.noise, t, v)
         margin = self.opt.edge_margin_s
-        tk = problem.t_kf
-        inside = np.zeros(problem.K, int) - 1
+        tk = ctx.t_kf
+        inside = np.zeros(ctx.K, int) - 1
         for n, (a, b) in enumerate(self.intervals):
             inside[(tk >= a + margin) & (tk <= b - margin)] = n
         self.kf_still = np.flatnonzero(inside >= 0)
@@ -62,6 +68,10 @@ class ZuptBlock(SensorBlock):
         self.pairs = np.flatnonzero(same)  # (i, i+1) both still, same interval
         self._v_noise = gtsam.noiseModel.Isotropic.Sigma(3, self.opt.sigma_velocity_mps)
         self._hold_sigmas = np.array([np.radians(self.opt.sigma_rotation_deg)] * 3 + [self.opt.sigma_translation_m] * 3)
+
+    def kalman_view(self) -> ZuptKalmanView:
+        """The stationary keyframes for the Kalman baselines (:class:`fgnav.kalman.updates.StationaryMeasurements`)."""
+        return ZuptKalmanView(self.kf_still, self.pairs, self.opt.sigma_velocity_mps, self.opt.sigma_rotation_deg)
 
     def online_delay_s(self) -> float:
         """When a keyframe's stop decision is final (online mode) [s].
@@ -84,7 +94,7 @@ class ZuptBlock(SensorBlock):
         zero = np.zeros(3)
         for i in self.kf_still[(self.kf_still >= i0) & (self.kf_still <= i1)]:
             out.append(gtsam.PriorFactorVector(V(int(i)), zero, self._v_noise))
-        t = self.problem.t_kf
+        t = self.ctx.t_kf
         for i in self.pairs[(self.pairs >= i0) & (self.pairs < i1)]:
             # a random walk: sigma per sqrt(second), so that a stop holds the attitude equally firmly
             # whatever the keyframe rate (per pair, 10 Hz keyframes let the heading drift sqrt(10) times

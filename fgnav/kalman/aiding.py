@@ -31,41 +31,12 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from ..errors import ConfigError
+
 from .state import NominalState, StateLayout, pose_jacobian_to_error
 from .updates import Measurement
 
 #: ``Measurement.kind`` codes of the aiding rows (GNSS uses 0, 1; stationary 2)
 KIND = {"odometer": 3, "nhc": 4, "baseline": 5, "ranges": 6, "depth": 7}
-
-
-# ------------------------------------------------------------------ what the filter cannot do (yet)
-
-def unsupported_mode(block) -> str | None:
-    """Why the filter cannot process a (supported) block as configured, or None when it can.
-
-    Parameters
-    ----------
-    block : fgnav.graph.blocks.SensorBlock
-    """
-    name = block.name
-    if name == "gnss" and getattr(block, "estimate_lever", False):
-        return ("gnss: the antenna lever arm as a state (aiding.gnss_lever_arm.estimate) has no Kalman update; "
-                "set it to false for a comparison")
-    if name == "odometer" and getattr(block, "windows", None):
-        return ("odometer: distance windows (aiding.odometer.distance_window_m > 0) need the path length over "
-                "many past poses, which the filter does not keep; set distance_window_m to 0 (speed updates only)")
-    if name == "ranges":
-        if block.kind != "range":
-            return (f"ranges: {block.kind.upper()} measurements (a clock term per epoch"
-                    f"{'' if block.kind == 'toa' else ', differences to a reference beacon'}) have no Kalman update; "
-                    "only two-way ranges ('range') do")
-        unknown = block.ids[block.status == "unknown"]
-        if len(unknown):
-            return (f"ranges: beacon(s) {', '.join(str(int(i)) for i in unknown)} of unknown position (range-only SLAM, "
-                    "initialised by multilateration in the graph) have no Kalman update; give their positions "
-                    "(known or uncertain) in the ranges file")
-    return None
 
 
 # ------------------------------------------------------------------ calibration states
@@ -115,19 +86,20 @@ class CalibrationStates:
             means.append(np.asarray(mean, float))
             sigmas.append(np.asarray(sigma, float))
 
-        odo = problem.block("odometer")
-        if odo is not None:
-            add("odometer", odo.prior_mean, odo.prior_sigma)
-            nodes = odo.nodes
+        veh = problem.block("vehicle")
+        veh = veh.kalman_view() if veh is not None else None
+        if veh is not None and veh.with_odometer:
+            add("odometer", veh.prior_mean, veh.prior_sigma)
+            nodes = veh.nodes
             idx = np.arange(out.slices["odometer"].start, out.slices["odometer"].stop)
             for j in range(nodes.J - 1):
-                # the graph's own node process O(j+1) = phi O(j) + w (OdometerBlock._phi_sigma)
-                phi, sw = odo._phi_sigma(float(nodes.t_node[j + 1] - nodes.t_node[j]))
+                # the graph's own node process O(j+1) = phi O(j) + w
+                phi, sw = veh.phi_sigma(float(nodes.t_node[j + 1] - nodes.t_node[j]))
                 out.node_process[int(nodes.node_kf[j + 1])] = (idx, np.asarray(phi, float), np.asarray(sw, float))
-        nhc = problem.block("nhc")
-        if nhc is not None and nhc.odometer is None:
-            add("nhc_mount", nhc.mount0, np.full(2, nhc.sigma_mount))
+        elif veh is not None:
+            add("nhc_mount", veh.prior_mean, veh.prior_sigma)
         rng = problem.block("ranges")
+        rng = rng.kalman_view() if rng is not None else None
         if rng is not None:
             if rng.n_cal:
                 add("range_cal", np.zeros(rng.n_cal), rng.cal_sigma)
@@ -172,7 +144,7 @@ def apply_node_process(step, x: NominalState, P: np.ndarray, Phi: np.ndarray | N
 # ------------------------------------------------------------------ the updates
 
 def _gyro_at_keyframes(problem) -> np.ndarray:
-    """Raw gyro [rad/s] of the sample covering each keyframe time (as ``odometer_block.corrected_gyro``)."""
+    """Raw gyro [rad/s] of the sample covering each keyframe time (as :meth:`BlockContext.corrected_gyro <fgnav.graph.context.BlockContext.corrected_gyro>`)."""
     imu = problem.imu
     k = np.clip(np.searchsorted(imu.t_s, problem.t_kf, side="left"), 0, len(imu.t_s) - 1)
     return imu.gyro_radps[k]
@@ -226,10 +198,10 @@ class OdometerSpeedUpdate(AidingUpdate):
 
     name = "odometer"
 
-    def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
+    def __init__(self, view, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
-        self.model = block.model
-        self.meas = block.meas
+        self.model = view.model
+        self.meas = view.meas
         self.meas_at_kf = np.full(problem.K, -1)
         self.meas_at_kf[self.meas.kf] = np.arange(len(self.meas.kf))
         self.gyro = _gyro_at_keyframes(problem)
@@ -270,15 +242,15 @@ class NhcUpdate(AidingUpdate):
 
     name = "nhc"
 
-    def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
+    def __init__(self, view, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
-        self.model = block.model
+        self.model = view.model
         self.at = np.zeros(problem.K, bool)
-        self.at[block.kf] = True
-        self.var = block.sigma**2
+        self.at[view.kf] = True
+        self.var = view.sigma**2
         self.gyro = _gyro_at_keyframes(problem)
         self.omega_ie_w = problem.frame.omega_ie_w
-        if "odometer" in cal.slices and block.odometer is not None:
+        if "odometer" in cal.slices:
             s = cal.slices["odometer"]
             self.sl = slice(s.start + 1, s.stop)
         else:
@@ -319,7 +291,7 @@ class BaselineUpdate(AidingUpdate):
 
     name = "baseline"
 
-    def __init__(self, block, problem, layout: StateLayout, gating: str):
+    def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
         self.block = block
         self.phases = bool(block.use_phases)
@@ -376,15 +348,11 @@ class RangeUpdate(AidingUpdate):
 
     def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
-        reason = unsupported_mode(block)
-        if reason:
-            raise ConfigError(reason)
         self.block = block
         self.model = block.model
-        st = block.stream
-        self.beacon = st.beacon
-        self.z = st.range_m
-        self.var = st.sigma_m**2
+        self.beacon = block.beacon
+        self.z = block.z
+        self.var = block.var
         order = np.argsort(block.kf, kind="stable")
         bounds = np.searchsorted(block.kf[order], np.arange(problem.K + 1))
         self.rows_at = [order[bounds[i]:bounds[i + 1]] for i in range(problem.K)]
@@ -448,7 +416,7 @@ class DepthUpdate(AidingUpdate):
 
     name = "depth"
 
-    def __init__(self, block, problem, layout: StateLayout, gating: str):
+    def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
         self.block = block
         self.epoch_at_kf = np.full(problem.K, -1)
@@ -475,32 +443,21 @@ class DepthUpdate(AidingUpdate):
         return self._measurement(self.residual(i, x), H, b.sigma[e] ** 2)
 
 
-def build_updates(problem, layout: StateLayout, cal: CalibrationStates, options) -> list[AidingUpdate]:
-    """The aiding updates of ``problem``'s blocks, in the order they are applied at a keyframe.
+def build_updates(problem, layout: StateLayout, cal: CalibrationStates, options, sensors) -> list[AidingUpdate]:
+    """The aiding updates of ``problem``'s blocks, in the order they are applied at a keyframe (the
+    registry's :class:`~fgnav.registry.KalmanSupport`), each fed its block's ``kalman_view()``.
 
     Parameters
     ----------
     options : KalmanOptions
         Its ``gating`` resolved against each block's robust kernel.
+    sensors : sequence of fgnav.registry.Sensor
     """
     out = []
-    for b in problem.blocks:
-        reason = unsupported_mode(b)
-        if reason:
-            raise ConfigError(reason)
-    odo = problem.block("odometer")
-    if odo is not None:
-        out.append(OdometerSpeedUpdate(odo, problem, layout, cal, options.gating_for(odo.opt.robust)))
-    nhc = problem.block("nhc")
-    if nhc is not None:
-        out.append(NhcUpdate(nhc, problem, layout, cal, options.gating_for(nhc.opt.robust)))
-    bl = problem.block("baseline")
-    if bl is not None:
-        out.append(BaselineUpdate(bl, problem, layout, options.gating_for(bl.opt.robust)))
-    rg = problem.block("ranges")
-    if rg is not None:
-        out.append(RangeUpdate(rg, problem, layout, cal, options.gating_for(rg.kernel.kind)))
-    dp = problem.block("depth")
-    if dp is not None:  # the graph's depth block always uses a Huber kernel
-        out.append(DepthUpdate(dp, problem, layout, options.gating_for("huber")))
+    for sensor in sorted((s for s in sensors if s.kalman is not None and s.kalman.update is not None),
+                         key=lambda s: s.kalman.order):
+        blk = problem.block(sensor.name)
+        if blk is not None:
+            view = blk.kalman_view()
+            out.append(sensor.kalman.update(view, problem, layout, cal, options.gating_for(view.robust)))
     return out

@@ -127,9 +127,12 @@ class ErrorStateEkf:
                                  self.opt.cov_step_s)
         self.meas = GnssMeasurements(gnss, problem.frame, problem.imu, self.layout)
         zb = zupt_view(problem)
+        zb = zb.kalman_view() if zb is not None else None
         self.still = StationaryMeasurements(zb, self.layout, noise.gyro_white_radps_sqrt_hz, self.opt.heading_hold) if zb is not None else None
         self.gating = self.opt.gating_for(problem.opt.gnss.robust)
-        self.aiding = build_updates(problem, self.layout, self.cal, self.opt)
+        from ..registry import SENSORS  # the registry imports the updates of this package
+
+        self.aiding = build_updates(problem, self.layout, self.cal, self.opt, SENSORS)
 
     def run(self, for_smoother: bool = True, progress=None) -> FilterRun:
         """Filter the whole recording.

@@ -118,9 +118,8 @@ def keyframe_values(problem, layout: StateLayout, cal, x: StateArrays, P: np.nda
         values.insert(key, x.c[i, cal.rel(name)].copy())
         mg.set(key, P[i][s, s])
 
-    odo = problem.block("odometer")
     if "odometer" in cal.slices:
-        nodes = odo.nodes
+        nodes = problem.block("vehicle").nodes
         last = np.append(nodes.node_kf[1:] - 1, K - 1)
         for j in range(nodes.J):
             put(O(j), "odometer", int(last[j]))
@@ -143,10 +142,11 @@ def add_calibration(sol: Solution, problem, layout: StateLayout, cal, x: StateAr
 
     values, mg = keyframe_values(problem, layout, cal, x, P)
     sol.tables["calibration"] = calibration_table(collect(problem, values, mg))
-    odo = problem.block("odometer")
-    if odo is not None and cal is not None and "odometer" in cal.slices:
-        # the block's own table (its residual table carries the graph's IRLS weights, which the filter has not)
-        sol.tables["odometer_calibration"] = odo.tables(values, mg)["odometer_calibration"]
+    veh = problem.block("vehicle")
+    if veh is not None and cal is not None and "odometer" in cal.slices:
+        # the vehicle calibration's own table (the odometer's residual table carries the graph's IRLS
+        # weights, which the filter has not)
+        sol.tables["odometer_calibration"] = veh.tables(values, mg)["odometer_calibration"]
 
 
 def residual_table(gnss: GnssView, measurements, x: StateArrays, weights_p=None, weights_v=None) -> pd.DataFrame:

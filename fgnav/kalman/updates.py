@@ -128,7 +128,7 @@ class StationaryMeasurements:
 
     Parameters
     ----------
-    block : fgnav.graph.zupt_block.ZuptBlock
+    block : fgnav.graph.zupt_block.ZuptKalmanView
     layout : StateLayout
     gyro_density : float
         Gyro white-noise density [rad/s/sqrt(Hz)].
@@ -140,8 +140,8 @@ class StationaryMeasurements:
         self.L = layout
         self.still = {int(i) for i in block.kf_still}
         self.hold_end = {int(i) + 1 for i in block.pairs} if use_hold else set()
-        self.var_v = block.opt.sigma_velocity_mps**2
-        self.var_rot = np.radians(block.opt.sigma_rotation_deg) ** 2
+        self.var_v = block.sigma_velocity_mps**2
+        self.var_rot = np.radians(block.sigma_rotation_deg) ** 2
         self.qg = gyro_density**2
 
     def linearise(self, i: int, x: NominalState, R_prev: np.ndarray | None, T: float) -> Measurement | None:

@@ -18,6 +18,7 @@ import numpy as np
 from gtsam.symbol_shorthand import X
 
 from ..errors import UnderconstrainedError
+from ..solvers.gtsam_errors import is_indeterminant
 
 
 @dataclass(frozen=True)
@@ -115,7 +116,7 @@ class PlanarPoseGraph:
                 m = gtsam.Marginals(g, values)
                 P = np.array([m.marginalCovariance(X(i)) for i in range(self.K)])
         except RuntimeError as exc:
-            if "ndetermina" in str(exc):
+            if is_indeterminant(exc):
                 raise UnderconstrainedError(f"the planar pose graph is under-constrained: {str(exc).strip()[:200]}") from None
             raise
         self.stats = {"seconds": time.perf_counter() - t0, "factors": int(g.size()), "error": float(g.error(values))}

@@ -30,7 +30,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from ..transform import exp_so3, skew
+from ..transform import skew
 
 
 @dataclass(frozen=True)
@@ -355,7 +355,3 @@ def pose3_matrix(R_ts, t_ts) -> np.ndarray:
     T[:3, 3] = t_ts
     return T
 
-
-def small_pose3(omega, v) -> np.ndarray:
-    """4x4 matrix of ``(Exp(omega), v)`` (a perturbation for tests and initial guesses)."""
-    return pose3_matrix(exp_so3(np.asarray(omega, float)), np.asarray(v, float))

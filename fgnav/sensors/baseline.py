@@ -198,11 +198,6 @@ class BaselineDirectionModel:
         J_e = np.swapaxes(B, 1, 2) @ (-R_wb @ skew(self.unit_b))  # (N, 2, 3)
         return meas.W @ np.swapaxes(meas.T, 1, 2) @ J_e
 
-    def angles_enu(self, R_nb) -> tuple[np.ndarray, np.ndarray]:
-        """Azimuth and elevation [rad] of the baseline for attitudes ``R_nb`` (N,3,3) against local level."""
-        return azimuth_elevation(R_nb @ self.unit_b)
-
-
 def wrap_cycles(x) -> np.ndarray:
     """Wrap phases [cycles] into ``[-0.5, 0.5)``."""
     return np.mod(np.asarray(x, float) + 0.5, 1.0) - 0.5

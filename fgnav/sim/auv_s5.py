@@ -20,7 +20,7 @@ from .gnss import GnssEvent, GnssSpec
 from .imu_errors import ImuSpec
 from .motion import InitialMotion, MotionProfile, Segment
 from .ranges import RangeSensorSim
-from .scenarios import Route, Scenario
+from .scenario import Route, Scenario
 from .trajectory import VehicleModel
 
 #: tactical-grade IMU (FOG-class gyros, quartz-class accelerometers)

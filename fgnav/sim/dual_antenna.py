@@ -20,7 +20,7 @@ from .baseline import BaselineSim
 from .gnss import GnssEvent, GnssSpec
 from .imu_errors import ImuSpec
 from .motion import InitialMotion, MotionProfile, Segment
-from .scenarios import Route, Scenario
+from .scenario import Route, Scenario
 from .trajectory import VehicleModel
 
 TRACK_LENGTH_M = 120.0

@@ -107,11 +107,6 @@ class Channel:
             out.append(b.reshape(t.shape))
         return out[0], out[1], out[2]
 
-    def value_at_end(self) -> float:
-        """Value after the last ramp."""
-        return self.x0 + float(self.delta.sum())
-
-
 @dataclass(frozen=True)
 class Segment:
     """One stretch of motion; every change is a raised-cosine ramp over the whole segment.

@@ -28,7 +28,7 @@ from ..io import atomic
 from ..io.dataset import write_dataset
 from .motion import InitialMotion, MotionProfile, Segment
 from .ranges import RangeSensorSim
-from .scenarios import Route, Scenario
+from .scenario import Route, Scenario
 from .trajectory import Trajectory, VehicleModel
 
 #: (id, east, north, up) of the six stations in the working frame [m]: a ring of 3-4.5 km radius

@@ -16,7 +16,8 @@ from .gnss import nominal_epochs, simulate_gnss
 from .imu import ideal_imu
 from .imu_errors import ImuErrors, measure, realise_errors
 from .readme import render_readme
-from .scenarios import PRESETS, Route, Scenario
+from .presets import PRESETS
+from .scenario import Route, Scenario
 from .trajectory import Trajectory
 
 log = logging.getLogger("fgnav")
@@ -190,4 +191,5 @@ def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = Non
         ``truth_imu_bias.csv`` and ``truth_gnss_errors.csv``.
     """
     scenario = resolve(preset, duration_s=duration_s, imu_rate_hz=imu_rate_hz, **overrides)
-    return scenario.simulate_dataset(out_dir, seed)
+    own = scenario.simulate_dataset(out_dir, seed)  # a scenario that writes its own dataset
+    return own if own is not None else write(run(scenario, seed), out_dir)

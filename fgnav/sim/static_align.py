@@ -28,7 +28,7 @@ from .gnss import GnssSpec
 from .imu_errors import ImuSpec
 from .motion import InitialMotion, MotionProfile, Segment
 from .rng import stream
-from .scenarios import Route, Scenario
+from .scenario import Route, Scenario
 from .trajectory import Kinematics, VehicleModel
 
 #: navigation-grade (ring-laser-gyro class, e.g. HG9900) figures: 0.003 deg/h gyro bias, 0.002 deg/sqrt(h)

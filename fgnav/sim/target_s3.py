@@ -27,7 +27,7 @@ from ..tracking.data import rot2
 from ..vision.camera import CameraConfig, CameraModel, camera_axes_tilted
 from .motion import InitialMotion, MotionProfile, Segment
 from .rng import stream
-from .scenarios import Route, Scenario
+from .scenario import Route, Scenario
 from .sensors import SensorOutput, SensorSim
 
 #: S3's calibrated camera-to-lidar offset (body axes) [m]

@@ -7,7 +7,6 @@ the solution is then a stationary point of the exact non-linear cost.
 from __future__ import annotations
 
 import logging
-import re
 import time
 
 import gtsam
@@ -20,27 +19,18 @@ from ..calibration import report as calibration_report
 from ..errors import UnderconstrainedError
 from ..graph.problem import Problem
 from ..solution import Solution
+from .gtsam_errors import failing_key, is_indeterminant
 from .marginals import QrMarginals
 
 log = logging.getLogger("fgnav")
 
-_SYMBOL_RE = re.compile(r"Symbol:\s*([A-Za-z])(\d+)")
-_KEY_RE = re.compile(r"variable\s+(\d+)")
 
 
 def diagnose_indeterminant(problem: Problem, exc: Exception) -> UnderconstrainedError:
     """Turn GTSAM's IndeterminantLinearSystemException into a message naming variable, time and sensors."""
-    msg = str(exc)
-    key = None
-    m = _SYMBOL_RE.search(msg)
-    if m:
-        key = gtsam.symbol(m.group(1).lower(), int(m.group(2)))
-    else:
-        m = _KEY_RE.search(msg)
-        if m:
-            key = int(m.group(1))
+    key = failing_key(exc)
     if key is None:
-        return UnderconstrainedError(f"the graph is under-constrained ({msg.strip()})")
+        return UnderconstrainedError(f"the graph is under-constrained ({str(exc).strip()})")
     kind, idx, t = problem.key_info(key)
     near = np.abs(problem.gnss.gd.t_s - t) if problem.gnss is not None else np.empty(0)  # no GNSS: issue 8
     n_gnss = int((near <= 10.0).sum())
@@ -82,7 +72,7 @@ def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None 
         bar.close()
         return opt.values(), opt.iterations(), opt.error()
     except RuntimeError as exc:
-        if "ndetermina" in str(exc):
+        if is_indeterminant(exc):
             raise diagnose_indeterminant(problem, exc) from None
         raise
 
@@ -107,6 +97,8 @@ def gauss_newton_polish(graph, values, max_steps: int = 3, min_decrease: float =
             opt = gtsam.GaussNewtonOptimizer(graph, values, params)
             opt.iterate()
         except RuntimeError as exc:  # indeterminate along some direction: LM's damping was needed
+            if not is_indeterminant(exc):
+                raise
             log.debug("Gauss-Newton polish skipped: %s", str(exc).strip().splitlines()[0])
             return values, k, err
         new = opt.values()
@@ -212,8 +204,8 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
             tables = {}
             for b in problem.blocks:
                 tables.update(b.tables(values, mg))
-        except (RuntimeError, np.linalg.LinAlgError) as exc:
-            if "ndetermina" in str(exc):
+        except RuntimeError as exc:
+            if is_indeterminant(exc):
                 raise diagnose_indeterminant(problem, exc) from None
             raise
     else:
