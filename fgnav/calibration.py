@@ -70,7 +70,7 @@ def imu_bias_entries(problem, values, marginals) -> list[dict]:
 
 def collect(problem, values, marginals) -> list[dict]:
     """Every calibration entry of a solved problem: IMU biases, then each block's ``calibration_entries``."""
-    out = imu_bias_entries(problem, values, marginals) if problem.J > 0 else []  # J = 0: no IMU (issue 8)
+    out = imu_bias_entries(problem, values, marginals) if problem.J > 0 else []  # J = 0: no IMU (docs/ranges.md)
     for b in problem.blocks:
         out += b.calibration_entries(values, marginals)
     return out

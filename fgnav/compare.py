@@ -147,13 +147,13 @@ def solve_in_process(rec: Recording, methods: list[str], opt: RunOptions, kopt: 
                 t2 = time.perf_counter()
                 sm = rts_smooth(fw)
                 out["rts"] = (sm.solution(), (t1 - t0) + (time.perf_counter() - t2))
-            except Exception as exc:  # noqa: BLE001 - reported per method
+            except Exception as exc:
                 out["ekf"] = out["rts"] = (exc, time.perf_counter() - t0)
             continue
         t0 = time.perf_counter()
         try:
             sol = method_function(name)(rec, opt, kopt)
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             sol = exc
         out[name] = (sol, time.perf_counter() - t0)
     return out
@@ -257,7 +257,7 @@ def compare(dataset, methods, out_dir, options: CompareOptions | None = None) ->
                 fut = ex.submit(_isolated, str(dataset), name, o.run.model_dump_json(), o.kalman.model_dump_json())
                 try:
                     results[name] = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a failing method is reported, the others still run
+                except Exception as exc:
                     results[name] = {"error": f"{type(exc).__name__}: {exc}"}
     else:
         for name in names:
@@ -375,7 +375,7 @@ def plot_comparison(errors: dict, outages, out_dir) -> list[Path]:
         if not any(comps[0][0] in e for e, _ in errors.values()):
             continue
         fig, axes = plt.subplots(3, 1, figsize=(12, 8), sharex=True)
-        for ax, (ec, sc, lab) in zip(axes, comps):
+        for ax, (ec, sc, lab) in zip(axes, comps, strict=False):
             for k, (name, (err, tab)) in enumerate(errors.items()):
                 if ec not in err:
                     continue

@@ -151,17 +151,17 @@ class DatasetConfig(_Strict):
     name: str
     description: str = ""
     origin: Origin | None = None
-    imu: ImuConfig | None = None  # required unless the vehicle has no IMU (ranges / wheel odometry: issue 8)
+    imu: ImuConfig | None = None  # required unless the vehicle has no IMU (ranges / wheel odometry: docs/ranges.md)
     gnss: GnssConfig | None = None
     truth: TruthConfig | None = None
-    ranges: RangesConfig | None = None  # range beacons (issue 8)
-    wheels: WheelOdometryConfig | None = None  # differential-drive wheel odometry (issue 8)
-    depth: DepthConfig | None = None  # pressure depth of an AUV (issue 8)
-    baseline: BaselineConfig | None = None  # dual-antenna GNSS baseline (issue 4)
-    camera: CameraStreamConfig | None = None  # camera features (issue 7)
-    lidar: LidarStreamConfig | None = None  # lidar scans (issue 7)
-    target_tracking: TargetTrackingConfig | None = None  # S3 target tracking (issue 7)
-    odometer: OdometerConfig | None = None  # odometer: speed, distance, pulses, wheel speeds (issue 3)
+    ranges: RangesConfig | None = None  # range beacons (docs/ranges.md)
+    wheels: WheelOdometryConfig | None = None  # differential-drive wheel odometry (docs/ranges.md)
+    depth: DepthConfig | None = None  # pressure depth of an AUV (docs/ranges.md)
+    baseline: BaselineConfig | None = None  # dual-antenna GNSS baseline (docs/baseline-and-alignment.md)
+    camera: CameraStreamConfig | None = None  # camera features (docs/camera-lidar.md)
+    lidar: LidarStreamConfig | None = None  # lidar scans (docs/camera-lidar.md)
+    target_tracking: TargetTrackingConfig | None = None  # S3 target tracking (docs/camera-lidar.md)
+    odometer: OdometerConfig | None = None  # odometer: speed, distance, pulses, wheel speeds (docs/odometer.md)
 
 
 def _format_validation_error(path: Path, err: ValidationError) -> str:
@@ -200,7 +200,7 @@ def dump_dataset_config(cfg: DatasetConfig) -> str:
     return yaml.safe_dump(data, sort_keys=False)
 
 
-# --- dual-antenna GNSS baseline (issue 4) -----------------------------------------------------------
+# --- dual-antenna GNSS baseline (docs/baseline-and-alignment.md) -----------------------------------------------------------
 
 class BaselinePhaseConfig(_Strict):
     """Single-difference carrier phases of the two antennas (``baseline_phase.csv``), used modulo one cycle.
@@ -244,7 +244,7 @@ class BaselineConfig(_Strict):
         return float(np.linalg.norm(self.baseline_b_m))
 
 
-# --- camera, lidar, target tracking (issue 7: fgnav.vision, fgnav.lidar, fgnav.tracking) -----------
+# --- camera, lidar, target tracking (docs/camera-lidar.md: fgnav.vision, fgnav.lidar, fgnav.tracking) -----------
 
 class CameraStreamConfig(_Strict):
     """A camera's tracked features (``features.csv``: ``t_s, track_id, u_px, v_px``) and its calibration.
@@ -325,7 +325,7 @@ class TargetTrackingConfig(_Strict):
     truth_file: str | None = None
 
 
-# --- range beacons and differential-drive wheel odometry (issue 8) ----------------------------------
+# --- range beacons and differential-drive wheel odometry (docs/ranges.md) ----------------------------------
 
 class RangeOffsetConfig(_Strict):
     """Range offset (antenna and electronics delay) estimated as a state: prior mean 0, sigma ``sigma_m``.
@@ -463,7 +463,7 @@ class WheelOdometryConfig(_Strict):
     rate_hz: float | None = Field(default=None, gt=0)
 
 
-# --- odometer (issue 3: fgnav.graph.odometer_block, fgnav.graph.nhc_block) ------------------------
+# --- odometer (docs/odometer.md: fgnav.graph.odometer_block, fgnav.graph.nhc_block) ------------------------
 
 class OdometerScaleFactor(_Strict):
     """Odometer scale-factor error ``k`` (true speed = (1 + k) x measured speed), estimated as a state.

@@ -133,7 +133,7 @@ def run_seed(scenario: str, seed: int, methods: list[str], duration_s, imu_rate_
             out["t_s"] = err["t_s"].to_numpy().tolist()
             out["methods"][name] = {"status": "ok", "error": "", "seconds": dt, "metrics": m,
                                     "nees": {g: err[f"nees_{g}"].to_numpy().tolist() for g in GROUPS if f"nees_{g}" in err}}
-    except Exception as exc:  # noqa: BLE001 - a failed seed is reported, not fatal
+    except Exception as exc:
         out.update(status="failed", error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc(limit=5))
     return out
 
@@ -196,7 +196,7 @@ def montecarlo(scenario: str, runs: int, methods, out_dir, options: MonteCarloOp
         for fut in as_completed(futures):
             try:
                 res = fut.result()
-            except Exception as exc:  # noqa: BLE001 - a lost worker or a task killed by Dask
+            except Exception as exc:
                 res = {"seed": -1, "status": "failed", "error": f"{type(exc).__name__}: {exc}", "methods": {}}
             results.append(res)
             bar.update(1)
@@ -315,7 +315,7 @@ def _plot_anees(summary: dict, methods: list[str], path: Path) -> None:
     if not len(t):
         return
     fig, axes = plt.subplots(3, 1, figsize=(12, 8), sharex=True)
-    for ax, g in zip(axes, GROUPS):
+    for ax, g in zip(axes, GROUPS, strict=False):
         lo = hi = None
         for name in methods:
             c = summary["methods"][name].get(f"anees_{g}")

@@ -180,7 +180,7 @@ def _gauss_newton(points, z, sigma, dims, clock, x0, c0, weights=None, iteration
     return x, c, P, it, converged and bool(np.all(np.isfinite(x)))
 
 
-def _starts(points, lin: "Fix", dims: int, side: str = "any") -> list:
+def _starts(points, lin: Fix, dims: int, side: str = "any") -> list:
     """Starting points for the iterative solvers from the closed form ``lin``.
 
     In 3-D, near-coplanar known points (ground stations) leave two nearly equal minima, mirror images
@@ -361,9 +361,9 @@ def bayes_fix(points, z_m, sigma_m, dims: int = 3, clock: bool = False, p_outlie
     pw /= pw.sum()
     X = np.array([np.concatenate([f.x, [f.clock_m]]) if clock else f.x for _, f in fixes])
     mean = pw @ X
-    P = sum(p * (f.P + np.outer(x - mean, x - mean)) for p, (_, f), x in zip(pw, fixes, X))
+    P = sum(p * (f.P + np.outer(x - mean, x - mean)) for p, (_, f), x in zip(pw, fixes, X, strict=False))
     out_prob = np.zeros(n)
-    for p, (j, _) in zip(pw, fixes):
+    for p, (j, _) in zip(pw, fixes, strict=False):
         if j >= 0:
             out_prob[j] += p
     return Fix(mean[:dims], float(mean[dims]) if clock else 0.0, P, float("nan"), n - dims - (1 if clock else 0) - 1,

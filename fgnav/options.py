@@ -85,7 +85,7 @@ class InitOptions(_Strict):
     prior_velocity_mps: float = Field(default=10.0, gt=0)
 
 
-# --- dual-antenna baseline and automatic alignment (issue 4) ----------------------------------------
+# --- dual-antenna baseline and automatic alignment (docs/baseline-and-alignment.md) ----------------------------------------
 
 class BaselineOptions(_Strict):
     """How the dual-antenna baseline enters the graph (see :mod:`fgnav.graph.baseline_block`)."""
@@ -121,7 +121,7 @@ class AttitudeOptions(_Strict):
     alignment: AlignmentOptions = Field(default_factory=AlignmentOptions)
 
 
-# --- range beacons, robust estimation, vehicles without IMU, wheel odometry (issue 8) --------------
+# --- range beacons, robust estimation, vehicles without IMU, wheel odometry (docs/ranges.md) --------------
 
 class RangeOptions(_Strict):
     """How ranges to beacons enter the graph (see :mod:`fgnav.graph.range_block`)."""
@@ -178,14 +178,14 @@ class WheelOptions(_Strict):
 
 
 class RangingOptions(_Strict):
-    """Range beacons, the IMU-less kinematic backbone and wheel odometry (issue 8)."""
+    """Range beacons, the IMU-less kinematic backbone and wheel odometry (docs/ranges.md)."""
 
     ranges: RangeOptions = Field(default_factory=RangeOptions)
     kinematic: KinematicOptions = Field(default_factory=KinematicOptions)
     wheels: WheelOptions = Field(default_factory=WheelOptions)
 
 
-# --- odometer, non-holonomic constraint, calibration states, GNSS quality control (issue 3) --------
+# --- odometer, non-holonomic constraint, calibration states, GNSS quality control (docs/odometer.md) --------
 
 class OdometerOptions(_Strict):
     """How the odometer enters the graph (see :mod:`fgnav.graph.odometer_block`)."""
@@ -245,7 +245,7 @@ class LeverArmOptions(_Strict):
 
 
 class AidingOptions(_Strict):
-    """Odometer, non-holonomic constraint, GNSS lever arm and quality control, data withholding (issue 3)."""
+    """Odometer, non-holonomic constraint, GNSS lever arm and quality control, data withholding (docs/odometer.md)."""
 
     odometer: OdometerOptions = Field(default_factory=OdometerOptions)
     nhc: NhcOptions = Field(default_factory=NhcOptions)
@@ -263,7 +263,7 @@ class AidingOptions(_Strict):
         return v
 
 
-# --- camera (issue 7) -------------------------------------------------------------------------------
+# --- camera (docs/camera-lidar.md) -------------------------------------------------------------------------------
 
 class CameraOptions(_Strict):
     """How tracked features enter the graph (see :mod:`fgnav.graph.camera_block`)."""
@@ -304,7 +304,7 @@ class LidarOptions(_Strict):
     deskew: bool = True
 
 
-# --- online mode: fixed-lag smoother over a stream (issue 6) ------------------------------------------
+# --- online mode: fixed-lag smoother over a stream (docs/online.md) ------------------------------------------
 
 class OnlineOptions(_Strict):
     """The online mode (``fgnav run --mode online``; :mod:`fgnav.online`, ``docs/online.md``)."""
@@ -390,12 +390,12 @@ class RunOptions(_Strict):
     zupt: ZuptOptions = Field(default_factory=ZuptOptions)
     solver: SolverOptions = Field(default_factory=SolverOptions)
     init: InitOptions = Field(default_factory=InitOptions)
-    camera: CameraOptions = Field(default_factory=CameraOptions)  # issue 7
-    lidar: LidarOptions = Field(default_factory=LidarOptions)  # issue 7
-    attitude: AttitudeOptions = Field(default_factory=AttitudeOptions)  # baseline, alignment (issue 4)
-    ranging: RangingOptions = Field(default_factory=RangingOptions)  # ranges, no-IMU backbone, wheels (issue 8)
-    aiding: AidingOptions = Field(default_factory=AidingOptions)  # odometer, NHC, calibration, GNSS QC (issue 3)
-    online: OnlineOptions = Field(default_factory=OnlineOptions)  # fixed-lag smoother over a stream (issue 6)
+    camera: CameraOptions = Field(default_factory=CameraOptions)  # docs/camera-lidar.md
+    lidar: LidarOptions = Field(default_factory=LidarOptions)  # docs/camera-lidar.md
+    attitude: AttitudeOptions = Field(default_factory=AttitudeOptions)  # baseline, alignment (docs/baseline-and-alignment.md)
+    ranging: RangingOptions = Field(default_factory=RangingOptions)  # ranges, no-IMU backbone, wheels (docs/ranges.md)
+    aiding: AidingOptions = Field(default_factory=AidingOptions)  # odometer, NHC, calibration, GNSS QC (docs/odometer.md)
+    online: OnlineOptions = Field(default_factory=OnlineOptions)  # fixed-lag smoother over a stream (docs/online.md)
     progress: bool = True
 
 

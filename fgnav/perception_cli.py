@@ -1,4 +1,4 @@
-"""Command-line subcommands of the camera, lidar and target-tracking parts (issue 7), registered by
+"""Command-line subcommands of the camera, lidar and target-tracking parts (docs/camera-lidar.md), registered by
 :func:`add_parsers` into ``fgnav``'s parser:
 
 - ``fgnav lidar-odometry LOG --out OUT [--relations FILE]``: a CARMEN 2-D laser + odometry log through

@@ -41,7 +41,7 @@ class ImuStream:
     def __len__(self) -> int:
         return len(self.t_s)
 
-    def slice_time(self, t0: float, t1: float) -> "ImuStream":
+    def slice_time(self, t0: float, t1: float) -> ImuStream:
         """Samples with ``t0 <= t_s <= t1``."""
         m = (self.t_s >= t0) & (self.t_s <= t1)
         return ImuStream(self.t_s[m], self.dt_s[m], self.gyro_radps[m], self.accel_mps2[m])
@@ -84,7 +84,7 @@ class GnssStream:
     def has_velocity(self) -> bool:
         return self.vel_enu_mps is not None
 
-    def select(self, mask) -> "GnssStream":
+    def select(self, mask) -> GnssStream:
         """Epochs where ``mask`` is true (a boolean array or index array)."""
         def s(a):
             return None if a is None else a[mask]
@@ -123,7 +123,7 @@ class Recording:
 
     config: DatasetConfig
     frame: LocalFrame
-    imu: ImuStream | None  # None: a vehicle without IMU (kinematic backbone, issue 8)
+    imu: ImuStream | None  # None: a vehicle without IMU (kinematic backbone, docs/ranges.md)
     gnss: GnssStream | None = None
     truth: Truth | None = None
     #: further sensor streams by their ``dataset.yaml`` key (``odometer``, ``baseline``, ...), read by
@@ -142,7 +142,7 @@ class Recording:
         return float(self.imu.t_s[-1] if self.imu is not None else max(t[-1] for t in self._stream_times()))
 
     def _stream_times(self) -> list:
-        """Time columns of GNSS and the further streams (span of a recording without IMU, issue 8)."""
+        """Time columns of GNSS and the further streams (span of a recording without IMU, docs/ranges.md)."""
         ts = [self.gnss.t_s] if self.gnss is not None else []
         ts += [s.t_s for s in self.streams.values() if len(getattr(s, "t_s", ())) > 0]
         if not ts:

@@ -11,8 +11,8 @@ The stream readers are keyed by the same name in :data:`fgnav.io.streams.STREAM_
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 from .graph.baseline_block import BaselineBlock
 from .graph.camera_block import CameraBlock

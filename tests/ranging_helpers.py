@@ -64,7 +64,7 @@ def robot_dataset(folder, duration_s: float = 60.0, seed: int = 0, sigma_range_m
         else:
             items.append({"id": bid, "e_m": e, "n_m": n})
     (folder / "beacons.yaml").write_text(yaml.safe_dump({"lever_arm_b_m": [0.0, 0.0, 0.0], "beacons": items}, sort_keys=False))
-    cfg = {"name": "robot", "origin": dict(zip(("lat_deg", "lon_deg", "h_m"), ORIGIN)),
+    cfg = {"name": "robot", "origin": dict(zip(("lat_deg", "lon_deg", "h_m"), ORIGIN, strict=False)),
            "ranges": {"file": "ranges.csv", "beacons_file": "beacons.yaml", "dimensions": 2,
                       "offset": {"per": offset_per, "sigma_m": 0.5}},
            "wheels": {"file": "odometer.csv", "track_width_m": b, "sigma_wheel_mps": sigma_wheel_mps},

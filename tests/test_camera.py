@@ -139,8 +139,8 @@ def test_outliers_and_degenerate_tracks_are_found_at_the_truth(vio):
         v.insert(X(i), gtsam.Pose3(gtsam.Rot3(R_wb[i]), p_w[i]))
     cb.update_weights(v)
     tf = pd.read_csv(folder / "truth_features.csv")
-    flag = dict(zip(zip(np.round(tf.t_s, 6), tf.track_id), tf.outlier))
-    truth_out = np.array([flag[(round(a, 6), b)] for a, b in zip(cb.t_obs, cb.track)]).astype(bool)
+    flag = dict(zip(zip(np.round(tf.t_s, 6), tf.track_id, strict=False), tf.outlier, strict=False))
+    truth_out = np.array([flag[(round(a, 6), b)] for a, b in zip(cb.t_obs, cb.track, strict=False)]).astype(bool)
     used_obs = np.zeros(len(cb.t_obs), bool)
     for n in np.flatnonzero(cb.status == 1):
         used_obs[cb.tracks[n]] = True

@@ -3,6 +3,7 @@ import gtsam
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import straight_drive
 
 from fgnav.cli import main
 from fgnav.errors import UnderconstrainedError
@@ -12,8 +13,6 @@ from fgnav.io import atomic
 from fgnav.io.dataset import read_dataset
 from fgnav.options import RunOptions
 from fgnav.solvers.batch import diagnose_indeterminant
-
-from helpers import straight_drive
 
 
 def test_cli_reports_bad_input_without_traceback(tmp_path, capsys):

@@ -5,23 +5,34 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import COMMA_DIR, RTK_DIR, needs_comma, needs_rtk
 from scipy.spatial.transform import Rotation
 
 from fgnav.earth import LocalFrame, R_en, normal_gravity
 from fgnav.errors import DataError
 from fgnav.io.converters import (
-    convert_comma2k19, convert_rtklib_drive, estimate_time_offset, floor_sigmas, gpst_to_week_tow,
-    read_comma_can_speeds, read_rtklib_pos, read_rtklibexplorer_imu, utc_ms_to_gpst_week_tow,
+    convert_comma2k19,
+    convert_rtklib_drive,
+    estimate_time_offset,
+    floor_sigmas,
+    gpst_to_week_tow,
+    read_comma_can_speeds,
+    read_rtklib_pos,
+    read_rtklibexplorer_imu,
+    utc_ms_to_gpst_week_tow,
 )
 from fgnav.io.converters.comma2k19 import infer_quaternion_convention, read_comma_imu
 from fgnav.io.converters.kinematics import (
-    central_difference, course_rate_up_radps, identify_axes, mount_angles_deg, mount_matrix, rotation_angle_deg,
+    central_difference,
+    course_rate_up_radps,
+    identify_axes,
+    mount_angles_deg,
+    mount_matrix,
+    rotation_angle_deg,
 )
 from fgnav.io.converters.timing import GPS_EPOCH, centered_mean, fit_regular_grid, linear_fit
 from fgnav.io.dataset import read_dataset
 from fgnav.transform import axes_to_R_bs, wrap_deg
-
-from helpers import COMMA_DIR, RTK_DIR, needs_comma, needs_rtk
 
 G0 = 9.80665
 

@@ -3,8 +3,7 @@ import numpy as np
 import pytest
 
 from fgnav import earth
-from fgnav.transform import (R_nb_to_euler, axes_to_R_bs, euler_jacobian_body, euler_to_R_nb, exp_so3,
-                             log_so3, wrap_deg)
+from fgnav.transform import R_nb_to_euler, axes_to_R_bs, euler_jacobian_body, euler_to_R_nb, exp_so3, log_so3, wrap_deg
 
 
 def test_geodetic_ecef_round_trip():

@@ -100,7 +100,7 @@ def test_linearised_gnss_factors_match_numerical_derivatives(problem):
     for f, which, k2 in ((pos_f, "pos", kg), (vel_f, "vel", kv)):
         jf = f.linearize(values)
         A, b = jf.jacobian()
-        Jnum = numjac(lambda d: resid(d, which), np.zeros(9))
+        Jnum = numjac(lambda d, which=which: resid(d, which), np.zeros(9))
         keys = list(jf.keys())
         cols = {kx: slice(0, 6), k2: slice(6, 9)}
         order = np.concatenate([np.arange(9)[cols[k]] for k in keys])

@@ -255,7 +255,7 @@ def test_mechanisation_matches_the_graph_preintegration(car_short):
     end = Mechanisation(seg, earth).interval(x, i).end
     sl = seg.interval(i)
     R = x.R_wb
-    for w, h in zip(seg.gyro[sl] - x.b[3:], seg.dt[sl]):
+    for w, h in zip(seg.gyro[sl] - x.b[3:], seg.dt[sl], strict=False):
         R = so3.exp(-earth.omega_ie_w * h) @ R @ so3.exp(w * h)
     assert np.linalg.norm(so3.log(R.T @ end.R_wb)) < 1e-12
     bias = gtsam.imuBias.ConstantBias(x.b[:3], x.b[3:])

@@ -60,8 +60,9 @@ def test_outputs_include_residuals_table(known):
 def test_range_only_slam_is_initialised_without_guessing(tmp_path):
     """Unknown beacons, no absolute information: the first pose defines the map; after a rigid
     alignment the trajectory and the beacons match the truth (same 0.05 m ranges as above), for every seed."""
-    from fgnav.evaluate_ranging import beacon_errors, horizontal_errors
     from ranging_helpers import BEACONS
+
+    from fgnav.evaluate_ranging import beacon_errors, horizontal_errors
 
     for seed in (0, 1, 2):
         rec = read_dataset(robot_dataset(tmp_path / f"s{seed}", duration_s=30.0, seed=seed, beacons="unknown"))
@@ -100,7 +101,6 @@ def test_gnc_rejects_outliers(tmp_path):
 def test_gauge_and_planar_motion_model():
     """The motion model is exact: zero-input ImuFactors predict p + v dt, v with the WNA covariance."""
     from fgnav.graph.kinematic import _SUBSTEPS
-
     from fgnav.options import KinematicOptions
 
     k = KinematicOptions()

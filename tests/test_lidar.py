@@ -4,17 +4,26 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import SHARED
 
 from fgnav.errors import DataError
 from fgnav.lidar.carmen import read_carmen
 from fgnav.lidar.odometry import LidarOdometry2D, LidarOdometryOptions, between2, deskew
 from fgnav.lidar.planar_graph import PlanarPoseGraph
-from fgnav.lidar.registration import (RegistrationOptions, jacobian_2d, jacobian_3d, register_2d, register_3d,
-                                      residuals_2d, residuals_3d, _compose2, _pose2_exp)
+from fgnav.lidar.registration import (
+    RegistrationOptions,
+    _compose2,
+    _pose2_exp,
+    jacobian_2d,
+    jacobian_3d,
+    register_2d,
+    register_3d,
+    residuals_2d,
+    residuals_3d,
+)
 from fgnav.lidar.relations import Relations, read_relations, relative_errors
 from fgnav.lidar.scans import load_points, read_scans
 from fgnav.transform import exp_so3
-from helpers import SHARED
 
 ACES = SHARED / "radish-aces-2dlidar"
 needs_aces = pytest.mark.skipif(not (ACES / "aces.clf.bz2").exists(),
@@ -258,8 +267,8 @@ def test_aces_lidar_odometry_beats_wheel_odometry_on_the_benchmark_relations():
 def street(tmp_path_factory):
     from fgnav.io.dataset import read_dataset
     from fgnav.sim import runner
-    from fgnav.sim.lidar import LidarSim
     from fgnav.sim.car_s1 import CarS1
+    from fgnav.sim.lidar import LidarSim
 
     folder = tmp_path_factory.mktemp("street")
     # a sparse lidar mounted turned and offset, so that a wrong extrinsic would show

@@ -335,7 +335,8 @@ def test_solution_consistent_with_odometer(solved):
 def test_nhc_alone_owns_the_mounting_angles():
     rec = read_dataset(short_car_s1())
     p = Problem(rec, RunOptions(progress=False, without=["odometer"]))
-    assert p.block("odometer") is None and p.block("nhc").odometer is None
+    # the vehicle calibration is the constant N(0) of the mounting angles, without the scale factor
+    assert p.block("odometer") is None and not p.block("vehicle").with_odometer
     sol, _ = run(rec, None, RunOptions(progress=False, without=["odometer"]))
     cal = sol.tables["calibration"].set_index("name")
     for name, tv in (("nhc.mounting_pitch", 0.8), ("nhc.mounting_heading", -1.2)):
@@ -378,7 +379,7 @@ def test_distance_chain_is_exact_at_the_truth():
     v = gtsam.Values()
     for i in range(p.K):
         v.insert(X(i), gtsam.Pose3(gtsam.Rot3(Rwb[i]), pos[i]))
-    for j in range(odo.nodes.J):
+    for j in range(p.block("vehicle").nodes.J):
         v.insert(O(j), np.array([0.005, np.radians(0.8), np.radians(-1.2)]))
     q = pos + Rwb @ odo.lever_b
     L = np.concatenate([[0], np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1) * odo.distance_model.arc_factor(odo.alpha))])

@@ -302,8 +302,9 @@ def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
 def test_odometer_calibration_nodes_are_the_same_in_every_window(demo):
     """The odometer's calibration nodes of a window that begins inside a node are those of the whole
     stream: same key time, same process spacing, and the node boundary where the whole problem has it."""
-    from fgnav.graph.odometer_block import CalibrationNodes
     from gtsam.symbol_shorthand import O
+
+    from fgnav.graph.vehicle import CalibrationNodes
 
     t_kf = np.arange(0.0, 200.0, 0.5) + 3.0
     whole = CalibrationNodes(t_kf, 60.0, O)
@@ -314,10 +315,10 @@ def test_odometer_calibration_nodes_are_the_same_in_every_window(demo):
         # the grid times are those of the stream, whatever the window's first keyframe
         assert np.allclose(win.t_grid, t_kf[0] + 60.0 * np.floor((win.t_grid - t_kf[0]) / 60.0 + 1e-9))
     rec = cut(demo, 200.0, 0.0)
-    odo = next(b for b in Problem(rec, RunOptions()).blocks if b.name == "odometer")
+    veh = Problem(rec, RunOptions()).block("vehicle")
     # a node's time is its start on the grid of the whole problem (the same in every window)
-    assert np.allclose([odo.key_time("o", j) for j in range(odo.nodes.J)],
-                       odo.problem.t_kf[0] + 60.0 * np.arange(odo.nodes.J))
+    assert np.allclose([veh.key_time("o", j) for j in range(veh.nodes.J)],
+                       veh.ctx.t_kf[0] + 60.0 * np.arange(veh.nodes.J))
 
 
 def test_car_with_odometer_runs_online_without_recoveries(tmp_path):

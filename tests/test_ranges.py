@@ -47,7 +47,7 @@ def test_range_jacobians_match_numerical(dims):
         R, p = P.rotation().matrix()[None], P.translation()[None]
         J = m.jacobians(R, p, b[None], s)
 
-        def f(q, b=b):
+        def f(q, b=b, s=s):
             return m.residual(q.rotation().matrix()[None], q.translation()[None], b[None], 0.0, 0.1, s, 2.0)[0]
 
         Jx = _num_jac(f, P)
@@ -68,7 +68,7 @@ def test_tdoa_jacobians_match_numerical():
         b1, b2 = RNG.normal(0, 40, 3), RNG.normal(0, 40, 3)
         R, p = P.rotation().matrix()[None], P.translation()[None]
         J = m.jacobians(R, p, b1[None], b2[None], 2e-4)
-        Jx = _num_jac(lambda q: m.residual(q.rotation().matrix()[None], q.translation()[None], b1[None], b2[None], 0.0,
+        Jx = _num_jac(lambda q, b1=b1, b2=b2: m.residual(q.rotation().matrix()[None], q.translation()[None], b1[None], b2[None], 0.0,
                                            0.2, 0.1, 2e-4)[0], P)
         assert np.allclose(np.hstack([J["rot"][0], J["pos"][0]]), Jx, atol=1e-6)
         d = np.array([1e-6, 0, 0])
@@ -112,9 +112,9 @@ def test_jacobian_factor_with_many_keys_is_the_sum(nkeys):
     f = jacobian_factor(keys, A, b)
     vv = gtsam.VectorValues()
     xs = [RNG.normal(size=d) for d in dims]
-    for k, x in zip(keys, xs):
+    for k, x in zip(keys, xs, strict=False):
         vv.insert(k, x)
-    assert np.isclose(f.error(vv), 0.5 * np.sum((sum(a @ x for a, x in zip(A, xs)) - b) ** 2), rtol=1e-10)
+    assert np.isclose(f.error(vv), 0.5 * np.sum((sum(a @ x for a, x in zip(A, xs, strict=False)) - b) ** 2), rtol=1e-10)
     assert sorted(f.keys()) == sorted(keys)
 
 

@@ -3,11 +3,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from helpers import straight_drive
 
 from fgnav.errors import ConfigError, DataError
 from fgnav.io.dataset import read_dataset
-
-from helpers import straight_drive
 
 
 @pytest.fixture()

@@ -7,13 +7,12 @@ import json
 import numpy as np
 import pandas as pd
 import pytest
+from helpers import COMMA_DIR, RTK_DIR, needs_comma, needs_rtk
 
 from fgnav.cli import main
 from fgnav.io.converters import convert_comma2k19, convert_rtklib_drive
 from fgnav.io.dataset import read_dataset
 from fgnav.pipeline import periodic_outages
-
-from helpers import COMMA_DIR, RTK_DIR, needs_comma, needs_rtk
 
 
 @pytest.fixture(scope="module")

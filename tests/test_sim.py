@@ -16,13 +16,25 @@ from fgnav.config import DEG
 from fgnav.earth import LocalFrame, earth_rate_n, gravity_n
 from fgnav.errors import ConfigError
 from fgnav.io.dataset import read_dataset
-from fgnav.sim import (PRESETS, GnssSpec, ImuSpec, InitialMotion, MotionProfile, Segment, Trajectory,
-                       VehicleModel, resolve, run, simulate, write)
+from fgnav.sensors.odometer import R_vb
+from fgnav.sim import (
+    PRESETS,
+    GnssSpec,
+    ImuSpec,
+    InitialMotion,
+    MotionProfile,
+    Segment,
+    Trajectory,
+    VehicleModel,
+    resolve,
+    run,
+    simulate,
+    write,
+)
 from fgnav.sim.gnss import simulate_gnss
 from fgnav.sim.imu import body_rates, ideal_imu
 from fgnav.sim.imu_errors import measure, realise_errors, white_sigma_per_sample
 from fgnav.sim.rng import gauss_markov, stream
-from fgnav.sensors.odometer import R_vb
 from fgnav.transform import R_nb_to_euler, euler_to_R_nb, log_so3
 
 FILES = ("dataset.yaml", "imu.csv", "gnss.csv", "truth.csv", "README.md", "truth_imu_bias.csv", "truth_gnss_errors.csv")
@@ -442,7 +454,7 @@ def _gtsam_check(traj, frame, t_starts, rate, substeps=1):
         params.setIntegrationCovariance(1e-12 * np.eye(3))
         params.setOmegaCoriolis(W)
         pim = gtsam.PreintegratedImuMeasurements(params, gtsam.imuBias.ConstantBias())
-        for w, f in zip(gyro[m], accel[m]):
+        for w, f in zip(gyro[m], accel[m], strict=False):
             for _ in range(substeps):
                 pim.integrateMeasurement(f, w, dt / substeps)
         pred = pim.predict(gtsam.NavState(gtsam.Rot3(Ri[m]), pi[m], vi[m]), gtsam.imuBias.ConstantBias())

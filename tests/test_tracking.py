@@ -43,11 +43,11 @@ def test_cv_process_noise_is_the_exact_white_acceleration_discretisation():
 
 def test_lidar_measurement_jacobians_match_numerical():
     lm = LidarMeasurementModel()
-    l, vl, psi = np.array([0.4, 0.1]), np.array([0.2, -0.1]), 0.3
+    lpos, vl, psi = np.array([0.4, 0.1]), np.array([0.2, -0.1]), 0.3
     p, v = np.array([3.0, 1.0]), np.array([0.5, 0.2])
-    Jp, Jv = lm.jacobians(p, v, l, psi, vl)
-    assert np.allclose(Jp, _num_jac(lambda y: lm.predict(y, v, l, psi, vl), p), atol=1e-7)
-    assert np.allclose(Jv, _num_jac(lambda y: lm.predict(p, y, l, psi, vl), v), atol=1e-7)
+    Jp, Jv = lm.jacobians(p, v, lpos, psi, vl)
+    assert np.allclose(Jp, _num_jac(lambda y: lm.predict(y, v, lpos, psi, vl), p), atol=1e-7)
+    assert np.allclose(Jv, _num_jac(lambda y: lm.predict(p, y, lpos, psi, vl), v), atol=1e-7)
 
 
 def test_ctrv_prediction_matches_the_simulated_arc():

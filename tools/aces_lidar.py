@@ -1,4 +1,4 @@
-"""Must-show (issue 7): lidar odometry on the Radish ACES recording (2-D laser + wheel odometry).
+"""Must-show (docs/camera-lidar.md): lidar odometry on the Radish ACES recording (2-D laser + wheel odometry).
 
 Registers every scan against a local map of the previous ones (fgnav.lidar.odometry.LidarOdometry2D),
 fuses the lidar relative poses with the wheel odometry in a Pose2 graph (fgnav.lidar.planar_graph), and

@@ -1,4 +1,4 @@
-"""Must-show (issue 7): lidar odometry on the synthetic lidar (open3d ray casting on a street mesh).
+"""Must-show (docs/camera-lidar.md): lidar odometry on the synthetic lidar (open3d ray casting on a street mesh).
 
 Simulates car-s1 (180 s) with a 16-beam lidar at 10 Hz (fgnav.sim.lidar.LidarSim), then compares on
 relations taken from the truth (pose pairs 1 s and 10 s apart, the benchmark's metric in 3-D:
@@ -28,8 +28,8 @@ from fgnav.lidar.odometry import LidarOdometry3D, LidarOdometry3DOptions
 from fgnav.options import RunOptions
 from fgnav.pipeline import run
 from fgnav.sim import runner
-from fgnav.sim.lidar import LidarSim
 from fgnav.sim.car_s1 import CarS1
+from fgnav.sim.lidar import LidarSim
 from fgnav.transform import log_so3
 
 

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The S10 figure: static alignment of a navigation-grade IMU on a disturbed base, over many seeds (issue 4).
+"""The S10 figure: static alignment of a navigation-grade IMU on a disturbed base, over many seeds (docs/baseline-and-alignment.md).
 
     .venv/bin/python tools/s10_alignment.py --seeds 20            # alignment and smoother, 2 processes
     .venv/bin/python tools/s10_alignment.py --seeds 40 --no-smoother

@@ -124,11 +124,11 @@ def calibration_report(rec, res: dict) -> list[str]:
 
 def observability(rec, options: dict, windows: list[tuple[str, float, float]]) -> list[str]:
     """S9 estimability of roll/pitch/heading from the data of each window alone (5 deg prior)."""
-    from fgnav.solvers.estimability import attitude_estimability
     from fgnav.graph.initial import WindowedInitializer
     from fgnav.graph.problem import Problem
     from fgnav.options import RunOptions
     from fgnav.solvers.batch import levenberg_marquardt
+    from fgnav.solvers.estimability import attitude_estimability
 
     opt = RunOptions.model_validate({"progress": False, **options})
     p = Problem(rec, opt)

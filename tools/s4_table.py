@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""The S4 table on ``dual-antenna-s4``, and the tunnel check (issue 4).
+"""The S4 table on ``dual-antenna-s4``, and the tunnel check (docs/baseline-and-alignment.md).
 
     .venv/bin/python tools/s4_table.py                 # track, both baselines, angles and phases; town
     .venv/bin/python tools/s4_table.py --only track    # just the table

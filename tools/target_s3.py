@@ -1,4 +1,4 @@
-"""Must-show (issue 7): S3 target tracking on the target-s3 preset, smoother against S3's EKF.
+"""Must-show (docs/camera-lidar.md): S3 target tracking on the target-s3 preset, smoother against S3's EKF.
 
 For each seed: simulate target-s3 (a CV straight line, then a CTRV arc), track each target with the
 factor-graph smoother and with the EKF (same models, same measurements, same prior), and compare the

@@ -1,4 +1,4 @@
-"""Must-show (issue 7): frames processed per second on one core, as ratios to the sensor rate.
+"""Must-show (docs/camera-lidar.md): frames processed per second on one core, as ratios to the sensor rate.
 
 - OpenCV front end (fgnav.vision.frontend.FeatureTracker: KLT + RANSAC + replenishing corners) on a
   640x480 synthetic image sequence (a random texture moving by a few pixels a frame), against 30 Hz;

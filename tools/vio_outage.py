@@ -1,4 +1,4 @@
-"""Must-show (issue 7): visual-inertial odometry over a GNSS outage on the synthetic camera.
+"""Must-show (docs/camera-lidar.md): visual-inertial odometry over a GNSS outage on the synthetic camera.
 
 Simulates car-s1 (600 s) with the synthetic camera (fgnav.sim.camera.CameraSim) for several seeds,
 withholds GNSS over the outages, smooths with and without the camera, and prints

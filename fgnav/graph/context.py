@@ -8,8 +8,8 @@ a rough position along the recording (for frame rotations).
 """
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Callable
 
 import numpy as np
 from gtsam.symbol_shorthand import B

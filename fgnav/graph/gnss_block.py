@@ -2,7 +2,7 @@
 
 Variables: ``G(m)`` receiver position bias at GNSS epoch ``m`` (ENU at the epoch, metres), when
 ``gnss.position_bias`` is configured; ``L(0)`` the antenna lever arm (body frame, metres) when
-``aiding.gnss_lever_arm.estimate`` is set (issue 3; off by default, and then nothing changes).  Factors: linearised position and velocity residuals of
+``aiding.gnss_lever_arm.estimate`` is set (docs/odometer.md; off by default, and then nothing changes).  Factors: linearised position and velocity residuals of
 :mod:`fgnav.sensors.gnss` (rebuilt by the outer loop, with IRLS robust weights) and the exactly
 linear bias process.
 """
@@ -19,8 +19,8 @@ from gtsam.symbol_shorthand import G, L, V, X
 from ..errors import ConfigError, InitialisationError
 from ..recording import GnssStream
 from ..sensors.gnss import GnssPositionModel, GnssVelocityModel
-from .blocks import SensorBlock
 from . import gnss_qc
+from .blocks import SensorBlock
 from .keyframes import index_of
 from .linear import linear_container
 from .robust import kernel_from_options
@@ -87,10 +87,10 @@ class GnssBlock(SensorBlock):
 
     def __init__(self, rec, options):
         gnss = withhold_outages(rec.gnss, options.gnss.outages)
-        after = options.aiding.withhold_after_s.get("gnss")  # fgnav run --without gnss --after T (issue 3)
+        after = options.aiding.withhold_after_s.get("gnss")  # fgnav run --without gnss --after T (docs/odometer.md)
         if after is not None:
             gnss = gnss.select(gnss.t_s <= after)
-        t0, t1 = rec.t_start_s, rec.t_end_s  # the IMU span (or the streams' without IMU, issue 8)
+        t0, t1 = rec.t_start_s, rec.t_end_s  # the IMU span (or the streams' without IMU, docs/ranges.md)
         gnss = gnss.select((gnss.t_s >= t0) & (gnss.t_s <= t1))
         if len(gnss) == 0:
             raise InitialisationError("no GNSS epoch inside the IMU time span after outages were withheld")
@@ -112,9 +112,9 @@ class GnssBlock(SensorBlock):
         n = len(gnss.t_s)
         self.weights_p = np.ones(n)
         self.weights_v = np.ones(n)
-        #: epochs kept by quality control (fgnav.graph.gnss_qc rejects windows; issue 3)
+        #: epochs kept by quality control (fgnav.graph.gnss_qc rejects windows; docs/odometer.md)
         self.accept = np.ones(n, bool)
-        #: antenna lever arm as a state (issue 3)
+        #: antenna lever arm as a state (docs/odometer.md)
         self.lever_opt = options.aiding.gnss_lever_arm
         self.estimate_lever = bool(self.lever_opt.estimate)
         self.qc_opt = options.aiding.gnss_qc
@@ -284,7 +284,7 @@ class GnssBlock(SensorBlock):
 
     def update_weights(self, values) -> float:
         screened = False
-        if self.qc_opt.two_pass and not self._screened:  # S1's second pass, once, after the first (issue 3)
+        if self.qc_opt.two_pass and not self._screened:  # S1's second pass, once, after the first (docs/odometer.md)
             self._screened = True
             screened = gnss_qc.screen(self, values, self.qc_opt)
         r = self.residuals(values, np.arange(len(self.gd.t_s)))

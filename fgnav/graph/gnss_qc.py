@@ -23,7 +23,6 @@ import numpy as np
 import pandas as pd
 
 
-
 def window_scatter(t_s: np.ndarray, r: np.ndarray, window_s: float) -> np.ndarray:
     """Per-epoch scatter of the normalised residuals ``r`` (N, 3) of its ``window_s`` window (NaN alone).
 

@@ -250,7 +250,7 @@ class KinematicProblem(BlockHost):
             counts.update(b.factor_counts())
         return counts
 
-    def initializer(self, progress=None) -> "KinematicInitializer":
+    def initializer(self, progress=None) -> KinematicInitializer:
         """The initialiser the batch solver uses for this backbone."""
         return KinematicInitializer(self, window_s=self.kopt.init_window_s, progress=progress)
 
@@ -301,10 +301,10 @@ class KinematicInitializer(GrowingWindows):
 
     # ------------------------------------------------------------------ helpers
     def _fixes(self) -> list[tuple[int, np.ndarray]]:
-        I = np.eye(3)
+        eye3 = np.eye(3)
         out = []
         for i in range(self.p.K):
-            pf, _ = self._fix(i, I)
+            pf, _ = self._fix(i, eye3)
             if pf is not None:
                 out.append((i, np.asarray(pf, float)))
         return out

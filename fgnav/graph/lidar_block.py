@@ -157,5 +157,5 @@ class LidarBlock(SensorBlock):
             sig = np.sqrt(np.diag(np.linalg.inv(r.information))) if r.ok else np.full(6, np.nan)
             rows.append({"t1_s": self.t_sel[n - 1], "t2_s": self.t_sel[n], "ok": r.ok, "inliers": r.inliers,
                          "rmse_m": r.rmse_m, "sigma_m": r.sigma_m, "degenerate_dims": len(r.degenerate),
-                         **{f"sigma_{c}": s for c, s in zip(("rx_rad", "ry_rad", "rz_rad", "x_m", "y_m", "z_m"), sig)}})
+                         **{f"sigma_{c}": s for c, s in zip(("rx_rad", "ry_rad", "rz_rad", "x_m", "y_m", "z_m"), sig, strict=False)}})
         return {"lidar_registrations": pd.DataFrame(rows)}

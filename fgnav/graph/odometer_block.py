@@ -38,8 +38,8 @@ from gtsam.symbol_shorthand import D, E, O, V, X
 
 from ..errors import ConfigError
 from ..sensors.odometer import DistanceModel, OdometerSpeedModel, R_vb, keyframe_speeds
-from .blocks import SensorBlock
 from ..transform import skew as _skew
+from .blocks import SensorBlock
 from .linear import linear_container, robust_weight, unit_noise
 
 #: compliance of one path-length link, relative to its chord, and its floor [m]: the chord-to-arc model

@@ -33,10 +33,10 @@ from ..options import RunOptions
 from ..recording import Recording
 from ..sensors.imu import ImuModel
 from .blocks import SensorBlock
+from .context import BlockContext
 from .gnss_block import GnssBlock
 from .initial import WindowedInitializer
 from .keyframes import choose_keyframes
-from .context import BlockContext
 from .linear import linear_container
 from .vehicle import VehicleCalibration
 

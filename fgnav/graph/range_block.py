@@ -31,15 +31,15 @@ from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
-import pandas as pd
 from gtsam.symbol_shorthand import X
 
 from ..errors import ConfigError, InitialisationError
-from ..multilateration import fix_sigma, least_squares_fix, linear_fix, raim_fix, robust_fix
-from ..sensors.ranges import RangeModel, TdoaModel, dilution_of_precision
+from ..sensors.ranges import RangeModel, TdoaModel
 from .blocks import SensorBlock
 from .keyframes import index_of
 from .linear import linear_container, robust_weight
+from .range_init import BeaconInitialisation
+from .range_outputs import RangeOutputs
 from .robust import kernel_from_options
 
 log = logging.getLogger("fgnav")
@@ -74,7 +74,7 @@ class RangeKalmanView:
         return len(self.cal_sigma)
 
 
-class RangeBlock(SensorBlock):
+class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
     """Range, TOA or TDOA measurements to beacons.
 
     Parameters
@@ -317,45 +317,6 @@ class RangeBlock(SensorBlock):
                 "J_clock": np.ones(n) if self.kind == "toa" else None}
 
     # ------------------------------------------------------------------ snapshot fixes
-    def _snapshot_fixes(self) -> dict:
-        """Antenna positions from single epochs with enough ranges to positioned beacons (RAIM-checked)."""
-        st, out = self.stream, {}
-        positioned = self.status != "unknown"
-        clock = self.kind in ("toa", "tdoa")
-        need = self.dims + (1 if clock else 0) + 1
-        order = np.argsort(self.epoch_of, kind="stable")
-        bounds = np.searchsorted(self.epoch_of[order], np.arange(len(self.epoch_t) + 1))
-        for m in range(len(self.epoch_t)):
-            rows = order[bounds[m]:bounds[m + 1]]
-            rows = rows[positioned[st.beacon[rows]]]
-            if self.kind == "tdoa":
-                rows = rows[positioned[st.ref[rows]]]
-                refs = np.unique(st.ref[rows])
-                if len(refs) != 1:
-                    continue
-                pts = np.vstack([self.b_w[st.beacon[rows]], self.b_w[refs]])
-                z = np.concatenate([st.range_m[rows], [0.0]])
-                s = np.concatenate([st.sigma_m[rows], [np.median(st.sigma_m[rows]) if len(rows) else 1.0]])
-            else:
-                pts, z, s = self.b_w[st.beacon[rows]], st.range_m[rows], st.sigma_m[rows]
-            if len(np.unique(pts, axis=0)) < need:
-                continue
-            f = raim_fix(pts, z, s, self.dims, clock, side=self.opt.fix_side) if len(z) > need else \
-                least_squares_fix(pts, z, s, self.dims, clock, side=self.opt.fix_side)
-            if f.ok and np.all(np.isfinite(f.x)) and fix_sigma(f, self.dims) < 100.0 * float(np.median(s)):
-                a = np.zeros(3)
-                a[: self.dims] = f.x
-                out[int(self.kf_of_epoch[m])] = a
-        return out
-
-    def fix(self, i: int, R_wb: np.ndarray):
-        a = self._fixes.get(int(i))
-        if a is None:
-            return None, None
-        p = a - R_wb @ self.model.lever_b
-        if self.dims == 2:
-            p[2] = 0.0
-        return p, None
 
     # ------------------------------------------------------------------ initial values
     def insert_initial(self, values, i0: int, i1: int) -> None:
@@ -397,69 +358,6 @@ class RangeBlock(SensorBlock):
         for m in np.unique(m_all):
             sel = m_all == m
             values.insert(self.key_clock(int(m)), np.array([float(np.median(est[sel]))]))
-
-    def _init_beacon(self, values, j: int, i1: int, force: bool) -> None:
-        """Initialise unknown beacon ``j`` by multilateration from the keyframes estimated so far."""
-        st = self.stream
-        sel = np.flatnonzero(((st.beacon == j) | (st.ref == j)) & (self.kf <= i1))
-        sel = sel[[values.exists(X(int(i))) for i in self.kf[sel]]]
-        if len(sel) < self.dims + 2:
-            if force:
-                self._give_up(j, f"only {len(sel)} ranges to it")
-            return
-        a, _, _ = self._antenna(values, self.kf[sel])
-        rng = st.range_m[sel].copy()
-        good = np.ones(len(sel), bool)
-        if self.kind == "toa":
-            for n, k in enumerate(sel):
-                key = self.key_clock(int(self.epoch_of[k]))
-                if values.exists(key):
-                    rng[n] -= values.atVector(key)[0]
-                else:
-                    good[n] = False
-        elif self.kind == "tdoa":
-            for n, k in enumerate(sel):
-                other = st.ref[k] if st.beacon[k] == j else st.beacon[k]
-                if not self.ready[other]:
-                    good[n] = False
-                    continue
-                rho_o, _ = self.model.geometry(np.eye(3)[None], a[n][None], self._beacon_w(values, np.array([other])))
-                rng[n] = rng[n] + rho_o[0] if st.beacon[k] == j else rho_o[0] - rng[n]
-        a, rng, sig = a[good], rng[good], st.sigma_m[sel][good]
-        if len(rng) < self.dims + 2 or np.any(rng <= 0):
-            if force:
-                self._give_up(j, "not enough usable ranges")
-            return
-        lin = linear_fix(a, rng, sig, self.dims)
-        if not lin.ok:
-            if force:
-                self._give_up(j, lin.reason)
-            return
-        f = robust_fix(a, rng, sig, self.dims, kernel="huber", threshold=3.0, gnc=False)
-        if not f.ok:
-            if force:
-                self._give_up(j, f.reason)
-            return
-        scale = max(1.0, f.chi2 / max(f.dof, 1))
-        sigma = float(np.sqrt(np.max(np.linalg.eigvalsh(lin.P[: self.dims, : self.dims])) * scale))
-        limit = self.opt.init_max_sigma * float(np.median(sig))
-        if sigma > limit and not force:
-            return
-        values.insert(self.key_beacon(j), np.asarray(f.x[: self.dims], float))
-        self.ready[j] = True
-        self.init_sigma[j] = max(sigma, float(np.median(sig)))
-        msg = (f"beacon {self.ids[j]}: initialised by multilateration from {len(rng)} ranges at "
-               f"t <= {float(self.ctx.t_kf[i1]):.1f} s (predicted 1-sigma {sigma:.3g} m)")
-        if sigma > limit:
-            msg += f"; the geometry is weak (limit {limit:.3g} m): its position may be ambiguous"
-        self.notes.append(msg)
-        log.info(msg)
-
-    def _give_up(self, j: int, why: str) -> None:
-        msg = f"beacon {self.ids[j]}: cannot be initialised ({why}); its ranges are not used"
-        if msg not in self.notes:
-            self.notes.append(msg)
-            log.warning(msg)
 
     # ------------------------------------------------------------------ factors
     def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
@@ -566,113 +464,8 @@ class RangeBlock(SensorBlock):
         n = int(self.usable().sum())
         return {f"range_{self.kind}": n, "range_priors": int((self.status == "uncertain").sum()) + (1 if self.n_cal else 0)}
 
-    def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
-        """``range_residuals``, ``range_beacons``, ``range_calibration`` and for TOA ``range_clock``, ``range_dop``."""
-        st = self.stream
-        n = len(st)
-        pred = np.full(n, np.nan)
-        rows = self._all_rows(values)
-        if len(rows):
-            pred[rows] = self.evaluate(values, rows)["pred"]
-        used = np.zeros(n, bool)
-        used[rows] = True
-        res = pred - st.range_m
-        resid = {"t_s": st.t_s, "sensor": np.full(n, "ranges"), "beacon_id": self.ids[st.beacon]}
-        if self.kind == "tdoa":
-            resid["ref_beacon_id"] = self.ids[st.ref]
-        resid.update(range_m=st.range_m, sigma_m=st.sigma_m, predicted_m=pred, residual_m=res,
-                     residual_sigma=res / st.sigma_m, weight=np.where(used, self.weights, np.nan), used=used)
-        out = {"range_residuals": pd.DataFrame(resid)}
-        out["range_beacons"] = self._beacon_table(values, marginals, res / st.sigma_m, used)
-        if self.n_cal:
-            out["range_calibration"] = self._calibration_table(values, marginals)
-        if self.kind == "toa":
-            out.update(self._clock_tables(values, marginals))
-        return out
 
-    def _beacon_table(self, values, marginals, rs, used) -> pd.DataFrame:
-        st = self.stream
-        nb = len(self.beacons)
-        pos = self._beacon_w(values, np.arange(nb))
-        sig = np.zeros((nb, 3))
-        for j in range(nb):
-            if not self.ready[j]:
-                sig[j] = np.nan
-            elif self.has_var[j]:
-                if marginals is not None and values.exists(self.key_beacon(j)):
-                    sig[j, : self.dims] = np.sqrt(np.diag(marginals.covariance(self.key_beacon(j))))
-                else:
-                    sig[j] = np.nan
-        if self.dims == 2:
-            sig[:, 2] = np.nan
-            pos[:, 2] = np.nan
-        nr = np.array([int(((st.beacon == j) | (st.ref == j)).sum()) for j in range(nb)])
-        rms = np.array([float(np.sqrt(np.mean(rs[used & ((st.beacon == j) | (st.ref == j))] ** 2)))
-                        if (used & ((st.beacon == j) | (st.ref == j))).any() else np.nan for j in range(nb)])
-        return pd.DataFrame({
-            "beacon_id": self.ids, "status": self.status, "e_m": pos[:, 0], "n_m": pos[:, 1], "u_m": pos[:, 2],
-            "sigma_e_m": sig[:, 0], "sigma_n_m": sig[:, 1], "sigma_u_m": sig[:, 2],
-            "prior_sigma_e_m": self.prior_sigma[:, 0], "prior_sigma_n_m": self.prior_sigma[:, 1],
-            "prior_sigma_u_m": self.prior_sigma[:, 2], "ranges": nr, "rms_residual_sigma": rms,
-        })
 
-    def _calibration_table(self, values, marginals) -> pd.DataFrame:
-        cal = self._calibration(values)
-        if marginals is not None and values.exists(self.key_cal):
-            P = marginals.covariance(self.key_cal)
-            sig = np.sqrt(np.diag(P))
-        else:
-            sig = np.full(self.n_cal, np.nan)
-        unit = np.array([1.0 if k == "offset" else 1e6 for k in self.cal_kinds])
-        return pd.DataFrame({
-            "state": self.cal_names, "kind": self.cal_kinds, "unit": ["m" if k == "offset" else "ppm" for k in self.cal_kinds],
-            "value": cal * unit, "sigma": sig * unit, "prior_sigma": self.cal_sigma * unit,
-            # 1 - posterior/prior sigma: 0 when the data say nothing about the state, 1 when they fix it
-            "estimability": 1.0 - sig / self.cal_sigma,
-        })
 
-    def _clock_tables(self, values, marginals) -> dict[str, pd.DataFrame]:
-        ms = [m for m in range(len(self.epoch_t)) if values.exists(self.key_clock(m))]
-        c = np.array([values.atVector(self.key_clock(m))[0] for m in ms])
-        sc = (np.array([np.sqrt(marginals.covariance(self.key_clock(m))[0, 0]) for m in ms])
-              if marginals is not None else np.full(len(ms), np.nan))
-        out = {"range_clock": pd.DataFrame({"t_s": self.epoch_t[ms], "clock_m": c, "sigma_clock_m": sc})}
-        if marginals is not None and ms:
-            rows = []
-            st = self.stream
-            for m, s_c in zip(ms, sc):
-                i = int(self.kf_of_epoch[m])
-                pose = values.atPose3(X(i))
-                R = pose.rotation().matrix()
-                C_nw = self.frame.R_wn_at(pose.translation()).T
-                A = C_nw @ R
-                P = A @ marginals.covariance(X(i))[3:, 3:] @ A.T
-                Pfull = np.zeros((4, 4))
-                Pfull[:3, :3] = P
-                Pfull[3, 3] = s_c**2
-                sel = (self.epoch_of == m) & self.usable()
-                sigma = float(np.median(st.sigma_m[sel])) if sel.any() else np.nan
-                d = dilution_of_precision(Pfull, sigma)
-                rows.append({"t_s": float(self.epoch_t[m]), "ranges": int(sel.sum()), "sigma_m": sigma, **d})
-            out["range_dop"] = pd.DataFrame(rows)
-        return out
 
-    def diagnostics(self, sol=None) -> list[str]:
-        """Notes for the run summary (initialisation of beacons, settings changed)."""
-        return list(self.notes)
 
-    def calibration_entries(self, values, marginals) -> list[dict]:
-        """Range offsets and scale factors for the run's calibration report (:mod:`fgnav.calibration`)."""
-        if not self.n_cal:
-            return []
-        cal = self._calibration(values)
-        sig = (np.sqrt(np.diag(marginals.covariance(self.key_cal))) if marginals is not None and values.exists(self.key_cal)
-               else np.full(self.n_cal, np.nan))
-        out = []
-        for k in range(self.n_cal):
-            f, unit = (1.0, "m") if self.cal_kinds[k] == "offset" else (1e6, "ppm")
-            out.append({"name": "ranges." + self.cal_names[k].replace(" ", "_").replace("(", "").replace(")", ""),
-                        "unit": unit, "estimate": np.array([cal[k] * f]), "sigma": np.array([sig[k] * f]),
-                        "prior_sigma": np.array([self.cal_sigma[k] * f]), "t_s": np.array([float(self.epoch_t[0])]),
-                        "constant": True})
-        return out

@@ -23,8 +23,8 @@ import gtsam
 import numpy as np
 
 from ..errors import FgnavError
-from ..solvers.gtsam_errors import is_missing_value
 from ..recording import ImuStream
+from ..solvers.gtsam_errors import is_missing_value
 from .linear import jacobian_factor
 from .problem import Problem
 

@@ -31,13 +31,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-
 from .state import NominalState, StateLayout, pose_jacobian_to_error
 from .updates import Measurement
-
-#: ``Measurement.kind`` codes of the aiding rows (GNSS uses 0, 1; stationary 2)
-KIND = {"odometer": 3, "nhc": 4, "baseline": 5, "ranges": 6, "depth": 7}
-
 
 # ------------------------------------------------------------------ calibration states
 
@@ -163,6 +158,7 @@ class AidingUpdate:
     """
 
     name = "aiding"
+    kind = -1  #: ``Measurement.kind`` of its rows (each update its own code)
 
     def __init__(self, layout: StateLayout, gating: str):
         self.L = layout
@@ -185,7 +181,7 @@ class AidingUpdate:
     def _measurement(self, r, H, var) -> Measurement:
         r = np.atleast_1d(np.asarray(r, float))
         return Measurement(r, np.atleast_2d(H), np.atleast_1d(np.asarray(var, float)),
-                           np.full(len(r), KIND[self.name]), np.arange(len(r)))
+                           np.full(len(r), self.kind), np.arange(len(r)))
 
 
 class OdometerSpeedUpdate(AidingUpdate):
@@ -197,6 +193,7 @@ class OdometerSpeedUpdate(AidingUpdate):
     """
 
     name = "odometer"
+    kind = 3  #: ``Measurement.kind`` of its rows (GNSS uses 0, 1; stationary 2)
 
     def __init__(self, view, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
@@ -241,6 +238,7 @@ class NhcUpdate(AidingUpdate):
     """
 
     name = "nhc"
+    kind = 4  #: ``Measurement.kind`` of its rows (GNSS uses 0, 1; stationary 2)
 
     def __init__(self, view, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
@@ -290,6 +288,7 @@ class BaselineUpdate(AidingUpdate):
     """
 
     name = "baseline"
+    kind = 5  #: ``Measurement.kind`` of its rows (GNSS uses 0, 1; stationary 2)
 
     def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
@@ -345,6 +344,7 @@ class RangeUpdate(AidingUpdate):
     """
 
     name = "ranges"
+    kind = 6  #: ``Measurement.kind`` of its rows (GNSS uses 0, 1; stationary 2)
 
     def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)
@@ -415,6 +415,7 @@ class DepthUpdate(AidingUpdate):
     """Pressure depth below the datum (:class:`~fgnav.sensors.depth.DepthModel`), the block's epochs and sigmas."""
 
     name = "depth"
+    kind = 7  #: ``Measurement.kind`` of its rows (GNSS uses 0, 1; stationary 2)
 
     def __init__(self, block, problem, layout: StateLayout, cal: CalibrationStates, gating: str):
         super().__init__(layout, gating)

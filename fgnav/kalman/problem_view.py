@@ -8,7 +8,6 @@ from __future__ import annotations
 from ..graph.gnss_block import GnssView
 
 
-
 def gnss_view(problem) -> GnssView:
     """The GNSS part of ``problem``.
 

@@ -57,10 +57,10 @@ class LaserLog:
     @property
     def laser_in_robot_xyt(self) -> np.ndarray:
         """Laser pose in the robot frame (from the first scan: CARMEN logs a fixed offset)."""
-        o, l = self.odom_xyt[0], self.laser_xyt[0]
+        o, las = self.odom_xyt[0], self.laser_xyt[0]
         c, s = np.cos(o[2]), np.sin(o[2])
-        d = l[:2] - o[:2]
-        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], np.arctan2(np.sin(l[2] - o[2]), np.cos(l[2] - o[2]))])
+        d = las[:2] - o[:2]
+        return np.array([c * d[0] + s * d[1], -s * d[0] + c * d[1], np.arctan2(np.sin(las[2] - o[2]), np.cos(las[2] - o[2]))])
 
     def points(self, k: int, min_range_m: float = 0.05) -> np.ndarray:
         """Valid returns of scan ``k`` as ``(M, 2)`` points in the laser frame [m]."""

@@ -39,8 +39,8 @@ from .irls import Reweighter
 from .publisher import Publisher, latency_row
 from .records import NavEstimate, OnlineStats, online_summary, propagated_row
 from .recovery import RecoveryPolicy, diagnose
-from .state import SmootherState, marginalisation_cut
 from .startup import Startup, StartupSolution
+from .state import SmootherState, marginalisation_cut
 from .streams import EpochClassifier, Streams
 from .tail import ImuTail
 from .windows import BlockWindows, NewKind

@@ -13,7 +13,7 @@ import numpy as np
 from gtsam.symbol_shorthand import B, V, X
 
 from ..graph.streaming import BlockWindow
-from .records import BiasRecord, Kf, KeyframeRecord, LatencyHistogram
+from .records import BiasRecord, KeyframeRecord, Kf, LatencyHistogram
 
 
 def keyframe_record(values, kx, kv, kb, t, available, cov) -> KeyframeRecord:

@@ -50,7 +50,7 @@ class BiasProcess:
     tau_s: np.ndarray
 
     @classmethod
-    def from_noise(cls, noise: ImuNoise) -> "BiasProcess":
+    def from_noise(cls, noise: ImuNoise) -> BiasProcess:
         a0, a, ta = noise.bias_process("accel")
         g0, g, tg = noise.bias_process("gyro")
         return cls(np.array([a0] * 3 + [g0] * 3), np.array([a] * 3 + [g] * 3), np.array([ta] * 3 + [tg] * 3))

@@ -261,7 +261,7 @@ class OdometerStream:
         dt = np.diff(self.t_s)
         return self.t_s[1:], d / dt
 
-    def select(self, mask) -> "OdometerStream":
+    def select(self, mask) -> OdometerStream:
         """Samples where ``mask`` holds (for distance data the cumulative values are kept)."""
         def s(a):
             return None if a is None else a[mask]

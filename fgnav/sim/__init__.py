@@ -10,12 +10,12 @@ Modules, one concept each: :mod:`~fgnav.sim.motion` (smooth motion segments),
 :mod:`~fgnav.sim.presets` (the registry),
 :mod:`~fgnav.sim.runner` (running and writing), :mod:`~fgnav.sim.readme` (dataset README).
 """
+from .car_s1 import CarS1
 from .gnss import GnssEvent, GnssSpec
 from .imu_errors import ImuSpec
 from .motion import InitialMotion, MotionProfile, Segment
-from .runner import Simulation, resolve, run, simulate, write
-from .car_s1 import CarS1
 from .presets import PRESETS
+from .runner import Simulation, resolve, run, simulate, write
 from .scenario import Scenario
 from .trajectory import Trajectory, VehicleModel
 

@@ -165,7 +165,10 @@ class BaselineSim(SensorSim):
         k = keep
         table = pd.DataFrame({"t_s": t[k], "azimuth_deg": np.degrees(az_out[k]), "elevation_deg": np.degrees(el_out[k]),
                               "sigma_az_deg": np.degrees(s_az[k]), "sigma_el_deg": np.degrees(s_el[k])})
-        wrap = lambda x: np.mod(x + np.pi, 2 * np.pi) - np.pi
+
+        def wrap(x):
+            return np.mod(x + np.pi, 2 * np.pi) - np.pi
+
         truth = pd.DataFrame({"t_s": t[k], "azimuth_deg": np.degrees(az_true[k]), "elevation_deg": np.degrees(el_true[k]),
                               "err_az_deg": np.degrees(wrap(az_out - az_true))[k], "err_el_deg": np.degrees(el_out - el_true)[k],
                               "err_az_receiver_deg": np.degrees(wrap(az - az_true))[k],

@@ -14,7 +14,6 @@ from .odometer import OdometerSim
 from .scenario import Route, Scenario
 from .trajectory import VehicleModel
 
-
 # --- car-s1 ------------------------------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -189,7 +188,7 @@ class CarS1(Scenario):
     origin_h_m: float = 150.0
     duration_s: float = 3600.0
     truth_rate_hz: float = 10.0
-    # a small lateral slip and an IMU mounted about 1 deg off the vehicle axis; the odometer (issue 3)
+    # a small lateral slip and an IMU mounted about 1 deg off the vehicle axis; the odometer (docs/odometer.md)
     vehicle: VehicleModel = field(default_factory=lambda: VehicleModel(roll_deg_per_mps2=0.4, slip_deg_per_mps2=0.05,
                                                                        mount_pitch_deg=0.8, mount_heading_deg=-1.2))
     sensors: tuple = (OdometerSim(),)
@@ -252,7 +251,7 @@ class CarS1(Scenario):
         profile = MotionProfile(segs, InitialMotion(course_deg=self.initial_heading_deg))
 
         windows: dict[str, list] = {}
-        for t0, s in zip(profile.segment_start_s, segs):
+        for t0, s in zip(profile.segment_start_s, segs, strict=False):
             windows.setdefault(s.tag.split("#")[0], []).append((float(t0), float(t0 + s.duration_s)))
             if "#" in s.tag:
                 windows.setdefault(s.tag, []).append((float(t0), float(t0 + s.duration_s)))

@@ -183,7 +183,7 @@ class MotionProfile:
         self.segment_start_s = self.t_start_s + np.concatenate([[0.0], np.cumsum(durations)[:-1]])
         self.t_end_s = float(self.t_start_s + durations.sum())
         ramps = {c: [] for c in CHANNELS}
-        for t0, s in zip(self.segment_start_s, self.segments):
+        for t0, s in zip(self.segment_start_s, self.segments, strict=False):
             ramps["speed"].append(Ramp(t0, s.duration_s, s.dspeed_mps))
             ramps["course"].append(Ramp(t0, s.duration_s, np.radians(s.dcourse_deg)))
             ramps["gamma"].append(Ramp(t0, s.duration_s, np.radians(s.dgamma_deg)))
@@ -210,7 +210,7 @@ class MotionProfile:
         rows = []
         v, chi, gam, cf = (self.initial.speed_mps, self.initial.course_deg, self.initial.gamma_deg,
                            self.initial.crossfall_deg)
-        for t0, s in zip(self.segment_start_s, self.segments):
+        for t0, s in zip(self.segment_start_s, self.segments, strict=False):
             v, chi, gam, cf = v + s.dspeed_mps, chi + s.dcourse_deg, gam + s.dgamma_deg, cf + s.dcrossfall_deg
             rows.append(dict(t0_s=float(t0), t1_s=float(t0 + s.duration_s), label=s.label, tag=s.tag,
                              speed_end_mps=v, dcourse_deg=s.dcourse_deg, course_end_deg=chi % 360.0,

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ..config import BeaconEntry, BeaconsFile, RangeOffsetConfig, RangesConfig, RangeScaleConfig
+from ..config import BeaconEntry, BeaconsFile, RangeOffsetConfig, RangeScaleConfig, RangesConfig
 from ..earth import LocalFrame
 from .rng import stream
 from .sensors import SensorOutput, SensorSim

@@ -15,8 +15,8 @@ from ..recording import GnssStream, Truth
 from .gnss import nominal_epochs, simulate_gnss
 from .imu import ideal_imu
 from .imu_errors import ImuErrors, measure, realise_errors
-from .readme import render_readme
 from .presets import PRESETS
+from .readme import render_readme
 from .scenario import Route, Scenario
 from .trajectory import Trajectory
 

@@ -9,7 +9,6 @@ from __future__ import annotations
 from dataclasses import dataclass, field, fields, is_dataclass, replace
 from pathlib import Path
 
-
 from ..errors import ConfigError
 from .gnss import GnssSpec
 from .imu_errors import ImuSpec
@@ -90,7 +89,7 @@ class Scenario:
         IMU/GNSS path cannot write), or None: the runner (:func:`fgnav.sim.runner.simulate`) writes it."""
         return None
 
-    def with_overrides(self, **overrides) -> "Scenario":
+    def with_overrides(self, **overrides) -> Scenario:
         """A copy with fields replaced.
 
         Keys may be top-level fields (``duration_s``), ``imu_<field>`` / ``gnss_<field>`` /

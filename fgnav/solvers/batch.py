@@ -32,7 +32,7 @@ def diagnose_indeterminant(problem: Problem, exc: Exception) -> Underconstrained
     if key is None:
         return UnderconstrainedError(f"the graph is under-constrained ({str(exc).strip()})")
     kind, idx, t = problem.key_info(key)
-    near = np.abs(problem.gnss.gd.t_s - t) if problem.gnss is not None else np.empty(0)  # no GNSS: issue 8
+    near = np.abs(problem.gnss.gd.t_s - t) if problem.gnss is not None else np.empty(0)  # no GNSS: docs/ranges.md
     n_gnss = int((near <= 10.0).sum())
     reasons = []
     if kind in ("pose", "velocity", "GNSS bias") and n_gnss == 0:
@@ -168,7 +168,7 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
     t2 = time.perf_counter()
     sol = extract_solution(problem, graph, values, marginals=opts.marginals, progress=progress)
     timings["marginals_s"] = time.perf_counter() - t2
-    # alignment check against the smoothed start, and the blocks' own messages (issue 4)
+    # alignment check against the smoothed start, and the blocks' own messages (docs/baseline-and-alignment.md)
     sol.diagnostics += alignment_diagnostics(init.alignment, sol, problem.opt)
     for b in problem.blocks:
         sol.diagnostics += b.diagnostics(sol)
@@ -212,7 +212,7 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
         tables = {}
         for b in problem.blocks:
             tables.update(b.tables(values, None))
-    tables["calibration"] = calibration_report(problem, values, mg)  # calibration states, estimability (issue 3)
+    tables["calibration"] = calibration_report(problem, values, mg)  # calibration states, estimability (docs/odometer.md)
     sol = Solution(problem.frame, problem.t_kf.copy(), R_wb, p_w, v_w, P_pose, P_vel, problem.t_node.copy(), bias, P_bias)
     sol.tables = tables
     return sol

@@ -15,8 +15,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..io.tables import TableSpec
 from ..errors import DataError
+from ..io.tables import TableSpec
 
 CAMERA_SPEC = TableSpec(required=("t_s", "target_id", "u_px", "v_px"), integer_columns=("target_id",))
 LIDAR_SPEC = TableSpec(required=("t_s", "target_id", "range_m", "bearing_rad"), optional=("range_rate_mps",),
@@ -32,7 +32,7 @@ class Detections:
     target_id: np.ndarray
     values: dict
 
-    def of(self, tid: int) -> "Detections":
+    def of(self, tid: int) -> Detections:
         m = self.target_id == tid
         return Detections(self.t_s[m], self.target_id[m], {k: v[m] for k, v in self.values.items()})
 
@@ -134,12 +134,12 @@ class Rig:
     yaw_rate_radps: np.ndarray  #: (N,)
 
     @classmethod
-    def fixed(cls, e_m: float, n_m: float, heading_deg: float) -> "Rig":
+    def fixed(cls, e_m: float, n_m: float, heading_deg: float) -> Rig:
         return cls(np.array([0.0]), np.array([[e_m, n_m]], float), np.array([np.radians(90.0 - heading_deg)]),
                    np.zeros((1, 2)), np.zeros(1))
 
     @classmethod
-    def from_trajectory(cls, traj) -> "Rig":
+    def from_trajectory(cls, traj) -> Rig:
         """From an fgnav ``trajectory.csv`` table (pandas DataFrame)."""
         t = traj["t_s"].to_numpy(float)
         yaw = np.unwrap(np.radians(90.0 - traj["heading_deg"].to_numpy(float)))

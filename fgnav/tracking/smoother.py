@@ -156,7 +156,7 @@ class TargetSmoother:
         params.setRelativeErrorTol(1e-10)
         outer = 0
         self.update_weights(X)
-        for outer in range(1, self.max_outer + 1):
+        for outer in range(1, self.max_outer + 1):  # noqa: B007 - the count is reported after the loop
             g = self.graph(X)
             res = gtsam.LevenbergMarquardtOptimizer(g, self._values(X), params).optimize()
             Xn = np.array([res.atVector(T(k)) for k in range(self.m.K)])

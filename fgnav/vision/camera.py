@@ -149,7 +149,7 @@ class CameraModel:
     pixel_sigma_px: float = 1.0
 
     @classmethod
-    def from_config(cls, cfg: CameraConfig) -> "CameraModel":
+    def from_config(cls, cfg: CameraConfig) -> CameraModel:
         i = cfg.intrinsics
         K = np.array([[i.fx_px, i.skew_px, i.cx_px], [0.0, i.fy_px, i.cy_px], [0.0, 0.0, 1.0]])
         return cls(K, cfg.distortion.model, np.array(cfg.distortion.coefficients, float), tuple(cfg.image_size_px),

@@ -139,7 +139,7 @@ def track_image_folder(folder, options: FrontEndOptions = FrontEndOptions(), cam
         i = int(np.flatnonzero(~np.isfinite(t))[0]) if not np.isfinite(t).all() else int(np.flatnonzero(np.diff(t) <= 0)[0]) + 1
         raise DataError(idx, "time stamps must be numbers that strictly increase", line=i + 2, field="t_s")
     tr = FeatureTracker(options, camera)
-    for i, (ts, f) in enumerate(zip(t, tab["file"])):
+    for i, (ts, f) in enumerate(zip(t, tab["file"], strict=False)):
         img = cv2.imread(str(folder / f), cv2.IMREAD_GRAYSCALE)
         if img is None:
             raise DataError(idx, f"cannot read image {f!r}", line=i + 2, field="file")
