@@ -126,6 +126,7 @@ class BaselineBlock(SensorBlock):
             self.w_phase = np.ones(len(self.ph_z))
         n = len(self.t_s)
         self.w_epoch = np.ones(n)
+        self.robust_norm = None  #: residual norms of the last re-weighting [sigmas]
         self.w_jump = np.ones(n)
         self.jump_z = np.zeros(n)
         self.jump_mean = np.zeros(n)
@@ -284,7 +285,7 @@ class BaselineBlock(SensorBlock):
                          "epochs": int(len(sel)), "offset_deg": -float(np.median(off)), "max_z": float(self.jump_z[sel].max())})
         for m in np.flatnonzero(f == "outlier"):
             rows.append({"kind": "outlier", "t_start_s": float(self.t_s[m]), "t_end_s": float(self.t_s[m]), "epochs": 1,
-                         "offset_deg": np.nan, "max_z": float(self.robust_norm[m]) if hasattr(self, "robust_norm") else np.nan})
+                         "offset_deg": np.nan, "max_z": float(self.robust_norm[m]) if self.robust_norm is not None else np.nan})
         cols = ["kind", "t_start_s", "t_end_s", "epochs", "offset_deg", "max_z"]
         return pd.DataFrame(rows, columns=cols).sort_values("t_start_s", kind="stable").reset_index(drop=True)
 

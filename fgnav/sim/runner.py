@@ -93,7 +93,7 @@ def sample_times(rate_hz: float, duration_s: float) -> np.ndarray:
 def run(scenario: Scenario, seed: int = 0) -> Simulation:
     """Simulate a scenario in memory (see :func:`simulate` to write it)."""
     route = scenario.route()
-    k_fix = float(getattr(route, "scale", {}).get("manoeuvre_factor", 1.0))
+    k_fix = float(route.scale.get("manoeuvre_factor", 1.0))
     if k_fix < 1.0:
         # measured on car-s1 with an error-free 100 Hz IMU: at 240 s (factor 0.067: 90 deg junction turns
         # in 0.7 s, 2 g) the mechanisation's integration error held pitch 0.04 deg off, 3 times the
