@@ -471,7 +471,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
 
         def attach(self, problem):
             super().attach(problem)
-            self.idx = np.flatnonzero((problem.t_kf >= 100.0) & (problem.t_kf <= 100.0))
+            self.idx = np.flatnonzero((problem.t_kf >= 100.0) & (problem.t_kf <= 100.0))  # problem: the BlockContext
 
         def key_kinds(self):
             return {"y": "unanchored test variable"}
@@ -480,7 +480,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
             return {"y": "atVector"}
 
         def key_time(self, char, index):
-            return float(self.problem.t_kf[self.idx[0]]) + index * 1e-3
+            return float(self.ctx.t_kf[self.idx[0]]) + index * 1e-3
 
         def insert_initial(self, values, i0, i1):
             if len(self.idx) and i0 <= self.idx[0] <= i1:

@@ -43,6 +43,9 @@ class BlockContext:
         Every block's measured ground speeds, for stationary detection.
     position_guess : callable(t_s) -> (N, 3) or None
         A rough trajectory in the working frame (the GNSS antenna's fixes interpolated), or None.
+    pims : list of gtsam.PreintegratedImuMeasurements or None
+        The backbone's preintegration of every keyframe interval (set by the inertial problem once it
+        has built them, after the blocks attached; None in an online window and without an IMU).
     """
 
     t_kf: np.ndarray
@@ -54,6 +57,7 @@ class BlockContext:
     vehicle: object | None = None
     speed_evidence: tuple = (np.empty(0), np.empty(0))
     position_guess: Callable | None = None
+    pims: list | None = None
 
     @property
     def K(self) -> int:

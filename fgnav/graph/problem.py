@@ -262,6 +262,7 @@ class Problem(BlockHost):
         self.g_mid = self.imu_model.gtsam_gravity(p_kf[:-1], 0.5 * (p_kf[:-1] + p_kf[1:]))
         zero = gtsam.imuBias.ConstantBias()
         self.pims, self.params = self.imu_model.preintegrate(imu, self.t_kf, self.g_mid, [zero] * (self.K - 1))
+        self.ctx.pims = self.pims
         self._imu_factors = [
             gtsam.ImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(int(self.node_of[i])), self.pims[i])
             for i in range(self.K - 1)

@@ -192,12 +192,13 @@ class VehicleCalibration(SensorBlock):
 
     # ------------------------------------------------------------------ the block interface
     def key_kinds(self) -> dict[str, str]:
-        if self.with_odometer:
-            return {"o": "odometer calibration (scale factor, mounting angles)"}
-        return {"n": "vehicle mounting angles (non-holonomic constraint)"}
+        """Both layouts' kinds: an online window without odometer samples has ``N(0)`` while the
+        smoother may hold ``O(j)`` from other windows (and the other way round)."""
+        return {"o": "odometer calibration (scale factor, mounting angles)",
+                "n": "vehicle mounting angles (non-holonomic constraint)"}
 
     def key_getters(self) -> dict[str, str]:
-        return {"o": "atVector"} if self.with_odometer else {"n": "atVector"}
+        return {"o": "atVector", "n": "atVector"}
 
     def key_time(self, char: str, index: int) -> float | None:
         if char == "o":  # the node's start on its grid: the same in every window (online mode)
