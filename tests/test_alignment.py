@@ -49,6 +49,7 @@ def test_inertial_frame_fit_is_exact_without_disturbances():
     assert np.degrees(np.arccos(cos_lat)) == pytest.approx(lat, abs=1e-3)  # the dropped (W t)^2/6 term: 3e-4 deg
 
 
+@pytest.mark.slow
 def test_gyrocompassing_on_a_disturbed_base_does_not_follow_the_disturbances(s10_ideal):
     rec = s10_ideal
     p, al = _align(rec)

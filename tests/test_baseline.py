@@ -241,6 +241,7 @@ def _with_accelerometers(rec, informative: bool):
     return type(rec)(cfg, rec.frame, rec.imu, rec.gnss, rec.truth, streams=rec.streams, source=rec.source)
 
 
+@pytest.mark.slow
 def test_roll_about_the_baseline_with_uninformative_accelerometers(cart_start):
     # with the IMU in the graph, "nothing else" means: accelerometers that tell nothing of gravity (noise
     # and bias prior 1e4 and 5e4 times the MEMS figures), no lever arm (the GNSS antenna at the IMU: a

@@ -120,6 +120,7 @@ def vio(tmp_path_factory):
     return folder, read_dataset(folder)
 
 
+@pytest.mark.slow
 def test_outliers_and_degenerate_tracks_are_found_at_the_truth(vio):
     import gtsam
     import pandas as pd
@@ -159,6 +160,7 @@ def test_outliers_and_degenerate_tracks_are_found_at_the_truth(vio):
     assert first_kf.min() == 0
 
 
+@pytest.mark.slow
 def test_camera_reduces_drift_in_a_gnss_outage(vio):
     from fgnav.evaluate import error_table
     from fgnav.options import RunOptions

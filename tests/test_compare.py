@@ -30,6 +30,7 @@ def small(tmp_path_factory):
     return simulate("car-s1", tmp_path_factory.mktemp("cmp") / "ds", seed=2, duration_s=200.0, imu_rate_hz=50.0)
 
 
+@pytest.mark.slow
 def test_compare_writes_every_method_metrics(small, tmp_path):
     """Each method in a fresh process: comparison.json holds metrics, time ratio and peak memory of each."""
     opt = CompareOptions(run=RunOptions(progress=False, gnss={"outages": [(120.0, 20.0)]}))
@@ -70,6 +71,7 @@ def test_methods_registry(small, tmp_path):
         del METHODS["mine"]
 
 
+@pytest.mark.slow
 def test_compare_runs_the_online_mode_on_the_same_keyframes(small, tmp_path):
     """``online`` in the harness: the causal fixed-lag solution, on the batch smoother's keyframes, close to it."""
     opt = CompareOptions(run=RunOptions(progress=False, online={"lag_s": 10.0}))
@@ -90,6 +92,7 @@ def test_compare_runs_the_online_mode_on_the_same_keyframes(small, tmp_path):
     assert np.median(np.linalg.norm(ea - eb, axis=1) / sig) < 1.0
 
 
+@pytest.mark.slow
 def test_compare_cli_in_process(small, tmp_path, capsys):
     out = tmp_path / "cli"
     assert main(["compare", str(small), "--methods", "ekf,rts", "--out", str(out), "--in-process", "--no-plots",
@@ -100,6 +103,7 @@ def test_compare_cli_in_process(small, tmp_path, capsys):
     assert data["memory_measure"].startswith("tracemalloc")
 
 
+@pytest.mark.slow
 def test_montecarlo_local_cluster_reports_a_failed_run(tmp_path):
     """Four tiny runs on a local cluster of 2 workers; seed 2 has an invalid override and is reported."""
     opt = MonteCarloOptions(workers=2, duration_s=150.0, imu_rate_hz=50.0, progress=False,

@@ -61,6 +61,7 @@ def bad_receiver(tmp_path_factory):
     return ds, (100.0, 130.0)
 
 
+@pytest.mark.slow
 def test_two_pass_screening_rejects_the_bad_stretch(bad_receiver):
     ds, (a, b) = bad_receiver
     rec = read_dataset(ds)

@@ -310,6 +310,7 @@ def test_error_transition_is_the_derivative_of_the_mechanisation(car_short):
 
 # --- statistics on simulated runs --------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_ekf_and_rts_are_consistent_over_seeds(tmp_path):
     """ANEES of the filter and the smoother over 8 seeds of 240 s within chi-square 95 % bounds.
 
@@ -339,6 +340,7 @@ def test_ekf_and_rts_are_consistent_over_seeds(tmp_path):
             assert r["inside"], (k, g, r)
 
 
+@pytest.mark.slow
 def test_graph_and_rts_agree_on_a_near_linear_case(tmp_path):
     """10 Hz GNSS, no outages, no outliers: batch and RTS positions differ by well under their sigmas.
 
@@ -502,6 +504,7 @@ def s4_short(tmp_path_factory):
                     imu_rate_hz=100.0, baseline={"multipath_cycles": 0.0, "jump_rate_per_h": 0.0})
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("use", ["angles", "phases"])
 def test_baseline_H_and_heading_within_its_sigma(s4_short, use):
     """Baseline rows: H == numerical derivative; the EKF heading error is within its 3 sigma (at 90 % of

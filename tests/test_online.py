@@ -263,6 +263,7 @@ def test_propagated_state_follows_the_imu_and_its_covariance_grows(demo):
     assert np.mean(nees) / 3.0 < 3.0
 
 
+@pytest.mark.slow
 def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
     rec = cut(demo, 500.0)
     sizes = []
@@ -321,6 +322,7 @@ def test_odometer_calibration_nodes_are_the_same_in_every_window(demo):
                        veh.ctx.t_kf[0] + 60.0 * np.arange(veh.nodes.J))
 
 
+@pytest.mark.slow
 def test_car_with_odometer_runs_online_without_recoveries(tmp_path):
     """car-s1 with its odometer and non-holonomic constraint (the default preset) online, with 1 s
     keyframes (so that every keyframe has an odometer speed; 10 Hz keyframes leave a 10 Hz odometer too
@@ -359,6 +361,7 @@ def test_car_with_odometer_runs_online_without_recoveries(tmp_path):
 
 # ------------------------------------------------------------------ arrival order and delays
 
+@pytest.mark.slow
 def test_late_fix_within_max_delay_is_used_and_changes_nothing(demo):
     rec = cut(demo, 120.0)
     a, b = MemorySink(rec.frame), MemorySink(rec.frame)
@@ -383,6 +386,7 @@ def test_fix_later_than_max_delay_is_reported_not_used(demo, caplog):
 
 # ------------------------------------------------------------------ bad stretches
 
+@pytest.mark.slow
 def test_minutes_without_aiding_then_recovery(demo):
     """Every aiding sensor lost for 3 minutes (longer than the 120 s hold: the receiver-bias chain
     restarts): dead reckoning on, no failure, and the errors stay within their own sigmas."""
@@ -414,6 +418,7 @@ def _with_imu_gap(rec, t_gap, dur):
     return replace(rec, imu=type(imu)(t, dt, imu.gyro_radps[keep], imu.accel_mps2[keep]))
 
 
+@pytest.mark.slow
 def test_short_imu_gap_is_bridged_and_long_one_restarts(demo, caplog):
     rec = _with_imu_gap(cut(demo, 240.0), 120.0, 2.0)
     sink = MemorySink(rec.frame)
@@ -638,6 +643,7 @@ def test_reweighting_at_a_converged_estimate_replaces_no_factor(demo):
     assert nav.stats.irls_replacements == n_before
 
 
+@pytest.mark.slow
 def test_due_factors_over_the_blocks_due_ranges_are_those_of_the_whole_window(demo, monkeypatch):
     """At every keyframe each block is asked for its factors over its ``due_range`` only; they must
     be exactly those the whole window gives (same blocks, kinds, keys, new variables and uses), through
@@ -687,6 +693,7 @@ def test_odometer_distance_windows_are_reported_as_not_used_online(demo, caplog)
     assert nav.windows.delay_of.get("odometer", 0.0) > 0  # the odometer block ran, with its speed factors
 
 
+@pytest.mark.slow
 def test_startup_that_cannot_be_loaded_is_retried(demo, monkeypatch):
     """The batch start-up solved but the fixed-lag smoother refused it (GTSAM raised): logged as a
     recovery, the start-up is tried again later, and the run goes on."""

@@ -20,6 +20,7 @@ def demo_out(tmp_path_factory):
     return out
 
 
+@pytest.mark.slow
 def test_outputs_exist_and_are_complete(demo_out):
     for f in ("trajectory.csv", "imu_bias.csv", "gnss_residuals.csv", "trajectory.tum", "summary.json",
               "trajectory.png", "metrics.json", "errors.csv", "errors.png"):

@@ -12,6 +12,7 @@ from fgnav.pipeline import run
 from fgnav.sim import simulate
 
 
+@pytest.mark.slow
 def test_s6_fgnav_beats_least_squares(tmp_path):
     d = simulate("multilateration-s6", tmp_path / "s6", seed=5, duration_s=120.0)
     rec = read_dataset(d)

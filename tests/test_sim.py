@@ -61,6 +61,7 @@ def car_rec(car_dir):
 
 # --- files, structure ------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_dataset_files_read_back(car, car_dir, car_rec):
     for f in FILES:
         assert (car_dir / f).is_file(), f

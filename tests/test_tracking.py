@@ -104,6 +104,7 @@ def s3(tmp_path_factory):
     return read_tracking(folder)
 
 
+@pytest.mark.slow
 def test_smoother_beats_the_ekf_and_is_consistent(s3):
     for tid, model in ((1, "cv"), (2, "ctrv")):
         sm, ekf = track_target(s3, tid, model)
