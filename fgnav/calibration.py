@@ -70,7 +70,7 @@ def imu_bias_entries(problem, values, marginals) -> list[dict]:
 
 def collect(problem, values, marginals) -> list[dict]:
     """Every calibration entry of a solved problem: IMU biases, then each block's ``calibration_entries``."""
-    out = imu_bias_entries(problem, values, marginals) if problem.J > 0 else []  # J = 0: no IMU (issue 8)
+    out = imu_bias_entries(problem, values, marginals) if problem.J > 0 else []  # J = 0: no IMU (docs/ranges.md)
     for b in problem.blocks:
         out += b.calibration_entries(values, marginals)
     return out
@@ -147,55 +147,3 @@ def format_calibration(table: pd.DataFrame) -> str:
 def report(problem, values, marginals) -> pd.DataFrame:
     """The calibration table of a solved problem (called by the batch solver with its marginals)."""
     return calibration_table(collect(problem, values, marginals))
-
-
-def attitude_estimability(problem, values, i0: int, i1: int, sigma_prior_deg: float = 5.0) -> dict:
-    """S9 estimability of roll, pitch and heading from the data of keyframes ``i0..i1`` alone.
-
-    The window's graph (every factor of the problem inside it) gets a prior of ``sigma_prior_deg`` on
-    each attitude angle of its first state, loose priors on its position (1 km) and velocity (10 m/s),
-    and the full prior sigmas of the IMU bias and of the blocks' own variables, centred on ``values``
-    (initial values or a solution); the window is solved (LM) and linearised at its own optimum.  ``mu = 1 - sigma_post / sigma_prior`` of each angle at the window's last
-    keyframe (0: the window's data say nothing about it; the IMU alone keeps the prior).
-
-    Returns
-    -------
-    dict
-        ``t0_s``, ``t1_s``, ``sigma_post_deg`` (roll, pitch, heading), ``estimability`` (same order).
-    """
-    import gtsam
-    from gtsam.symbol_shorthand import V, X
-
-    from .solvers.marginals import QrMarginals
-    from .transform import euler_jacobian_body
-
-    att = np.radians(sigma_prior_deg)
-    extra = [
-        gtsam.PriorFactorPose3(X(i0), values.atPose3(X(i0)), gtsam.noiseModel.Diagonal.Sigmas(np.array([att] * 3 + [1e3] * 3))),
-        gtsam.PriorFactorVector(V(i0), values.atVector(V(i0)), gtsam.noiseModel.Isotropic.Sigma(3, 10.0)),
-    ]
-    bkey = problem.bias_key_of_kf(i0)
-    extra.append(gtsam.PriorFactorConstantBias(bkey, values.atConstantBias(bkey),
-                                               gtsam.noiseModel.Diagonal.Sigmas(problem.bias_proc.initial_sigma())))
-    if problem.use_M:
-        extra.append(gtsam.PriorFactorConstantBias(M(0), values.atConstantBias(M(0)),
-                                                   gtsam.noiseModel.Diagonal.Sigmas(problem.bias_proc.sigma0)))
-    for b in problem.blocks:
-        extra += b.window_priors(values, i0, i1)
-    from .solvers.batch import levenberg_marquardt
-
-    graph = problem.graph(values, i0, i1, extra=extra)
-    sub = problem.subset(values, graph.keyVector())
-    sub = levenberg_marquardt(problem, graph, sub, problem.opt.solver)[0]
-    values = gtsam.Values(values)
-    values.update(sub)
-    graph = problem.graph(values, i0, i1, extra=extra)
-    mg = QrMarginals(graph, problem.subset(values, graph.keyVector()))
-    P = mg.covariance(X(i1))[:3, :3]
-    R_wb = values.atPose3(X(i1)).rotation().matrix()
-    lat, lon, _ = problem.frame.w_to_geodetic(values.atPose3(X(i1)).translation())
-    R_nb = problem.frame.R_wn(lat, lon).T @ R_wb
-    J = euler_jacobian_body(R_nb)
-    sig = np.degrees(np.sqrt(np.diag(J @ P @ J.T)))
-    return {"t0_s": float(problem.t_kf[i0]), "t1_s": float(problem.t_kf[i1]), "sigma_post_deg": sig,
-            "estimability": estimability(sig, sigma_prior_deg)}

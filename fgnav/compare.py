@@ -23,7 +23,6 @@ only, labelled as such.
 from __future__ import annotations
 
 import concurrent.futures
-import importlib
 import json
 import multiprocessing
 import resource
@@ -79,50 +78,22 @@ def run_online(rec: Recording, opt: RunOptions, kopt: KalmanOptions) -> Solution
 #: method name -> ``fn(recording, run_options, kalman_options) -> Solution``
 METHODS: dict[str, Callable] = {"batch": run_batch, "online": run_online, "ekf": run_ekf, "rts": run_rts}
 
-#: methods provided by optional modules: name -> (module, function); used as soon as the module has it
-PLANNED_METHODS: dict[str, tuple[str, str]] = {}
-
-
-def register_method(name: str, fn: Callable) -> None:
-    """Add a method ``fn(recording, run_options, kalman_options) -> Solution`` to :data:`METHODS`."""
-    METHODS[name] = fn
-
-
 def method_function(name: str) -> Callable:
-    """The function of a method name; planned methods are looked up in their module.
+    """The function of a method name.
 
     Raises
     ------
     FgnavError
-        Unknown method, or a planned one whose implementation has not landed yet.
+        Unknown method.
     """
     if name in METHODS:
         return METHODS[name]
-    if name in PLANNED_METHODS:
-        mod, fn = PLANNED_METHODS[name]
-        try:
-            f = getattr(importlib.import_module(mod), fn)
-        except (ImportError, AttributeError):
-            raise FgnavError(
-                f"method {name!r} is not available (it needs {mod}.{fn}); "
-                f"available: {', '.join(available_methods())}"
-            ) from None
-        METHODS[name] = f
-        return f
     raise FgnavError(f"unknown method {name!r}; available: {', '.join(available_methods())}")
 
 
 def available_methods() -> list[str]:
-    """Names of the methods that can run now."""
-    out = list(METHODS)
-    for name, (mod, fn) in PLANNED_METHODS.items():
-        if name not in out:
-            try:
-                getattr(importlib.import_module(mod), fn)
-                out.append(name)
-            except (ImportError, AttributeError):
-                pass
-    return out
+    """Names of the methods that can run."""
+    return list(METHODS)
 
 
 def parse_methods(text) -> list[str]:
@@ -176,13 +147,13 @@ def solve_in_process(rec: Recording, methods: list[str], opt: RunOptions, kopt: 
                 t2 = time.perf_counter()
                 sm = rts_smooth(fw)
                 out["rts"] = (sm.solution(), (t1 - t0) + (time.perf_counter() - t2))
-            except Exception as exc:  # noqa: BLE001 - reported per method
+            except Exception as exc:
                 out["ekf"] = out["rts"] = (exc, time.perf_counter() - t0)
             continue
         t0 = time.perf_counter()
         try:
             sol = method_function(name)(rec, opt, kopt)
-        except Exception as exc:  # noqa: BLE001
+        except Exception as exc:
             sol = exc
         out[name] = (sol, time.perf_counter() - t0)
     return out
@@ -215,10 +186,8 @@ def _jsonable(d):
 
 def used_gnss_epochs(rec: Recording, opt: RunOptions) -> np.ndarray:
     """Epochs of the GNSS the methods use: outages withheld, inside the IMU span."""
-    try:
-        from .graph.gnss_block import withhold_outages
-    except ImportError:  # older layout
-        from .graph.problem import withhold_outages
+    from .graph.gnss_block import withhold_outages
+
     g = withhold_outages(rec.gnss, opt.gnss.outages)
     t = g.t_s
     return t[(t >= rec.t_start_s) & (t <= rec.t_end_s)]
@@ -297,7 +266,7 @@ def compare(dataset: str | Path, methods: str | list[str], out_dir: str | Path,
                 fut = ex.submit(_isolated, str(dataset), name, o.run.model_dump_json(), o.kalman.model_dump_json())
                 try:
                     results[name] = fut.result()
-                except Exception as exc:  # noqa: BLE001 - a failing method is reported, the others still run
+                except Exception as exc:
                     results[name] = {"error": f"{type(exc).__name__}: {exc}"}
     else:
         for name in bar:
@@ -440,7 +409,7 @@ def plot_comparison(errors: dict, outages, out_dir) -> list[Path]:
         if not any(comps[0][0] in e for e, _ in errors.values()):
             continue
         fig, axes = plt.subplots(3, 1, figsize=(12, 9), sharex=True)
-        for ax, (ec, sc, lab) in zip(axes, comps):
+        for ax, (ec, sc, lab) in zip(axes, comps, strict=False):
             scales = []
             for k, (name, (err, tab)) in enumerate(errors.items()):
                 if ec not in err:

@@ -113,13 +113,14 @@ def vio(tmp_path_factory):
     from fgnav.io.dataset import read_dataset
     from fgnav.sim import runner
     from fgnav.sim.camera import CameraSim
-    from fgnav.sim.scenarios import CarS1
+    from fgnav.sim.car_s1 import CarS1
 
     folder = tmp_path_factory.mktemp("vio")
     runner.write(runner.run(CarS1(duration_s=240.0, sensors=(CameraSim(),)), seed=3), folder)
     return folder, read_dataset(folder)
 
 
+@pytest.mark.slow
 def test_outliers_and_degenerate_tracks_are_found_at_the_truth(vio):
     import gtsam
     import pandas as pd
@@ -139,8 +140,8 @@ def test_outliers_and_degenerate_tracks_are_found_at_the_truth(vio):
         v.insert(X(i), gtsam.Pose3(gtsam.Rot3(R_wb[i]), p_w[i]))
     cb.update_weights(v)
     tf = pd.read_csv(folder / "truth_features.csv")
-    flag = dict(zip(zip(np.round(tf.t_s, 6), tf.track_id), tf.outlier))
-    truth_out = np.array([flag[(round(a, 6), b)] for a, b in zip(cb.t_obs, cb.track)]).astype(bool)
+    flag = dict(zip(zip(np.round(tf.t_s, 6), tf.track_id, strict=False), tf.outlier, strict=False))
+    truth_out = np.array([flag[(round(a, 6), b)] for a, b in zip(cb.t_obs, cb.track, strict=False)]).astype(bool)
     used_obs = np.zeros(len(cb.t_obs), bool)
     for n in np.flatnonzero(cb.status == 1):
         used_obs[cb.tracks[n]] = True
@@ -159,6 +160,7 @@ def test_outliers_and_degenerate_tracks_are_found_at_the_truth(vio):
     assert first_kf.min() == 0
 
 
+@pytest.mark.slow
 def test_camera_reduces_drift_in_a_gnss_outage(vio):
     from fgnav.evaluate import error_table
     from fgnav.options import RunOptions

@@ -237,7 +237,7 @@ def test_propagated_state_follows_the_imu_and_its_covariance_grows(demo):
     states = []
     for m in range(len(g.t_s)):
         k = imu.t_s <= g.t_s[m]
-        sel = k & (imu.t_s > (nav.imu.t_last if np.isfinite(nav.imu.t_last) else -1))
+        sel = k & (imu.t_s > (nav.streams.imu.t_last if np.isfinite(nav.streams.imu.t_last) else -1))
         nav.push_imu(imu.t_s[sel], imu.gyro_radps[sel], imu.accel_mps2[sel], imu.dt_s[sel])
         nav.push_gnss(g.select(np.array([m])))
         # half a second more IMU beyond the fix: the propagated state runs ahead of the keyframe
@@ -250,7 +250,7 @@ def test_propagated_state_follows_the_imu_and_its_covariance_grows(demo):
     tr = rec.truth
     nees = []
     for p, kf in states:
-        assert p.t_s == pytest.approx(nav.imu.t_last if p is states[-1][0] else p.t_s)
+        assert p.t_s == pytest.approx(nav.streams.imu.t_last if p is states[-1][0] else p.t_s)
         assert p.t_s >= kf.t_s
         if p.t_s > kf.t_s + 0.1:
             # propagating adds uncertainty: position variance only grows over the tail
@@ -263,6 +263,7 @@ def test_propagated_state_follows_the_imu_and_its_covariance_grows(demo):
     assert np.mean(nees) / 3.0 < 3.0
 
 
+@pytest.mark.slow
 def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
     rec = cut(demo, 500.0)
     sizes = []
@@ -271,10 +272,11 @@ def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
         def update(self, row):
             super().update(row)
             if len(self.updates) % 50 == 0:
-                n = nav_holder[0]
-                sizes.append((row["t_s"], len(n.key_time), len(n.imu), n.imu.capacity, n.smoother.size()["factor_slots"],
-                              len(n.smoother.times), n.block_keys.size(), len(n._lin_records), len(n.node_t),
-                              len(n._last_use)))
+                n = nav_holder[0].s
+                imu = nav_holder[0].streams.imu
+                sizes.append((row["t_s"], len(n.key_time), len(imu), imu.capacity, n.smoother.size()["factor_slots"],
+                              len(n.smoother.times), n.block_keys.size(), len(n.lin_records), len(n.node_t),
+                              len(n.last_use)))
 
     nav_holder = []
     sink = Probe(rec.frame)
@@ -301,8 +303,9 @@ def test_memory_does_not_grow_with_the_length_of_the_stream(demo):
 def test_odometer_calibration_nodes_are_the_same_in_every_window(demo):
     """The odometer's calibration nodes of a window that begins inside a node are those of the whole
     stream: same key time, same process spacing, and the node boundary where the whole problem has it."""
-    from fgnav.graph.odometer_block import CalibrationNodes
     from gtsam.symbol_shorthand import O
+
+    from fgnav.graph.vehicle import CalibrationNodes
 
     t_kf = np.arange(0.0, 200.0, 0.5) + 3.0
     whole = CalibrationNodes(t_kf, 60.0, O)
@@ -313,12 +316,13 @@ def test_odometer_calibration_nodes_are_the_same_in_every_window(demo):
         # the grid times are those of the stream, whatever the window's first keyframe
         assert np.allclose(win.t_grid, t_kf[0] + 60.0 * np.floor((win.t_grid - t_kf[0]) / 60.0 + 1e-9))
     rec = cut(demo, 200.0, 0.0)
-    odo = next(b for b in Problem(rec, RunOptions()).blocks if b.name == "odometer")
+    veh = Problem(rec, RunOptions()).block("vehicle")
     # a node's time is its start on the grid of the whole problem (the same in every window)
-    assert np.allclose([odo.key_time("o", j) for j in range(odo.nodes.J)],
-                       odo.problem.t_kf[0] + 60.0 * np.arange(odo.nodes.J))
+    assert np.allclose([veh.key_time("o", j) for j in range(veh.nodes.J)],
+                       veh.ctx.t_kf[0] + 60.0 * np.arange(veh.nodes.J))
 
 
+@pytest.mark.slow
 def test_car_with_odometer_runs_online_without_recoveries(tmp_path):
     """car-s1 with its odometer and non-holonomic constraint (the default preset) online, with 1 s
     keyframes (so that every keyframe has an odometer speed; 10 Hz keyframes leave a 10 Hz odometer too
@@ -340,9 +344,9 @@ def test_car_with_odometer_runs_online_without_recoveries(tmp_path):
     start = s["startup"]["startups"][0]["t_s"]
     assert start < rec.t_end_s - 40.0  # the online part spans a calibration node boundary or nearly
     # one calibration variable per node of the stream (before the fix: a new one every window)
-    n_nodes = int(np.floor((rec.t_end_s - nav.t_origin) / o.aiding.odometer.calibration_interval_s)) + 1
-    assert 1 <= nav.block_keys.created("o") <= n_nodes
-    assert any(chr(gtsam.Symbol(k).chr()) == "o" for k in nav.key_time)
+    n_nodes = int(np.floor((rec.t_end_s - nav.s.t_origin) / o.aiding.odometer.calibration_interval_s)) + 1
+    assert 1 <= nav.s.block_keys.created("o") <= n_nodes
+    assert any(chr(gtsam.Symbol(k).chr()) == "o" for k in nav.s.key_time)
     sol = sink.solution("lag")
     m, _ = errors(sol, rec.truth)
     # positions within their own 3 sigma (velocity and attitude are not checked: on this short drive
@@ -357,6 +361,7 @@ def test_car_with_odometer_runs_online_without_recoveries(tmp_path):
 
 # ------------------------------------------------------------------ arrival order and delays
 
+@pytest.mark.slow
 def test_late_fix_within_max_delay_is_used_and_changes_nothing(demo):
     rec = cut(demo, 120.0)
     a, b = MemorySink(rec.frame), MemorySink(rec.frame)
@@ -381,6 +386,7 @@ def test_fix_later_than_max_delay_is_reported_not_used(demo, caplog):
 
 # ------------------------------------------------------------------ bad stretches
 
+@pytest.mark.slow
 def test_minutes_without_aiding_then_recovery(demo):
     """Every aiding sensor lost for 3 minutes (longer than the 120 s hold: the receiver-bias chain
     restarts): dead reckoning on, no failure, and the errors stay within their own sigmas."""
@@ -412,6 +418,7 @@ def _with_imu_gap(rec, t_gap, dur):
     return replace(rec, imu=type(imu)(t, dt, imu.gyro_radps[keep], imu.accel_mps2[keep]))
 
 
+@pytest.mark.slow
 def test_short_imu_gap_is_bridged_and_long_one_restarts(demo, caplog):
     rec = _with_imu_gap(cut(demo, 240.0), 120.0, 2.0)
     sink = MemorySink(rec.frame)
@@ -458,7 +465,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
     """A block that brings a variable nothing determines: the update fails (QR raises
     IndeterminantLinearSystem), the message names the variable and its time, the smoother is
     re-anchored on the last good marginals and the run goes on."""
-    from fgnav.graph import problem as problem_mod
+    from fgnav import registry
     from fgnav.graph.blocks import SensorBlock
 
     class Floating(SensorBlock):
@@ -469,7 +476,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
 
         def attach(self, problem):
             super().attach(problem)
-            self.idx = np.flatnonzero((problem.t_kf >= 100.0) & (problem.t_kf <= 100.0))
+            self.idx = np.flatnonzero((problem.t_kf >= 100.0) & (problem.t_kf <= 100.0))  # problem: the BlockContext
 
         def key_kinds(self):
             return {"y": "unanchored test variable"}
@@ -478,7 +485,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
             return {"y": "atVector"}
 
         def key_time(self, char, index):
-            return float(self.problem.t_kf[self.idx[0]]) + index * 1e-3
+            return float(self.ctx.t_kf[self.idx[0]]) + index * 1e-3
 
         def insert_initial(self, values, i0, i1):
             if len(self.idx) and i0 <= self.idx[0] <= i1:
@@ -492,7 +499,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
             return [gtsam.BetweenFactorVector(gtsam.symbol("y", 0), gtsam.symbol("y", 1), np.zeros(3),
                                               gtsam.noiseModel.Isotropic.Sigma(3, 1.0))]
 
-    monkeypatch.setitem(problem_mod.BLOCKS, "floating", (lambda rec: True, Floating))
+    monkeypatch.setattr(registry, "SENSORS", registry.SENSORS + (registry.Sensor("floating", lambda rec: True, Floating),))
     rec = cut(demo, 160.0)
     sink = MemorySink(rec.frame)
     with caplog.at_level("WARNING", logger="fgnav"):
@@ -624,18 +631,19 @@ def test_reweighting_at_a_converged_estimate_replaces_no_factor(demo):
     rec = cut(demo, 100.0)
     nav = replay(rec, online_options(lag_s=10.0), MemorySink(rec.frame))
     assert not nav.summary()["recoveries"]
-    win, t = nav._last_window, nav.kfs[-1].t
+    win, t = nav.s.last_window, nav.s.kfs[-1].t
     assert any(b.name == "nhc" for b in win.blocks)
     for _ in range(5):  # converges: each pass replaces only what moved by more than the tolerance
-        if nav._irls(win, t) == 0:
+        if nav.reweighter.now(nav.s, win, t) == 0:
             break
     else:
         raise AssertionError("re-weighting kept replacing factors at a fixed stream")
     n_before = nav.stats.irls_replacements
-    assert nav._irls(win, t) == 0
+    assert nav.reweighter.now(nav.s, win, t) == 0
     assert nav.stats.irls_replacements == n_before
 
 
+@pytest.mark.slow
 def test_due_factors_over_the_blocks_due_ranges_are_those_of_the_whole_window(demo, monkeypatch):
     """At every keyframe each block is asked for its factors over its ``due_range`` only; they must
     be exactly those the whole window gives (same blocks, kinds, keys, new variables and uses), through
@@ -682,9 +690,10 @@ def test_odometer_distance_windows_are_reported_as_not_used_online(demo, caplog)
     assert any("distance_window_m = 500 m is not used online" in n for n in s["notes"])
     assert "distance_window_m = 500 m is not used online" in caplog.text
     assert not s["recoveries"] and nav.stats.dropped_factors == 0
-    assert nav._delay_of.get("odometer", 0.0) > 0  # the odometer block ran, with its speed factors
+    assert nav.windows.delay_of.get("odometer", 0.0) > 0  # the odometer block ran, with its speed factors
 
 
+@pytest.mark.slow
 def test_startup_that_cannot_be_loaded_is_retried(demo, monkeypatch):
     """The batch start-up solved but the fixed-lag smoother refused it (GTSAM raised): logged as a
     recovery, the start-up is tried again later, and the run goes on."""

@@ -1,4 +1,4 @@
-"""Must-show (issue 7): frames processed per second on one core, as ratios to the sensor rate.
+"""Must-show (docs/camera-lidar.md): frames processed per second on one core, as ratios to the sensor rate.
 
 - OpenCV front end (fgnav.vision.frontend.FeatureTracker: KLT + RANSAC + replenishing corners) on a
   640x480 synthetic image sequence (a random texture moving by a few pixels a frame), against 30 Hz;
@@ -21,7 +21,7 @@ from fgnav.options import RunOptions
 from fgnav.pipeline import run
 from fgnav.sim import runner
 from fgnav.sim.camera import CameraSim
-from fgnav.sim.scenarios import CarS1
+from fgnav.sim.car_s1 import CarS1
 from fgnav.vision.frontend import FeatureTracker
 
 

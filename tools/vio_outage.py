@@ -1,4 +1,4 @@
-"""Must-show (issue 7): visual-inertial odometry over a GNSS outage on the synthetic camera.
+"""Must-show (docs/camera-lidar.md): visual-inertial odometry over a GNSS outage on the synthetic camera.
 
 Simulates car-s1 (600 s) with the synthetic camera (fgnav.sim.camera.CameraSim) for several seeds,
 withholds GNSS over the outages, smooths with and without the camera, and prints
@@ -24,7 +24,7 @@ from fgnav.options import RunOptions
 from fgnav.pipeline import run
 from fgnav.sim import runner
 from fgnav.sim.camera import CameraSim
-from fgnav.sim.scenarios import CarS1
+from fgnav.sim.car_s1 import CarS1
 
 
 def outage_stats(errors, traj_t, outage, truth):

@@ -15,8 +15,9 @@ from ..recording import GnssStream, Truth
 from .gnss import nominal_epochs, simulate_gnss
 from .imu import ideal_imu
 from .imu_errors import ImuErrors, measure, realise_errors
+from .presets import PRESETS
 from .readme import render_readme
-from .scenarios import PRESETS, Route, Scenario
+from .scenario import Route, Scenario
 from .trajectory import Trajectory
 
 log = logging.getLogger("fgnav")
@@ -92,7 +93,7 @@ def sample_times(rate_hz: float, duration_s: float) -> np.ndarray:
 def run(scenario: Scenario, seed: int = 0) -> Simulation:
     """Simulate a scenario in memory (see :func:`simulate` to write it)."""
     route = scenario.route()
-    k_fix = float(getattr(route, "scale", {}).get("manoeuvre_factor", 1.0))
+    k_fix = float(route.scale.get("manoeuvre_factor", 1.0))
     if k_fix < 1.0:
         # measured on car-s1 with an error-free 100 Hz IMU: at 240 s (factor 0.067: 90 deg junction turns
         # in 0.7 s, 2 g) the mechanisation's integration error held pitch 0.04 deg off, 3 times the
@@ -190,4 +191,5 @@ def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = Non
         ``truth_imu_bias.csv`` and ``truth_gnss_errors.csv``.
     """
     scenario = resolve(preset, duration_s=duration_s, imu_rate_hz=imu_rate_hz, **overrides)
-    return scenario.simulate_dataset(out_dir, seed)
+    own = scenario.simulate_dataset(out_dir, seed)  # a scenario that writes its own dataset
+    return own if own is not None else write(run(scenario, seed), out_dir)

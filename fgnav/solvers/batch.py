@@ -7,7 +7,6 @@ the solution is then a stationary point of the exact non-linear cost.
 from __future__ import annotations
 
 import logging
-import re
 import time
 
 import gtsam
@@ -18,32 +17,22 @@ from tqdm.auto import tqdm
 from ..alignment import alignment_diagnostics
 from ..calibration import report as calibration_report
 from ..errors import UnderconstrainedError
-from ..graph.initial import WindowedInitializer
 from ..graph.problem import Problem
 from ..solution import Solution
+from .gtsam_errors import failing_key, is_indeterminant
 from .marginals import QrMarginals
 
 log = logging.getLogger("fgnav")
 
-_SYMBOL_RE = re.compile(r"Symbol:\s*([A-Za-z])(\d+)")
-_KEY_RE = re.compile(r"variable\s+(\d+)")
 
 
 def diagnose_indeterminant(problem: Problem, exc: Exception) -> UnderconstrainedError:
     """Turn GTSAM's IndeterminantLinearSystemException into a message naming variable, time and sensors."""
-    msg = str(exc)
-    key = None
-    m = _SYMBOL_RE.search(msg)
-    if m:
-        key = gtsam.symbol(m.group(1).lower(), int(m.group(2)))
-    else:
-        m = _KEY_RE.search(msg)
-        if m:
-            key = int(m.group(1))
+    key = failing_key(exc)
     if key is None:
-        return UnderconstrainedError(f"the graph is under-constrained ({msg.strip()})")
+        return UnderconstrainedError(f"the graph is under-constrained ({str(exc).strip()})")
     kind, idx, t = problem.key_info(key)
-    near = np.abs(problem.gnss.gd.t_s - t) if problem.gnss is not None else np.empty(0)  # no GNSS: issue 8
+    near = np.abs(problem.gnss.gd.t_s - t) if problem.gnss is not None else np.empty(0)  # no GNSS: docs/ranges.md
     n_gnss = int((near <= 10.0).sum())
     reasons = []
     if kind in ("pose", "velocity", "GNSS bias") and n_gnss == 0:
@@ -83,7 +72,7 @@ def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None 
         bar.close()
         return opt.values(), opt.iterations(), opt.error()
     except RuntimeError as exc:
-        if "ndetermina" in str(exc):
+        if is_indeterminant(exc):
             raise diagnose_indeterminant(problem, exc) from None
         raise
 
@@ -108,6 +97,8 @@ def gauss_newton_polish(graph, values, max_steps: int = 3, min_decrease: float =
             opt = gtsam.GaussNewtonOptimizer(graph, values, params)
             opt.iterate()
         except RuntimeError as exc:  # indeterminate along some direction: LM's damping was needed
+            if not is_indeterminant(exc):
+                raise
             log.debug("Gauss-Newton polish skipped: %s", str(exc).strip().splitlines()[0])
             return values, k, err
         new = opt.values()
@@ -127,24 +118,14 @@ def _linearization_change(old: list, new: list) -> float:
     return max(d, default=0.0)
 
 
-def smooth(problem: Problem, progress: bool = False) -> Solution:
-    """Full-trajectory smoothing of ``problem`` with marginal covariances of every state."""
-    opts = problem.opt.solver
-    timings = {}
-    t0 = time.perf_counter()
+def outer_loop(problem, values, opts, progress: bool = False):
+    """LM to convergence, then the linearised factors rebuilt, the robust weights and the gravity of
+    every IMU interval refreshed, until none of these moves (``opts.outer_tol_sigma``, weights by
+    1e-3, gravity by 1e-6 m/s^2) or ``opts.max_outer_iterations`` passes.
 
-    bar = tqdm(total=problem.K, desc="initialising", unit="kf", disable=not progress, leave=False)
-
-    def window_progress(n, total):
-        bar.update(n - bar.n)
-
-    make_init = getattr(problem, "initializer", None)  # a backbone may bring its own (IMU-less: issue 8)
-    init = make_init(progress=window_progress) if make_init else WindowedInitializer(problem, progress=window_progress)
-    values = init.run(lambda g, v: levenberg_marquardt(problem, g, v, opts)[0])
-    bar.close()
-    timings["initialisation_s"] = time.perf_counter() - t0
-
-    t1 = time.perf_counter()
+    Returns ``(values, LM iterations, outer passes)``.  The batch smoother and the online start-up
+    both solve this way.
+    """
     iterations, outer = 0, 0
     lin = problem.linearization_point(values)
     for outer in range(1, opts.max_outer_iterations + 1):
@@ -159,6 +140,27 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
         log.debug("outer %d: LM %d it, error %.6g, d_lin %.2e sigma, d_weight %.2e, d_gravity %.2e", outer, its, err, d_lin, d_w, d_grav)
         if d_lin < opts.outer_tol_sigma and d_w < 1e-3 and d_grav < 1e-6:
             break
+    return values, iterations, outer
+
+
+def smooth(problem: Problem, progress: bool = False) -> Solution:
+    """Full-trajectory smoothing of ``problem`` with marginal covariances of every state."""
+    opts = problem.opt.solver
+    timings = {}
+    t0 = time.perf_counter()
+
+    bar = tqdm(total=problem.K, desc="initialising", unit="kf", disable=not progress, leave=False)
+
+    def window_progress(n, total):
+        bar.update(n - bar.n)
+
+    init = problem.initializer(progress=window_progress)  # each backbone brings its own
+    values = init.run(lambda g, v: levenberg_marquardt(problem, g, v, opts)[0])
+    bar.close()
+    timings["initialisation_s"] = time.perf_counter() - t0
+
+    t1 = time.perf_counter()
+    values, iterations, outer = outer_loop(problem, values, opts, progress=progress)
     graph = problem.graph(values)
     values, gn_steps, final_error = gauss_newton_polish(graph, values)
     timings["optimisation_s"] = time.perf_counter() - t1
@@ -166,7 +168,7 @@ def smooth(problem: Problem, progress: bool = False) -> Solution:
     t2 = time.perf_counter()
     sol = extract_solution(problem, graph, values, marginals=opts.marginals, progress=progress)
     timings["marginals_s"] = time.perf_counter() - t2
-    # alignment check against the smoothed start, and the blocks' own messages (issue 4)
+    # alignment check against the smoothed start, and the blocks' own messages (docs/baseline-and-alignment.md)
     sol.diagnostics += alignment_diagnostics(init.alignment, sol, problem.opt)
     for b in problem.blocks:
         sol.diagnostics += b.diagnostics(sol)
@@ -202,15 +204,15 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
             tables = {}
             for b in problem.blocks:
                 tables.update(b.tables(values, mg))
-        except (RuntimeError, np.linalg.LinAlgError) as exc:
-            if "ndetermina" in str(exc):
+        except RuntimeError as exc:
+            if is_indeterminant(exc):
                 raise diagnose_indeterminant(problem, exc) from None
             raise
     else:
         tables = {}
         for b in problem.blocks:
             tables.update(b.tables(values, None))
-    tables["calibration"] = calibration_report(problem, values, mg)  # calibration states, estimability (issue 3)
+    tables["calibration"] = calibration_report(problem, values, mg)  # calibration states, estimability (docs/odometer.md)
     sol = Solution(problem.frame, problem.t_kf.copy(), R_wb, p_w, v_w, P_pose, P_vel, problem.t_node.copy(), bias, P_bias)
     sol.tables = tables
     return sol
