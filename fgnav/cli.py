@@ -25,6 +25,7 @@ from pathlib import Path
 
 from . import __version__
 from .errors import ConfigError, FgnavError
+from .run_print import listing, print_calibration, print_integrity, print_run
 
 log = logging.getLogger("fgnav")
 
@@ -140,17 +141,6 @@ def _integrity_exit(summary: dict, opt) -> int:
     return 0
 
 
-def _print_integrity(summary: dict) -> None:
-    integ = summary.get("integrity")
-    if not integ:
-        return
-    inf = integ.get("sigma_inflation", {})
-    extra = f"; reported sigmas x{inf['factor']:.2f} (measured noise)" if inf.get("applied") else ""
-    print(f"  integrity: {integ['status'].upper()}{extra}")
-    for r in integ["reasons"]:
-        print(f"    - {r}")
-
-
 def _ranging_from_args(args, opt) -> None:
     """``--range-robust``, ``--range-threshold``, ``--gnc``, ``--beacons`` (issue 8) into ``opt``."""
     rg = opt.ranging.ranges
@@ -234,8 +224,8 @@ def cmd_run(args) -> int:
                 from .report.plots import gnss_fixes_w, plot_solution  # matplotlib only when plotting
 
                 plot_solution(sol, summary, stage / "trajectory.png", gnss_fixes=gnss_fixes_w(rec), tables=sol.tables)
-            _print_run(summary, sol, Path(args.out), stage)
-            _print_calibration(sol)
+            print_run(summary, sol, Path(args.out), stage)
+            print_calibration(sol)
             if args.report:  # quality-control report (docs/report.md), inside the transaction
                 from .report_cli import report_after_run
                 report_after_run(args, rec, opt, summary, stage)
@@ -281,7 +271,7 @@ def _run_online(args, rec, opt, stage: Path) -> dict:
               f"p99 {work.get('p99', float('nan')):.2f} ms")
     print(f"  processing {summary['timings_s']['processing_s']:.1f} s ({summary['real_time_factor']:.1f}x real time), "
           f"peak memory {summary['peak_memory_mb']:.0f} MB")
-    _print_integrity(summary)
+    print_integrity(summary)
     med = traj.median(numeric_only=True)
     print(f"  median 1-sigma: horizontal {np.hypot(med['sigma_e_m'], med['sigma_n_m']):.3f} m, "
           f"vertical {med['sigma_u_m']:.3f} m, heading {med['sigma_heading_deg']:.3f} deg")
@@ -289,57 +279,11 @@ def _run_online(args, rec, opt, stage: Path) -> dict:
         print(f"  note: {msg}")
     if any(on["late_dropped"].values()):
         print(f"  late measurements not used: {on['late_dropped']}")
-    print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {_listing(stage)}")
+    print(f"  outputs in {out}/ (trajectory.csv is causal, lag {on['lag_s']:g} s): {listing(stage)}")
     if args.report:  # quality-control report (docs/report.md)
         from .report_cli import report_after_run
         report_after_run(args, rec, opt, summary, stage)
     return summary
-
-
-def _print_calibration(sol) -> None:
-    """Calibration states sorted by estimability, and the GNSS QC count (issue 3)."""
-    from .calibration import format_calibration
-
-    if "calibration" in sol.tables and len(sol.tables["calibration"]):
-        print("  " + format_calibration(sol.tables["calibration"]).replace("\n", "\n  "))
-    qc = sol.tables.get("gnss_qc")
-    if qc is not None and len(qc):
-        print(f"  GNSS QC: {int(qc['rejected'].sum())} epochs rejected by the two-pass screening, "
-              f"{int((qc['rejected'] == 0).sum())} down-weighted by the robust kernel (gnss_qc.csv)")
-
-
-def _print_run(summary, sol, out: Path, written: Path | None = None) -> None:
-    """The printed summary of a batch run; ``written`` is where the files are now (the staging folder)."""
-    import numpy as np
-
-    d = summary["dataset"]
-    tab = sol.navigation_table()
-    med = tab.median(numeric_only=True)
-    print(f"fgnav {__version__}: {d['name']}: {d['duration_s']:.1f} s, {d['imu_samples']} IMU samples, "
-          f"{d['gnss_epochs_used']} of {d['gnss_epochs_total']} GNSS epochs used")
-    al = summary["alignment"]
-    if al:
-        print(f"  alignment: roll {al['roll_deg']:.2f}, pitch {al['pitch_deg']:.2f}, heading {al['heading_deg']:.2f} deg ({al['method']})")
-    s = summary["solver"]
-    print(f"  graph: {s['keyframes']} keyframes, {s['bias_nodes']} bias nodes, {s['variables']} variables; "
-          f"LM {s['lm_iterations']} iterations in {s['outer_iterations']} outer passes")
-    rtf = summary["real_time_factor"]
-    print(f"  processing {summary['timings_s']['total_s']:.2f} s ({rtf:.0f}x real time), peak memory {summary['peak_memory_mb']:.0f} MB")
-    _print_integrity(summary)
-    print(f"  median 1-sigma: horizontal {np.hypot(med['sigma_e_m'], med['sigma_n_m']):.3f} m, vertical {med['sigma_u_m']:.3f} m, "
-          f"roll {med['sigma_roll_deg']:.3f}, pitch {med['sigma_pitch_deg']:.3f}, heading {med['sigma_heading_deg']:.3f} deg")
-    if summary["gnss_outages"]:
-        print(f"  GNSS outages: {len(summary['gnss_outages'])} (longest {max(b - a for a, b in summary['gnss_outages']):.1f} s)")
-    for dmsg in summary["diagnostics"]:
-        print(f"  note: {dmsg}")
-    print(f"  outputs in {out}/: {_listing(written or out)}")
-
-
-def _listing(out: Path) -> str:
-    """The files a run wrote, trajectory and summary first (what a user opens first)."""
-    first = ("trajectory.csv", "trajectory_filtered.csv", "calibration.yaml", "summary.json")
-    names = sorted(p.name for p in Path(out).iterdir() if p.is_file() and not p.name.startswith("."))
-    return ", ".join([n for n in first if n in names] + [n for n in names if n not in first])
 
 
 def cmd_evaluate(args) -> int:
@@ -686,7 +630,7 @@ def _main(argv) -> int:
         return code
     except MemoryError:
         return fail(EXIT_INTERNAL, "out of memory: try a shorter recording or a larger --keyframe-interval")
-    except Exception as exc:  # noqa: BLE001 - the last line of defence: one line, never a traceback without -v
+    except Exception as exc:  # the last line of defence: one line, never a traceback without -v
         if _RECEIVED:  # the signal surfaced as another exception (an interrupted extension import)
             sig = _RECEIVED[-1]
             print(f"fgnav: {'terminated (SIGTERM)' if sig == signal.SIGTERM else 'interrupted'}; the previous outputs "

@@ -247,7 +247,7 @@ def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]
     m["within_3sigma"] = within_3sigma(errors, traj)
     from .evaluate_rpe import rpe_per_distance  # relative error per 100 m and 1 km, evo's RPE
 
-    m["rpe"] = rpe_per_distance(traj, truth, max_gap_s)
+    m["rpe"] = rpe_per_distance(traj, truth, interpolate_truth, max_gap_s)
     m["compared"] = compared(errors, traj, truth)
     return m, errors
 

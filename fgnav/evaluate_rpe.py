@@ -16,7 +16,6 @@ not change when both trajectories move together).
 """
 from __future__ import annotations
 
-import numpy as np
 import pandas as pd
 
 from .earth import LocalFrame
@@ -70,10 +69,11 @@ def relative_errors(t_s, p_ref_w, R_ref_wb, p_est_w, R_est_wb, deltas_m=DELTAS_M
     return out
 
 
-def rpe_per_distance(traj: pd.DataFrame, truth: Truth, max_gap_s: float = 1.0, deltas_m=DELTAS_M) -> dict | None:
-    """RPE of a ``trajectory.csv`` table against a reference (``None`` when the reference has no attitude)."""
-    from .evaluate import interpolate_truth
+def rpe_per_distance(traj: pd.DataFrame, truth: Truth, interpolate_truth, max_gap_s: float = 1.0,
+                     deltas_m=DELTAS_M) -> dict | None:
+    """RPE of a ``trajectory.csv`` table against a reference (``None`` when the reference has no attitude).
 
+    ``interpolate_truth`` is :func:`fgnav.evaluate.interpolate_truth` (passed in: evaluate calls this)."""
     if truth.rph_deg is None:
         return None
     t = traj["t_s"].to_numpy(float)

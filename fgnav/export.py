@@ -167,7 +167,7 @@ def write_kml(run: RunOutput, path: PathLike, time_origin: datetime | None = Non
     kml.document.description = (f"fgnav trajectory of {run.name}; colour: horizontal 1-sigma sqrt(sigma_e^2 + sigma_n^2); "
                                 f"{len(run.outages_s)} GNSS outages")
     styles = []
-    for k, (r, g, b) in enumerate(SIGMA_COLOURS_RGB):
+    for r, g, b in SIGMA_COLOURS_RGB:
         st = simplekml.Style()
         st.linestyle.color = simplekml.Color.rgb(r, g, b)
         st.linestyle.width = 4
@@ -178,7 +178,7 @@ def write_kml(run: RunOutput, path: PathLike, time_origin: datetime | None = Non
         if k not in folders:
             folders[k] = kml.newfolder(name=class_label(k))
         f = folders[k]
-        coords = list(zip(lon[s:e].tolist(), lat[s:e].tolist()))
+        coords = list(zip(lon[s:e].tolist(), lat[s:e].tolist(), strict=False))
         name = f"t {t[s]:.2f}-{t[e - 1]:.2f} s"
         if len(coords) >= 2:
             ls = f.newlinestring(name=name, coords=coords)
@@ -202,7 +202,7 @@ def write_kml(run: RunOutput, path: PathLike, time_origin: datetime | None = Non
             if len(m) == 0:
                 continue
             desc = f"no GNSS used from t = {a:.2f} s to {b:.2f} s ({b - a:.1f} s)"
-            ls = fo.newlinestring(name=f"GNSS outage {b - a:.1f} s", coords=list(zip(lon[m].tolist(), lat[m].tolist())))
+            ls = fo.newlinestring(name=f"GNSS outage {b - a:.1f} s", coords=list(zip(lon[m].tolist(), lat[m].tolist(), strict=False)))
             ls.altitudemode = simplekml.AltitudeMode.clamptoground
             ls.style = ost
             ls.description = desc
@@ -274,7 +274,7 @@ def write_gpx(run: RunOutput, path: PathLike, time_origin: datetime | None = Non
     track = gpxpy.gpx.GPXTrack(name=run.name, description="fgnav smoothed trajectory of the IMU")
     gpx.tracks.append(track)
     bounds = np.concatenate([[0], track_breaks(t), [len(t)]])
-    for s, e in zip(bounds[:-1], bounds[1:]):
+    for s, e in zip(bounds[:-1], bounds[1:], strict=False):
         seg = gpxpy.gpx.GPXTrackSegment()
         for i in range(s, e):
             p = gpxpy.gpx.GPXTrackPoint(latitude=float(lat[i]), longitude=float(lon[i]), elevation=float(h[i]),
@@ -311,7 +311,7 @@ def geojson_dict(run: RunOutput) -> dict:
                    "gnss_outage": bool(out[i])})
         feats.append({"type": "Feature", "geometry": {"type": "Point", "coordinates": coords[i]}, "properties": p})
     bounds = np.concatenate([[0], track_breaks(t), [len(t)]])
-    for s, e in zip(bounds[:-1], bounds[1:]):
+    for s, e in zip(bounds[:-1], bounds[1:], strict=False):
         if e - s >= 2:
             feats.append({"type": "Feature", "geometry": {"type": "LineString", "coordinates": coords[s:e]},
                           "properties": {"kind": "track", "t_start_s": float(t[s]), "t_end_s": float(t[e - 1])}})

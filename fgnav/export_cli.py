@@ -7,7 +7,7 @@ formats other tools read (:mod:`fgnav.export`; docs/outputs.md). Registered by :
 from __future__ import annotations
 
 import argparse
-from datetime import datetime, timezone
+from datetime import UTC, datetime
 from pathlib import Path
 
 from .errors import ConfigError
@@ -22,7 +22,7 @@ def _time_origin(text: str | None) -> datetime | None:
         d = datetime.fromisoformat(text)
     except ValueError:
         raise ConfigError(f"--time-origin {text!r}: expected an ISO 8601 time, e.g. 2019-06-11T00:00:00Z") from None
-    return d if d.tzinfo is not None else d.replace(tzinfo=timezone.utc)
+    return d if d.tzinfo is not None else d.replace(tzinfo=UTC)
 
 
 def cmd_export(args) -> int:

@@ -16,7 +16,6 @@ import types
 import typing
 
 import annotated_types
-
 import yaml
 from pydantic import BaseModel
 

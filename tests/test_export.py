@@ -6,7 +6,7 @@ import json
 import re
 import subprocess
 import sys
-from datetime import datetime, timedelta, timezone
+from datetime import UTC, datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -14,10 +14,19 @@ import pandas as pd
 import pytest
 
 from fgnav.cli import main
-from fgnav.evaluate import evaluate, interpolate_truth
+from fgnav.evaluate import evaluate
 from fgnav.evaluate_rpe import relative_errors
-from fgnav.export import (GPX_NAMESPACE, SIGMA_CLASSES_M, SIGMA_COLOURS_RGB, class_label, export, export_truth, read_run,
-                          sigma_class, track_breaks)
+from fgnav.export import (
+    GPX_NAMESPACE,
+    SIGMA_CLASSES_M,
+    SIGMA_COLOURS_RGB,
+    class_label,
+    export,
+    export_truth,
+    read_run,
+    sigma_class,
+    track_breaks,
+)
 from fgnav.io.dataset import read_dataset
 from fgnav.options import RunOptions
 from fgnav.pipeline import run
@@ -94,7 +103,7 @@ def test_kml_is_valid_ogc_kml_and_colours_follow_sigma(which, request, tmp_path)
     export(demo_run, tmp_path / "t.kml", "kml")
     doc = kml.KML.parse(str(tmp_path / "t.kml"), validate=True).features[0]
     r = read_run(demo_run)
-    t, sig = r.traj["t_s"].to_numpy(), r.sigma_h_m
+    sig = r.sigma_h_m
     lonlat = np.column_stack([r.traj["lon_deg"], r.traj["lat_deg"]])
     folders = {f.name: f for f in doc.features if type(f).__name__ == "Folder"}
     pieces = []  # (start time, class, coordinates)
@@ -133,7 +142,7 @@ def test_sigma_classes():
 def test_gpx_reads_back_with_gpxpy(demo_run, tmp_path):
     import gpxpy
 
-    t0 = datetime(2024, 5, 1, 8, 0, tzinfo=timezone.utc)
+    t0 = datetime(2024, 5, 1, 8, 0, tzinfo=UTC)
     export(demo_run, tmp_path / "t.gpx", "gpx", time_origin=t0)
     g = gpxpy.parse((tmp_path / "t.gpx").read_text())
     r = read_run(demo_run)
@@ -216,7 +225,6 @@ def _circle(n=6000, v_mps=10.0, dt=0.1, r_m=400.0):
     s = v_mps * t
     a = s / r_m
     p = np.column_stack([r_m * np.sin(a), r_m * (1 - np.cos(a)), np.zeros(n)])
-    c, si = np.cos(-a), np.sin(-a)  # heading along the tangent: yaw = a about z
     R = np.zeros((n, 3, 3))
     R[:, 0, 0], R[:, 0, 1], R[:, 1, 0], R[:, 1, 1], R[:, 2, 2] = np.cos(a), -np.sin(a), np.sin(a), np.cos(a), 1.0
     return t, s, p, R

@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from helpers import SHARED
 
 from fgnav.cli import main
 from fgnav.earth import LocalFrame, R_en, geodetic_to_ecef
@@ -20,10 +21,9 @@ from fgnav.io.formats.common import ASSUMED_SIGMA_BY_Q_M
 from fgnav.io.formats.nmea import nmea_to_gnss
 from fgnav.io.formats.rtklib_pos import pos_to_gnss, read_pos
 from fgnav.io.formats.ubx import ubx_to_gnss
-from helpers import SHARED
 
-GPS_EPOCH = dt.datetime(1980, 1, 6, tzinfo=dt.timezone.utc)
-START = dt.datetime(2025, 7, 8, 23, 59, 50, tzinfo=dt.timezone.utc)   # crosses midnight UTC
+GPS_EPOCH = dt.datetime(1980, 1, 6, tzinfo=dt.UTC)
+START = dt.datetime(2025, 7, 8, 23, 59, 50, tzinfo=dt.UTC)   # crosses midnight UTC
 N = 20
 SPEED, COURSE = 12.0, 60.0
 
@@ -114,14 +114,14 @@ def test_nmea_without_rmc_needs_a_date(tmp_path):
     with pytest.raises(DataError, match="RMC"):
         nmea_to_gnss(tmp_path / "a.nmea", _rep())
     g = nmea_to_gnss(tmp_path / "a.nmea", _rep(), date=dt.date(2025, 7, 8))
-    assert g.t_s[0] == pytest.approx(_gps_tow(dt.datetime(2025, 7, 8, 12, tzinfo=dt.timezone.utc)))
+    assert g.t_s[0] == pytest.approx(_gps_tow(dt.datetime(2025, 7, 8, 12, tzinfo=dt.UTC)))
 
 
 def write_ubx(path: Path, cov_every=2, nofix=(3,)) -> dict:
     from pyubx2 import GET, UBXMessage
 
     lat, lon, h = _track()
-    t0 = dt.datetime(2025, 7, 8, 19, 34, 18, tzinfo=dt.timezone.utc)
+    t0 = dt.datetime(2025, 7, 8, 19, 34, 18, tzinfo=dt.UTC)
     out = b""
     for k in range(N):
         t = t0 + dt.timedelta(seconds=k)
@@ -189,7 +189,7 @@ def _write_pos(path: Path, form: str, with_sd: bool = True) -> dict:
                 "sdyz(m)  sdzx(m) age(s)  ratio")
     path.write_text("% program   : RTKLIB\n% height=ellipsoidal\n" + head + "\n" + "\n".join(rows) + "\n")
     return {"lat": lat, "lon": lon, "h": h, "sig": np.sqrt(np.diag(C_enu)),
-            "tow": [_gps_tow(t0.replace(tzinfo=dt.timezone.utc) + dt.timedelta(seconds=k)) - 18 for k in range(N)]}
+            "tow": [_gps_tow(t0.replace(tzinfo=dt.UTC) + dt.timedelta(seconds=k)) - 18 for k in range(N)]}
 
 
 @pytest.mark.parametrize("form", ["llh", "xyz"])

@@ -3,13 +3,13 @@ and the x-io NGIMU walks of the gait-tracking recordings read without a hand con
 from __future__ import annotations
 
 import re
-
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from helpers import SHARED
 
 from fgnav.cli import main
 from fgnav.earth import LocalFrame
@@ -19,7 +19,6 @@ from fgnav.io.formats.euroc import convert_euroc, identify_axes
 from fgnav.io.formats.imu_table import TABLE_CLOCK, convert_imu_table
 from fgnav.io.formats.kitti import FIELDS, convert_kitti_oxts
 from fgnav.transform import axes_to_R_bs
-from helpers import SHARED
 
 G0 = 9.80665
 ORIGIN = {"lat_deg": 47.0, "lon_deg": 8.0, "h_m": 400.0}

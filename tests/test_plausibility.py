@@ -13,11 +13,10 @@ import numpy as np
 import pandas as pd
 import pytest
 import yaml
+from helpers import COMMA_DIR, RTK_DIR, SHARED, needs_comma, needs_rtk
 
 from fgnav.errors import EXIT_DATA, DataError
 from fgnav.io.dataset import read_dataset
-
-from helpers import COMMA_DIR, RTK_DIR, SHARED, needs_comma, needs_rtk
 
 DEMO = Path(__file__).resolve().parents[1] / "data" / "car-s1-demo"
 GYRO = ["wx_radps", "wy_radps", "wz_radps"]

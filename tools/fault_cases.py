@@ -20,7 +20,6 @@ import subprocess
 import numpy as np
 import pandas as pd
 import yaml
-
 from faults import Case, Run, dead_pid, horizontal_rms_m, snapshot
 
 SECS = {"batch": 120, "online": 60}
@@ -145,7 +144,7 @@ def _swap_cols(d, a, b):
 
 
 def _gyro_accel_swapped(d):
-    for g, a in zip(("wx_radps", "wy_radps", "wz_radps"), ("ax_mps2", "ay_mps2", "az_mps2")):
+    for g, a in zip(("wx_radps", "wy_radps", "wz_radps"), ("ax_mps2", "ay_mps2", "az_mps2"), strict=False):
         _swap_cols(d, g, a)
     return d
 
@@ -279,7 +278,8 @@ def _readonly(mode):
                 p.chmod(0o555)
             ws.cleanup.append(lambda: [p.chmod(0o755) for p in (parent, ws.out)])
             if os.geteuid() == 0:
-                preexec = lambda: os.setuid(65534)
+                def preexec():
+                    os.setuid(65534)
             ws.method = "chmod 555"
         return Run(run_argv(ds, ws, mode), out=ws.out, preexec=preexec)
     return Case("out-read-only", mode, "outputs", "exit 5 naming --out and saying read-only/permission; untouched",

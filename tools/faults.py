@@ -33,9 +33,9 @@ import subprocess
 import sys
 import tempfile
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Callable
 
 ROOT = Path(__file__).resolve().parents[1]
 DEMO = ROOT / "data" / "car-s1-demo"
@@ -54,7 +54,7 @@ class Run:
     umask: int = 0o022
     preexec: Callable | None = None
     timeout_s: float = 600.0
-    alongside: "Run | None" = None          # a second run on the same folder while this one runs
+    alongside: Run | None = None          # a second run on the same folder while this one runs
 
 
 @dataclass
@@ -66,8 +66,8 @@ class Outcome:
     stderr: str
     stdout: str
     wall_s: float
-    ws: "Workspace"
-    other: "Outcome | None" = None
+    ws: Workspace
+    other: Outcome | None = None
     note: str = ""
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from fgnav.options_doc import splice  # noqa: E402
+from fgnav.options_doc import splice
 
 DOC = ROOT / "docs" / "api.md"
 

@@ -256,15 +256,15 @@ class LinearModel:
                 idx = [self._idx(s, where) for s in d.states]
                 for i in idx:
                     own(i, where)
-                for a, b in zip(idx[:-1], idx[1:]):
+                for a, b in zip(idx[:-1], idx[1:], strict=False):
                     F[a, b] = 1.0
-                for c, i in zip(reversed(d.denominator), idx):  # a0 multiplies s1
+                for c, i in zip(reversed(d.denominator), idx, strict=False):  # a0 multiplies s1
                     F[idx[-1], i] = -float(c)
                 noise(idx[-1], d.psd)
                 if d.output is not None:
                     num = d.numerator or [1.0]
                     row = np.zeros(n)
-                    for c, i in zip(reversed(num), idx):  # b0 multiplies s1
+                    for c, i in zip(reversed(num), idx, strict=False):  # b0 multiplies s1
                         row[i] = float(c)
                     self._extra_outputs.append((d.output, row, self.units[idx[0]]))
                 continue

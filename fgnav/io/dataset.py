@@ -16,14 +16,12 @@ from ..earth import LocalFrame
 from ..errors import ConfigError, DataError
 from ..recording import GnssStream, ImuStream, Recording, Truth
 from . import atomic
+from .imu_plausibility import IMU_INCREMENT_COLUMNS, IMU_RATE_COLUMNS, Evidence, bridge_gaps, check_imu
 from .streams import STREAM_READERS
-from .imu_plausibility import Evidence, bridge_gaps, check_imu
 from .tables import DroppedRows, TableSpec, check_rate, read_rows, read_text
 
 log = logging.getLogger("fgnav")
 
-IMU_RATE_COLUMNS = ("t_s", "wx_radps", "wy_radps", "wz_radps", "ax_mps2", "ay_mps2", "az_mps2")
-IMU_INCREMENT_COLUMNS = ("t_s", "dthx_rad", "dthy_rad", "dthz_rad", "dvx_mps", "dvy_mps", "dvz_mps")
 GNSS_COLUMNS = ("t_s", "lat_deg", "lon_deg", "h_m", "sigma_e_m", "sigma_n_m", "sigma_u_m")
 GNSS_SPEC = TableSpec(
     required=GNSS_COLUMNS,
@@ -66,7 +64,7 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
         )
     rows = read_rows(path, TableSpec(required=cols), "imu", text=text)
     per = 1.0 / cfg.rate_hz if cfg.format == "increment" else 1.0  # increments to rates, for the limits
-    for i, c in enumerate(cols[1:4]):
+    for c in cols[1:4]:
         rows.flag_spikes(c, rows[c] / per, _GYRO_MAX_RADPS, lambda k, c=c: (
             f"angular rate {rows[c][k] / per:.4g} rad/s exceeds any gyro's range (2000 deg/s); "
             "the data look like deg/s - convert to rad/s"))

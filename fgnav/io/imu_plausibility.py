@@ -34,6 +34,10 @@ from ..transform import axes_to_R_bs
 
 log = logging.getLogger("fgnav")
 
+#: the columns of ``imu.csv`` by ``imu.format`` (docs/dataset-format.md; read by fgnav.io.dataset)
+IMU_RATE_COLUMNS = ("t_s", "wx_radps", "wy_radps", "wz_radps", "ax_mps2", "ay_mps2", "az_mps2")
+IMU_INCREMENT_COLUMNS = ("t_s", "dthx_rad", "dthy_rad", "dthz_rad", "dvx_mps", "dvy_mps", "dvz_mps")
+
 G0_MPS2 = 9.80665  #: standard gravity, the "g" of accelerometers that report in g [m/s^2]
 #: specific force at rest may differ from normal gravity by this share: a consumer MEMS accelerometer
 #: has a scale error of up to ~1-3 % and a bias of up to ~0.1 m/s^2 (the rtklib drive reads +1.4 %)
@@ -324,8 +328,6 @@ def imu_window_bounds(imu, mask) -> np.ndarray:
 
 
 def _columns(cfg) -> tuple[str, ...]:
-    from .dataset import IMU_INCREMENT_COLUMNS, IMU_RATE_COLUMNS
-
     return IMU_RATE_COLUMNS if cfg.format == "rate" else IMU_INCREMENT_COLUMNS
 
 

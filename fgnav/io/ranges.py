@@ -118,12 +118,12 @@ class RangeStream:
     def beacon_ids(self) -> np.ndarray:
         return np.array([b.id for b in self.beacons], dtype=np.int64)
 
-    def select(self, mask) -> "RangeStream":
+    def select(self, mask) -> RangeStream:
         """Measurements where ``mask`` is true."""
         return RangeStream(self.t_s[mask], self.beacon[mask], self.ref[mask], self.range_m[mask], self.sigma_m[mask],
                            self.beacons, self.lever_b, self.config, self.path)
 
-    def with_beacons(self, beacons) -> "RangeStream":
+    def with_beacons(self, beacons) -> RangeStream:
         """The same measurements with other beacon descriptions (e.g. all treated as unknown)."""
         return RangeStream(self.t_s, self.beacon, self.ref, self.range_m, self.sigma_m, tuple(beacons), self.lever_b,
                            self.config, self.path)

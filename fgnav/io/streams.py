@@ -6,15 +6,15 @@ returns an in-memory stream (knowing nothing of factors) plus warning notes. A n
 """
 from __future__ import annotations
 
-from typing import Callable
+from collections.abc import Callable
 
-from .baseline import read_baseline
-from .odometer import read_odometer
-from .ranges import read_ranges
-from .depth import read_depth
-from .wheels import read_wheels
 from ..lidar.scans import read_scans
 from ..vision.features import read_features
+from .baseline import read_baseline
+from .depth import read_depth
+from .odometer import read_odometer
+from .ranges import read_ranges
+from .wheels import read_wheels
 
 #: dataset.yaml key -> reader(path of the stream file, configuration section) -> (stream, notes)
 STREAM_READERS: dict[str, Callable] = {

@@ -115,7 +115,7 @@ class FolderLock:
         self.path = out.parent / f".{out.name}.lock"
         self.fd = None
 
-    def acquire(self) -> "FolderLock":
+    def acquire(self) -> FolderLock:
         for _ in range(50):
             fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o644)
             try:

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .registration import Registration, RegistrationOptions, Target2D, _compose2, register_2d
 from ..extras import require_extra
+from .registration import Registration, RegistrationOptions, Target2D, _compose2, register_2d
 
 
 def between2(a, b) -> np.ndarray:

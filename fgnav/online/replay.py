@@ -8,8 +8,8 @@ import numpy as np
 
 from ..graph.gnss_block import withhold_outages
 from ..graph.streaming import select_epochs
-from ..io.dataset import read_dataset
 from ..integrity.online import IntegrityMonitor
+from ..io.dataset import read_dataset
 from ..io.stream_outputs import FolderSink, MemorySink
 from ..options import RunOptions
 from ..recording import Recording

@@ -9,10 +9,10 @@ from __future__ import annotations
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
 
-from ..io.atomic import atomic_path  # noqa: E402
+from ..io.atomic import atomic_path
 
 
 def _save(fig, path):
@@ -107,7 +107,7 @@ def plot_solution(sol, summary: dict, path, gnss_fixes=None, tables: dict | None
     axes = []
     for r, (title, cols, labels) in enumerate(panels):
         a = fig.add_subplot(gs[r, 1], sharex=axes[0] if axes else None)
-        for c, lab in zip(cols, labels):
+        for c, lab in zip(cols, labels, strict=False):
             tt, y = gapped(t_abs, tab[c].to_numpy())
             a.semilogy(tt - t0, y, lw=1, label=lab)
         _shade(a, outages, t0)

@@ -21,11 +21,11 @@ import numpy as np
 import pandas as pd
 
 from ..config import LidarExtrinsics, LidarStreamConfig
+from ..extras import require_extra
 from ..transform import axes_to_R_bs
 from .camera import body_poses_w
 from .rng import stream
 from .sensors import SensorOutput, SensorSim
-from ..extras import require_extra
 
 
 def _box(center, size, yaw):

@@ -29,12 +29,22 @@ from ...recording import GnssStream, Truth
 from ...transform import R_nb_to_euler, axes_to_R_bs, wrap_deg
 from ..dataset import imu_frame
 from .kinematics import (
-    allan_deviation, along_track_specific_force_mps2, course_deg, identify_axes, mount_angles_deg,
-    rotation_angle_deg, wahba,
+    allan_deviation,
+    along_track_specific_force_mps2,
+    course_deg,
+    identify_axes,
+    mount_angles_deg,
+    rotation_angle_deg,
+    wahba,
 )
 from .report import ConversionReport, write_converted
 from .timing import (
-    centered_mean, estimate_time_offset, gps_leap_seconds, linear_fit, sampling_stats, utc_ms_to_gpst_week_tow,
+    centered_mean,
+    estimate_time_offset,
+    gps_leap_seconds,
+    linear_fit,
+    sampling_stats,
+    utc_ms_to_gpst_week_tow,
 )
 
 #: u-blox M8-class fix accuracy assumed for live_gnss_ublox (no sigmas are logged)

@@ -18,7 +18,7 @@ import numpy as np
 import pandas as pd
 
 from ...errors import DataError
-from .timing import gps_leap_seconds, gpst_to_week_tow, GPS_EPOCH_UNIX_S, WEEK_S
+from .timing import GPS_EPOCH_UNIX_S, WEEK_S, gps_leap_seconds, gpst_to_week_tow
 
 #: RTKLIB column labels (units stripped) -> fgnav column names
 _POS_COLUMNS = {
@@ -120,7 +120,7 @@ def read_rtklib_pos(path) -> pd.DataFrame:
         vals = np.array([[float(x) for x in f[ntime:]] for _, f in data])
     except ValueError:
         for lineno, f in data:
-            for x, lb in zip(f[ntime:], labels):
+            for x, lb in zip(f[ntime:], labels, strict=False):
                 try:
                     float(x)
                 except ValueError:

@@ -20,8 +20,16 @@ from ...recording import GnssStream, Truth
 from ...transform import axes_to_R_bs
 from ..dataset import imu_frame
 from .kinematics import (
-    R_nb_from_velocity, allan_deviation, along_track_specific_force_mps2, body_specific_force_from_track,
-    course_rate_up_radps, identify_axes, longest_true_run, mount_angles_deg, rotation_angle_deg, wahba,
+    R_nb_from_velocity,
+    allan_deviation,
+    along_track_specific_force_mps2,
+    body_specific_force_from_track,
+    course_rate_up_radps,
+    identify_axes,
+    longest_true_run,
+    mount_angles_deg,
+    rotation_angle_deg,
+    wahba,
 )
 from .report import ConversionReport, write_converted
 from .rtklib import floor_sigmas, read_rtklib_pos, read_rtklibexplorer_imu
@@ -407,7 +415,7 @@ def convert_rtklib_drive(
         # clock drift and precision: the offset in six consecutive parts of the drive
         edges = np.linspace(tg[0], tg[-1], 7)
         parts = []
-        for lo_, hi_ in zip(edges[:-1], edges[1:]):
+        for lo_, hi_ in zip(edges[:-1], edges[1:], strict=False):
             sel = (tg >= lo_) & (tg < hi_)
             try:
                 eg = estimate_time_offset(tg, np.where(sel, wu, np.nan), t_imu, yaw_sig, win)

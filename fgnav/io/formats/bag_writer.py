@@ -29,7 +29,7 @@ class BagWriter:
         self._cons: dict[str, object] = {}
         self._seq = 0
 
-    def __enter__(self) -> "BagWriter":
+    def __enter__(self) -> BagWriter:
         if self.ros1:
             from rosbags.rosbag1 import Writer
 

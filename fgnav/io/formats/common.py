@@ -14,7 +14,6 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import yaml
-
 from pydantic import ValidationError
 
 from ...config import DatasetConfig

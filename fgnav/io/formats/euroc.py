@@ -178,9 +178,9 @@ def _truth(mav: Path, t0: int, axes: str, origin: dict, rep: ConversionReport) -
 def _camera(mav: Path, cam_yaml: dict, t0: int, axes: str, tables: dict, rep: ConversionReport, out) -> dict | None:
     import cv2
 
-    from .. import atomic
     from ...vision.camera import CameraConfig, CameraModel
     from ...vision.frontend import FeatureTracker, FrontEndOptions
+    from .. import atomic
 
     t_ns, df = _read_csv(mav / "cam0" / "data.csv", 2)
     cam = None

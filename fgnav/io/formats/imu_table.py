@@ -163,8 +163,8 @@ def read_imu_table(path, mapping: ImuTableMapping, rep: ConversionReport) -> tup
             t = t - t0
             rep.time_offsets_s[TABLE_CLOCK] = -t0
     t = t + tm.offset_s
-    g = np.column_stack([_column(path, df, c, f"gyro {a}") for c, a in zip(mapping.gyro.columns, "xyz")])
-    a = np.column_stack([_column(path, df, c, f"accel {a}") for c, a in zip(mapping.accel.columns, "xyz")])
+    g = np.column_stack([_column(path, df, c, f"gyro {a}") for c, a in zip(mapping.gyro.columns, "xyz", strict=False)])
+    a = np.column_stack([_column(path, df, c, f"accel {a}") for c, a in zip(mapping.accel.columns, "xyz", strict=False)])
     gs, form = _GYRO[mapping.gyro.unit]
     as_, _ = _ACCEL[mapping.accel.unit]
     g = g * gs

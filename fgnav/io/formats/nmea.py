@@ -137,12 +137,12 @@ def nmea_to_gnss(path, rep: ConversionReport, date: dt.date | None = None):
     if (~keep).any():
         rep.findings.append(f"{int((~keep).sum())} epoch(s) with GGA fix quality {sorted(set(q[~keep].tolist()))} "
                             "(0 invalid, 6 dead reckoning, 7 manual, 8 simulator) dropped")
-    epochs = [e for e, k in zip(epochs, keep) if k]
-    dates = [d for d, k in zip(dates, keep) if k]
+    epochs = [e for e, k in zip(epochs, keep, strict=False) if k]
+    dates = [d for d, k in zip(dates, keep, strict=False) if k]
     if not epochs:
         raise DataError(path, "no epoch with a valid fix")
-    unix = np.array([dt.datetime(d.year, d.month, d.day, tzinfo=dt.timezone.utc).timestamp() + e["sod"]
-                     for e, d in zip(epochs, dates)])
+    unix = np.array([dt.datetime(d.year, d.month, d.day, tzinfo=dt.UTC).timestamp() + e["sod"]
+                     for e, d in zip(epochs, dates, strict=False)])
     t_s, week0 = gps_time_base(utc_unix_to_gps_s(unix))
     rep.time_offsets_s[f"t_s = GPS seconds of week {week0} (UTC + leap seconds)"] = 0.0
     g = lambda k: np.array([e.get(k, np.nan) for e in epochs], float)  # noqa: E731

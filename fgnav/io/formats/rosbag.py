@@ -24,9 +24,9 @@ SI units):
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Iterator
 
 import numpy as np
 import pandas as pd
@@ -73,7 +73,7 @@ class Bag:
         except AnyReaderError as exc:
             raise DataError(self.path, f"not a readable rosbag: {exc}") from None
 
-    def __enter__(self) -> "Bag":
+    def __enter__(self) -> Bag:
         try:
             self._reader.open()
         except self._errors as exc:

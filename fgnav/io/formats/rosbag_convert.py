@@ -24,8 +24,22 @@ from ...errors import DataError
 from ..converters.report import ConversionReport
 from .common import ASSUMED_MEMS_NOISE, finish, gnss_stream, sigma_from_covariance
 from .rosbag import (
-    FIX_TYPES, IMAGE_TYPES, IMU_TYPES, INFO_TYPES, SCAN_TYPES, TWIST_TYPES, Bag, Series, camera_info, cloud_points,
-    fix_row, image_grey, imu_row, laser_points, stamp_ns, twist_row,
+    FIX_TYPES,
+    IMAGE_TYPES,
+    IMU_TYPES,
+    INFO_TYPES,
+    SCAN_TYPES,
+    TWIST_TYPES,
+    Bag,
+    Series,
+    camera_info,
+    cloud_points,
+    fix_row,
+    image_grey,
+    imu_row,
+    laser_points,
+    stamp_ns,
+    twist_row,
 )
 
 NS = 1_000_000_000
@@ -196,7 +210,7 @@ def _gnss(s: Series, t_s: np.ndarray, vel: tuple | None, rep: ConversionReport, 
         rep.assumptions.append(f"{s.topic}: position correlations dropped (gnss.csv holds sigmas only); largest |rho| "
                                f"{float(np.nanmax(rho)):.3f}")
     rep.figures[f"{s.topic}: covariance types (0 unknown, 1 approximated, 2 diagonal, 3 known)"] = {
-        int(k): int(v) for k, v in zip(*np.unique(ctype, return_counts=True))}
+        int(k): int(v) for k, v in zip(*np.unique(ctype, return_counts=True), strict=False)}
     v = sv = None
     if vel is not None:
         t_v, va, vtopic = vel
@@ -392,8 +406,8 @@ def _features(col: _Collected, tracker, topics: BagTopics, time: str, t0: int, i
                            "CameraInfo; camera at the body origin with OpenCV axes (RDF) assumed: TF is not read")
     import yaml
 
-    from .. import atomic
     from ...vision.camera import CameraConfig
+    from .. import atomic
 
     CameraConfig.model_validate(cam)
     Path(rep.out_dir).mkdir(parents=True, exist_ok=True)

@@ -28,9 +28,8 @@ import pandas as pd
 from ...earth import R_en, ecef_to_geodetic
 from ...errors import DataError
 from ..converters.report import ConversionReport
-from ..converters.timing import gpst_to_week_tow
+from ..converters.timing import GPS_EPOCH_UNIX_S, WEEK_S, gpst_to_week_tow
 from .common import ASSUMED_SIGMA_BY_Q_M, Q_NAMES, add_gnss, gnss_stream, gps_time_base, utc_unix_to_gps_s
-from ..converters.timing import GPS_EPOCH_UNIX_S, WEEK_S
 
 SIGMA_FLOOR_M = 0.001
 _TIME_SYSTEMS = ("GPST", "UTC", "JST")
@@ -90,8 +89,8 @@ def read_pos(path) -> tuple[pd.DataFrame, dict]:
     try:
         vals = np.array([[float(x) for x in r[2:]] for r in rows])
     except ValueError:
-        for r, ln in zip(rows, lines):
-            for x, lb in zip(r[2:], labels):
+        for r, ln in zip(rows, lines, strict=False):
+            for x, lb in zip(r[2:], labels, strict=False):
                 try:
                     float(x)
                 except ValueError:

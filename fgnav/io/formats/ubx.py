@@ -81,8 +81,8 @@ def ubx_to_gnss(path, rep: ConversionReport):
     if not dated.any():
         raise DataError(path, "no NAV-PVT with a valid UTC date and time: the GPS week cannot be found")
     unix = np.array([dt.datetime(int(p["year"]), int(p["month"]), int(p["day"]), int(p["hour"]), int(p["min"]),
-                                 int(p["second"]), tzinfo=dt.timezone.utc).timestamp() + p["nano"] * 1e-9
-                     if d else np.nan for p, d in zip(ok, dated)])
+                                 int(p["second"]), tzinfo=dt.UTC).timestamp() + p["nano"] * 1e-9
+                     if d else np.nan for p, d in zip(ok, dated, strict=False)])
     week_dated = np.round((utc_unix_to_gps_s(unix) - tow) / WEEK_S)
     # an epoch without a valid date takes the week of the next dated one, corrected across a rollover
     idx = np.flatnonzero(dated)
@@ -96,7 +96,7 @@ def ubx_to_gnss(path, rep: ConversionReport):
     c = [cov.get(int(p["iTOW"])) for p in ok]
     has_pos = np.array([x is not None and x["posCovValid"] == 1 for x in c])
     has_vel = np.array([x is not None and x["velCovValid"] == 1 for x in c])
-    cv = lambda k, m: np.array([x[k] if mm else np.nan for x, mm in zip(c, m)], float)  # noqa: E731
+    cv = lambda k, m: np.array([x[k] if mm else np.nan for x, mm in zip(c, m, strict=False)], float)  # noqa: E731
     sig = np.column_stack([np.where(has_pos, np.sqrt(np.abs(cv("posCovEE", has_pos))), a("hAcc") * 1e-3 / np.sqrt(2)),
                            np.where(has_pos, np.sqrt(np.abs(cv("posCovNN", has_pos))), a("hAcc") * 1e-3 / np.sqrt(2)),
                            np.where(has_pos, np.sqrt(np.abs(cv("posCovDD", has_pos))), a("vAcc") * 1e-3)])

@@ -155,7 +155,7 @@ def intervals(t_s: np.ndarray, mask: np.ndarray, max_gap_s: float | None = None)
     breaks = np.flatnonzero(np.diff(idx) > 1)
     starts = np.r_[idx[0], idx[breaks + 1]]
     ends = np.r_[idx[breaks], idx[-1]]
-    for a, b in zip(starts, ends):
+    for a, b in zip(starts, ends, strict=False):
         if out and max_gap_s is not None and t[a] - out[-1][1] <= max_gap_s:
             fa, _, n = out[-1]
             out[-1] = (fa, float(t[b]), n + int(b - a + 1))

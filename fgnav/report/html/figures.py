@@ -41,7 +41,7 @@ def num(x, sig: int = 5):
     fin = np.isfinite(a)
     lst = np.where(fin, a, 0.0).tolist()
     lst = [float(f"{v:.{sig}g}") for v in lst]
-    return lst if fin.all() else [v if f else None for v, f in zip(lst, fin.tolist())]
+    return lst if fin.all() else [v if f else None for v, f in zip(lst, fin.tolist(), strict=False)]
 
 
 def thin(n: int, keep: np.ndarray | None = None, max_points: int = MAX_POINTS) -> np.ndarray:

@@ -86,7 +86,7 @@ def read_run_folder(out, dataset=None, truth=None, max_gap_s: float = 1.0) -> Ru
     rf.gnss_qc = _csv(out / "gnss_qc.csv")
     st = _csv(out / "stationary.csv")
     if st is not None:
-        rf.stops = list(zip(st["t_start_s"].astype(float), st["t_end_s"].astype(float)))
+        rf.stops = list(zip(st["t_start_s"].astype(float), st["t_end_s"].astype(float), strict=False))
     for p in sorted(out.glob("*_residuals.csv")):
         tab = _csv(p)
         if tab is not None and len(tab):

@@ -81,7 +81,7 @@ def sensors_section(rf: RunFolder) -> tuple[Section, list[str]]:
             "smoother they are expected slightly below 1 in chi²/dof (the estimate follows the data). Down-weighted: "
             f"robust weight below 1; rejected: weight below {an.REJECTED_WEIGHT}.</p>")
     level = worst(*levels)
-    bad = [ln for lv, ln in zip(levels, lines) if lv == "warn"]
+    bad = [ln for lv, ln in zip(levels, lines, strict=False) if lv == "warn"]
     low = [s.name for s in groups if s.chi2_per_dof(True) < CHI2_LOW]
     verdict = "; ".join(bad) if bad else (
         f"{len(groups)} sensor groups, none with residuals above the stated noise"
