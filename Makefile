@@ -20,12 +20,13 @@ setup: $(STAMP)
 demo: setup
 	$(BIN)/fgnav demo --out out/demo
 
+# two workers (the machine's two cores), one test file per worker so module fixtures are built once
 test: setup
-	$(BIN)/python -m pytest -q
+	$(BIN)/python -m pytest -q -n 2 --dist loadfile
 
 # the fast tier: everything but the tests marked slow (@pytest.mark.slow), for the edit-test loop
 test-fast: setup
-	$(BIN)/python -m pytest -q -m "not slow"
+	$(BIN)/python -m pytest -q -m "not slow" -n 2 --dist loadfile
 
 lint: setup
 	$(BIN)/python -m ruff check fgnav tests tools

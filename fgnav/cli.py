@@ -110,7 +110,7 @@ def _options_from_args(args):
     if args.robust_threshold is not None:
         _set(opt.gnss, "robust_threshold", args.robust_threshold, "--robust-threshold")
     opt.gnss.outages = list(opt.gnss.outages) + list(args.outage or [])
-    if getattr(args, "baseline", None):  # dual-antenna baseline input (issue 4)
+    if getattr(args, "baseline", None):  # dual-antenna baseline input (docs/baseline-and-alignment.md)
         opt.attitude.baseline.use = args.baseline
     if getattr(args, "heading", None):
         opt.attitude.alignment.heading = args.heading
@@ -142,7 +142,7 @@ def _integrity_exit(summary: dict, opt) -> int:
 
 
 def _ranging_from_args(args, opt) -> None:
-    """``--range-robust``, ``--range-threshold``, ``--gnc``, ``--beacons`` (issue 8) into ``opt``."""
+    """``--range-robust``, ``--range-threshold``, ``--gnc``, ``--beacons`` (docs/ranges.md) into ``opt``."""
     rg = opt.ranging.ranges
     if getattr(args, "range_robust", None) is not None:
         rg.robust = args.range_robust
@@ -157,7 +157,7 @@ def _ranging_from_args(args, opt) -> None:
 
 
 def _online_from_args(args, opt) -> None:
-    """``--mode online --lag S --realtime ...`` (issue 6) into ``opt``."""
+    """``--mode online --lag S --realtime ...`` (docs/online.md) into ``opt``."""
     if getattr(args, "mode", None):
         opt.mode = args.mode
     for flag, key in (("lag", "lag_s"), ("max_delay", "max_delay_s"), ("replay_latency", "replay_latency_s"),
@@ -174,7 +174,7 @@ def _online_from_args(args, opt) -> None:
 
 
 def _aiding_from_args(args, opt) -> None:
-    """``--without``/``--after`` ablations, odometer and GNSS-QC flags (issue 3) into ``opt``."""
+    """``--without``/``--after`` ablations, odometer and GNSS-QC flags (docs/odometer.md) into ``opt``."""
     without = [n.strip() for w in (getattr(args, "without", None) or []) for n in w.split(",") if n.strip()]
     after = getattr(args, "after", None)
     if after is not None:
@@ -332,7 +332,7 @@ def cmd_simulate(args) -> int:
         raise ConfigError(f"unknown preset {args.preset!r}; available: {', '.join(sorted(PRESETS))}")
     with output_transaction(args.out, command="simulate") as stage:
         simulate(args.preset, stage, seed=args.seed, duration_s=args.duration, imu_rate_hz=args.imu_rate,
-                 **dict(getattr(args, "set", None) or []))
+                 progress=sys.stderr.isatty(), **dict(getattr(args, "set", None) or []))  # bars only on a terminal
     print(f"simulated {args.preset} (seed {args.seed}) into {Path(args.out)}")
     return 0
 
@@ -397,7 +397,7 @@ def cmd_montecarlo(args) -> int:
 
 
 def _add_aiding_flags(r) -> None:
-    """Ablations, odometer and GNSS-QC flags of ``fgnav run`` (issue 3; docs/odometer.md)."""
+    """Ablations, odometer and GNSS-QC flags of ``fgnav run`` (docs/odometer.md)."""
     r.add_argument("--without", action="append", metavar="NAME",
                    help="leave a sensor out (repeatable or comma-separated): gnss, odometer, nhc, zupt, ...")
     r.add_argument("--after", type=float, metavar="T",
@@ -455,7 +455,7 @@ def build_parser() -> argparse.ArgumentParser:
                         "docs/integrity.md, docs/exit-codes.md)")
     r.add_argument("--no-sigma-inflation", action="store_true",
                    help="report the sigmas as computed from the stated noise, even when the residuals say it is too small")
-    o = r.add_argument_group("online mode (issue 6; docs/online.md)")
+    o = r.add_argument_group("online mode (docs/online.md)")
     o.add_argument("--mode", choices=["offline", "online"], help="offline: whole recording (default); online: replay "
                    "as a stream through the fixed-lag smoother, writing the estimates available at the time")
     o.add_argument("--lag", type=float, metavar="S", help="online: smoother lag; each keyframe is written as estimated "
@@ -519,7 +519,7 @@ def build_parser() -> argparse.ArgumentParser:
     mc.add_argument("--set", type=parse_override, action="append", metavar="KEY=VALUE",
                     help="scenario override for every seed, e.g. --set gnss_rate_hz=10 (repeatable)")
     mc.set_defaults(func=cmd_montecarlo)
-    from .perception_cli import add_parsers as _add_perception_parsers  # camera, lidar, tracking (issue 7)
+    from .perception_cli import add_parsers as _add_perception_parsers  # camera, lidar, tracking (docs/camera-lidar.md)
     _add_perception_parsers(sub)
     from .convert_cli import add_parsers as _add_convert_parsers  # convert FORMAT ..., inspect (docs/formats.md)
     _add_convert_parsers(sub)

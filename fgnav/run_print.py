@@ -18,7 +18,7 @@ def print_integrity(summary: dict) -> None:
 
 
 def print_calibration(sol) -> None:
-    """Calibration states sorted by estimability, and the GNSS QC count (issue 3)."""
+    """Calibration states sorted by estimability, and the GNSS QC count (docs/odometer.md)."""
     from .calibration import format_calibration
 
     if "calibration" in sol.tables and len(sol.tables["calibration"]):

@@ -168,7 +168,7 @@ def read_dataset(folder, with_truth: bool = True) -> Recording:
     if os.path.lexists(folder / "dataset.yaml"):
         read_text(folder / "dataset.yaml", "dataset.yaml")  # unreadable, binary or not UTF-8: a DataError
     cfg = load_dataset_config(folder / "dataset.yaml")
-    if cfg.imu is None and cfg.ranges is None and cfg.wheels is None:  # no IMU: only a range / wheel vehicle (issue 8)
+    if cfg.imu is None and cfg.ranges is None and cfg.wheels is None:  # no IMU: only a range / wheel vehicle (docs/ranges.md)
         raise ConfigError(f"{folder / 'dataset.yaml'}: field 'imu': required key is missing "
                           "(only a vehicle with ranges or wheels sections may go without an IMU)")
     imu, notes = read_imu(folder / cfg.imu.file, cfg.imu) if cfg.imu is not None else (None, [])
@@ -301,14 +301,14 @@ def write_dataset(
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
-    if imu_table is not None:  # None for a vehicle without IMU (issue 8)
+    if imu_table is not None:  # None for a vehicle without IMU (docs/ranges.md)
         atomic.write_csv(folder / cfg.imu.file, imu_table, float_format="%.12g")
     if gnss is not None:
         atomic.write_csv(folder / cfg.gnss.file, gnss_frame(gnss))
     if truth is not None:
         atomic.write_csv(folder / cfg.truth.file, truth_frame(truth))
     for name, table in (extra_tables or {}).items():
-        if isinstance(table, np.ndarray):  # point clouds of a simulated lidar, scans/NNNNNN.npy (issue 7)
+        if isinstance(table, np.ndarray):  # point clouds of a simulated lidar, scans/NNNNNN.npy (docs/camera-lidar.md)
             with atomic.atomic_path(folder / name) as tmp:
                 with open(tmp, "wb") as fh:
                     np.save(fh, table)

@@ -51,10 +51,10 @@ def write_solution(sol: Solution, out_dir, summary: dict) -> Path:
     atomic.write_csv(out / "imu_bias.csv", sol.bias_table(), float_format="%.8g")
     for stem, table in sol.tables.items():
         atomic.write_csv(out / f"{stem}.csv", table, float_format="%.10g")
-    residuals = collect_residuals(sol.tables)  # every block's normalised residuals and weights (issue 8)
+    residuals = collect_residuals(sol.tables)  # every block's normalised residuals and weights (docs/ranges.md)
     if residuals is not None:
         atomic.write_csv(out / "residuals.csv", residuals, float_format="%.8g")
-    if "calibration" in sol.tables:  # calibration states with their estimability (issue 3)
+    if "calibration" in sol.tables:  # calibration states with their estimability (docs/odometer.md)
         from ..calibration import write_calibration_yaml
         write_calibration_yaml(out / "calibration.yaml", sol.tables["calibration"])
     write_tum(out / "trajectory.tum", sol)

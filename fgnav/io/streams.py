@@ -18,11 +18,11 @@ from .wheels import read_wheels
 
 #: dataset.yaml key -> reader(path of the stream file, configuration section) -> (stream, notes)
 STREAM_READERS: dict[str, Callable] = {
-    "baseline": read_baseline,  # dual-antenna GNSS (issue 4)
-    "ranges": read_ranges,  # range beacons (issue 8)
-    "wheels": read_wheels,  # differential-drive wheel odometry (issue 8)
-    "depth": read_depth,  # pressure depth (issue 8)
-    "odometer": read_odometer,  # odometer: speed, distance, pulses, wheel speeds (issue 3)
-    "camera": read_features,  # camera features (issue 7)
-    "lidar": read_scans,  # lidar scans (issue 7)
+    "baseline": read_baseline,  # dual-antenna GNSS (docs/baseline-and-alignment.md)
+    "ranges": read_ranges,  # range beacons (docs/ranges.md)
+    "wheels": read_wheels,  # differential-drive wheel odometry (docs/ranges.md)
+    "depth": read_depth,  # pressure depth (docs/ranges.md)
+    "odometer": read_odometer,  # odometer: speed, distance, pulses, wheel speeds (docs/odometer.md)
+    "camera": read_features,  # camera features (docs/camera-lidar.md)
+    "lidar": read_scans,  # lidar scans (docs/camera-lidar.md)
 }

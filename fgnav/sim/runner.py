@@ -90,8 +90,14 @@ def sample_times(rate_hz: float, duration_s: float) -> np.ndarray:
     return np.arange(int(round(duration_s * rate_hz)) + 1) / rate_hz
 
 
-def run(scenario: Scenario, seed: int = 0) -> Simulation:
-    """Simulate a scenario in memory (see :func:`simulate` to write it)."""
+def _no_stage(name: str) -> None:
+    return None
+
+
+def run(scenario: Scenario, seed: int = 0, stage=_no_stage) -> Simulation:
+    """Simulate a scenario in memory (see :func:`simulate` to write it); ``stage(name)`` is called as
+    each stage starts (the progress bar of ``fgnav simulate``)."""
+    stage("trajectory")
     route = scenario.route()
     k_fix = float(route.scale.get("manoeuvre_factor", 1.0))
     if k_fix < 1.0:
@@ -107,10 +113,12 @@ def run(scenario: Scenario, seed: int = 0) -> Simulation:
     imu = scenario.imu
     traj = scenario.make_trajectory(route, D, max(1.0, 2.0 / imu.rate_hz), seed)
     t = sample_times(imu.rate_hz, D)
+    stage("IMU")
     gyro_b, accel_b = ideal_imu(traj, t, 1.0 / imu.rate_hz)
     errors = realise_errors(imu, t, seed) if imu.errors else None
     gyro_s, accel_s = measure(imu, gyro_b, accel_b, errors)
 
+    stage("GNSS")
     events = route.events if scenario.gnss_events is None else tuple(scenario.gnss_events)
     gnss, gnss_err = simulate_gnss(scenario.gnss, traj, D, events, seed)
 
@@ -130,6 +138,7 @@ def run(scenario: Scenario, seed: int = 0) -> Simulation:
     })
     sim = Simulation(scenario, route, traj, int(seed), t, gyro_b, accel_b, gyro_s, accel_s, errors,
                      gnss, gnss_err, truth, imu_bias)
+    stage("other sensors")
     sim.extras = [sensor.simulate(sim, seed) for sensor in scenario.sensors]
     return sim
 
@@ -164,7 +173,7 @@ def write(sim: Simulation, out_dir) -> Path:
 
 
 def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = None,
-             imu_rate_hz: float | None = None, **overrides) -> Path:
+             imu_rate_hz: float | None = None, progress: bool = False, **overrides) -> Path:
     """Simulate a preset and write a complete dataset folder.
 
     Parameters
@@ -179,6 +188,8 @@ def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = Non
         Length of the run [s] (scales the scenario; default: the preset's).
     imu_rate_hz : float, optional
         IMU sampling rate (default: the preset's).
+    progress : bool
+        A progress bar over the simulation's stages on stderr.
     **overrides
         Preset fields, e.g. ``gnss_rate_hz=5``, ``imu_axes="FRD"``, ``imu_errors=False``,
         ``gnss_events=()``, ``lever_arm_b_m=(0, 0, 1)``, ``gnss={"sigma_horizontal_m": 1.0}``.
@@ -190,6 +201,20 @@ def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = Non
         ``dataset.yaml``, ``imu.csv``, ``gnss.csv``, ``truth.csv`` and ``README.md`` it holds
         ``truth_imu_bias.csv`` and ``truth_gnss_errors.csv``.
     """
+    from tqdm.auto import tqdm
+
     scenario = resolve(preset, duration_s=duration_s, imu_rate_hz=imu_rate_hz, **overrides)
-    own = scenario.simulate_dataset(out_dir, seed)  # a scenario that writes its own dataset
-    return own if own is not None else write(run(scenario, seed), out_dir)
+    stages = ("trajectory", "IMU", "GNSS", "other sensors", "writing")
+    with tqdm(total=len(stages), desc=f"simulating {scenario.name}", unit="stage", disable=not progress,
+              leave=False) as bar:
+        def stage(name):
+            bar.set_postfix_str(name)
+            bar.update(stages.index(name) - bar.n)
+        own = scenario.simulate_dataset(out_dir, seed)  # a scenario that writes its own dataset
+        if own is not None:
+            return own
+        sim = run(scenario, seed, stage)
+        stage("writing")
+        path = write(sim, out_dir)
+        bar.update(len(stages) - bar.n)
+        return path

@@ -258,7 +258,7 @@ ASSUMED_CAN_SPEED_CORR_TIME_S = 0.5
 
 
 def comma_odometer(can: pd.DataFrame, rep: ConversionReport, t_ref, v_ref_enu, R_nb_ref, imu_time_offset_s: float = 0.0):
-    """``odometer.csv`` (CAN speed and the four wheel speeds) and its ``dataset.yaml`` section (issue 3).
+    """``odometer.csv`` (CAN speed and the four wheel speeds) and its ``dataset.yaml`` section (docs/odometer.md).
 
     Compares the CAN speed with the reference speed (its scale error) and clock, and fits the lateral
     velocity of the reference against its yaw rate (where the non-slipping point is); none of these is
