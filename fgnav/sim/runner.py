@@ -201,7 +201,7 @@ def simulate(preset: str, out_dir, seed: int = 0, duration_s: float | None = Non
         ``dataset.yaml``, ``imu.csv``, ``gnss.csv``, ``truth.csv`` and ``README.md`` it holds
         ``truth_imu_bias.csv`` and ``truth_gnss_errors.csv``.
     """
-    from tqdm.auto import tqdm
+    from tqdm import tqdm
 
     scenario = resolve(preset, duration_s=duration_s, imu_rate_hz=imu_rate_hz, **overrides)
     stages = ("trajectory", "IMU", "GNSS", "other sensors", "writing")
