@@ -136,7 +136,7 @@ def _dataset_or_preset(args):
     import tempfile
 
     from .io.dataset import read_dataset
-    from .sim.scenarios import PRESETS
+    from .sim import PRESETS
 
     if Path(args.dataset).is_dir() or args.dataset not in PRESETS:
         return read_dataset(args.dataset)
