@@ -230,6 +230,7 @@ def _circle(n=6000, v_mps=10.0, dt=0.1, r_m=400.0):
     return t, s, p, R
 
 
+@pytest.mark.slow
 def test_rpe_of_a_scale_error_is_k_times_the_distance():
     """An estimate p_est = p_ref + k s(t) u (error growing with distance s along a fixed direction u,
     same attitude) has relative translation error |k (s_j - s_i)| for every pair: evo picks pairs whose
@@ -244,6 +245,7 @@ def test_rpe_of_a_scale_error_is_k_times_the_distance():
         assert r["rot_mean_deg"] < 1e-9
 
 
+@pytest.mark.slow
 def test_rpe_is_blind_to_a_rigid_displacement_and_none_when_too_short():
     t, s, p, R = _circle()
     a = np.radians(30.0)

@@ -21,7 +21,9 @@ def fault_dir(tmp_path_factory):
 
 
 def _param(case):
-    marks = [] if case.fast else [pytest.mark.slow]
+    # every case starts fgnav in a child process (1.5-5 s of CPU each): all run in ``make test``; the fast
+    # tier keeps the suite's own checks
+    marks = [pytest.mark.slow]
     return pytest.param(case, id=f"{case.name}-{case.mode}", marks=marks)
 
 

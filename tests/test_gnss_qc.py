@@ -86,6 +86,7 @@ def test_two_pass_screening_rejects_the_bad_stretch(bad_receiver):
     assert ((qh.t_s >= a) & (qh.t_s < b)).sum() >= 10
 
 
+@pytest.mark.slow
 def test_lever_arm_state_off_changes_nothing_and_on_recovers_it(tmp_path):
     src = short_car_s1()
     ds = tmp_path / "ds"

@@ -39,6 +39,7 @@ def test_help_imports_nothing_heavy():
     assert r.stdout.strip() == "[]"
 
 
+@pytest.mark.slow
 def test_run_does_not_import_scipy_stats_dask_open3d_or_opencv(tmp_path):
     demo = ROOT / "data" / "car-s1-demo"
     r = _py("import sys\nfrom fgnav.cli import main\n"

@@ -57,6 +57,7 @@ def test_outputs_include_residuals_table(known):
         assert (out / f).is_file()
 
 
+@pytest.mark.slow
 def test_range_only_slam_is_initialised_without_guessing(tmp_path):
     """Unknown beacons, no absolute information: the first pose defines the map; after a rigid
     alignment the trajectory and the beacons match the truth (same 0.05 m ranges as above), for every seed."""
@@ -85,6 +86,7 @@ def test_range_offset_is_estimated_with_its_estimability(tmp_path):
     assert "ranges.offset_sensor" in set(sol.tables["calibration"]["name"])
 
 
+@pytest.mark.slow
 def test_gnc_rejects_outliers(tmp_path):
     """15 % of the ranges carry +2 m (40 sigma): least squares is pulled, Tukey with GNC is not."""
     rec = read_dataset(robot_dataset(tmp_path / "g", duration_s=30.0, outlier_fraction=0.15))

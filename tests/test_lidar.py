@@ -244,6 +244,7 @@ def test_planar_graph_fuses_odometry_and_lidar_in_a_room():
 
 
 @needs_aces
+@pytest.mark.slow
 def test_aces_lidar_odometry_beats_wheel_odometry_on_the_benchmark_relations():
     log = read_carmen(ACES / "aces.clf.bz2")
     rel = read_relations(ACES / "aces.relations")

@@ -76,6 +76,7 @@ def test_flight_far_from_origin_intervals_exact(flight):
     assert r[:, 0].max() < 1e-3 and r[:, 1].max() < 1e-3 and r[:, 2].max() < 1e-6, r.max(axis=0)
 
 
+@pytest.mark.slow
 def test_attitude_chained_over_300_km_stays_within_0p005_deg(flight):
     """Open-loop attitude through 20 min and 300 km of flight: no frame error accumulates."""
     traj, frame = flight

@@ -344,6 +344,7 @@ def test_nhc_alone_owns_the_mounting_angles():
         assert abs(r.estimate - tv) < 3 * r.sigma, (name, r.estimate, r.sigma)
 
 
+@pytest.mark.slow
 def test_without_gnss_after_t_and_stationary_detection_from_odometer():
     rec = read_dataset(short_car_s1())
     T = 300.0
@@ -399,6 +400,7 @@ def test_distance_chain_is_exact_at_the_truth():
             assert abs(rr) < 5.0, (w, rr)
 
 
+@pytest.mark.slow
 def test_outputs_and_cli(tmp_path, capsys):
     from fgnav.cli import main
 
@@ -437,6 +439,7 @@ def test_estimability_measure():
 
 
 @needs_comma
+@pytest.mark.slow
 def test_comma2k19_can_speed_as_odometer(tmp_path):
     from fgnav.io.converters import convert_comma2k19
 

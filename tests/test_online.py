@@ -176,6 +176,7 @@ def test_block_window_translates_keys_and_its_linear_factors_match_numerical_der
 
 # ------------------------------------------------------------------ the online run
 
+@pytest.mark.slow
 def test_online_run_is_causal_complete_and_consistent(short, demo):
     rec, nav, sink = short
     sol = sink.solution("lag")
@@ -198,6 +199,7 @@ def test_online_run_is_causal_complete_and_consistent(short, demo):
     assert m["horiz_rms_m"] < 2.0 and m["vel_rms_mps"] < 0.1
 
 
+@pytest.mark.slow
 def test_long_lag_approaches_the_batch_smoother(demo):
     """With a lag longer than the recording, the online estimate written at the end uses all the data:
     it must agree with the batch smoother to a fraction of its own sigma (the two differ only in
@@ -443,6 +445,7 @@ def test_short_imu_gap_is_bridged_and_long_one_restarts(demo, caplog):
     assert t.max() > 290 and not ((t > 120.5) & (t < 150.0)).any()
 
 
+@pytest.mark.slow
 def test_sensor_that_stops_and_restarts_keeps_its_chain_and_clock_reset_restarts(demo):
     rec = cut(demo, 240.0)
     keep = (rec.gnss.t_s < 100.0) | (rec.gnss.t_s > 140.0)  # 40 s silence: within the hold
@@ -461,6 +464,7 @@ def test_sensor_that_stops_and_restarts_keeps_its_chain_and_clock_reset_restarts
     assert s["restarts"] == 1 and "jumped back" in s["recoveries"][0]["message"] and nav.phase == "init"
 
 
+@pytest.mark.slow
 def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, caplog):
     """A block that brings a variable nothing determines: the update fails (QR raises
     IndeterminantLinearSystem), the message names the variable and its time, the smoother is
@@ -515,6 +519,7 @@ def test_indeterminate_system_is_diagnosed_and_recovered(demo, monkeypatch, capl
 
 # ------------------------------------------------------------------ command line and harness
 
+@pytest.mark.slow
 def test_cli_online_writes_the_offline_outputs_plus_latency(tmp_path, demo):
     ds = tmp_path / "ds"
     from fgnav.io.dataset import imu_frame, write_dataset
@@ -677,6 +682,7 @@ def test_due_factors_over_the_blocks_due_ranges_are_those_of_the_whole_window(de
     assert {"gnss", "odometer", "nhc"} <= seen["kinds"]
 
 
+@pytest.mark.slow
 def test_odometer_distance_windows_are_reported_as_not_used_online(demo, caplog):
     """Distance windows tie states a kilometre apart, further than the smoother keeps them: the online
     mode says so (log, summary notes) and uses the odometer's speed at keyframes instead of dropping

@@ -37,6 +37,7 @@ def test_outputs_exist_and_are_complete(demo_out):
     assert {"bgz_deg_per_h", "sigma_bgz_deg_per_h", "baz_mps2", "sigma_baz_mps2"} <= set(bias.columns)
 
 
+@pytest.mark.slow
 def test_summary_records_settings_timings_and_factor_counts(demo_out):
     s = json.loads((demo_out / "summary.json").read_text())
     assert s["solver"]["lm_iterations"] >= 1 and s["solver"]["keyframes"] == len(pd.read_csv(demo_out / "trajectory.csv"))
@@ -47,6 +48,7 @@ def test_summary_records_settings_timings_and_factor_counts(demo_out):
     assert "levelling" in s["alignment"]["method"]
 
 
+@pytest.mark.slow
 def test_metrics_have_the_documented_keys_and_meet_s1_roll_pitch(demo_out):
     m = json.loads((demo_out / "metrics.json").read_text())
     for k in ("horiz_rms_m", "vert_rms_m", "vel_rms_mps", "roll_rms_deg", "pitch_rms_deg", "heading_rms_deg",
@@ -58,6 +60,7 @@ def test_metrics_have_the_documented_keys_and_meet_s1_roll_pitch(demo_out):
     assert len(m["outages"]) >= 1 and all(o["max_horiz_m"] > 0 for o in m["outages"])
 
 
+@pytest.mark.slow
 def test_outputs_replaced_atomically_on_rerun(demo_out, tmp_path):
     # a second run into the same folder replaces the files; a failing run leaves them intact
     before = (demo_out / "trajectory.csv").read_bytes()

@@ -27,6 +27,7 @@ def rtk_run(tmp_path_factory):
 
 
 @needs_rtk
+@pytest.mark.slow
 def test_rtklib_gnss_withheld_30s_every_2min(rtk_run):
     ds, out = rtk_run
     s = json.loads((out / "summary.json").read_text())
@@ -48,6 +49,7 @@ def test_rtklib_gnss_withheld_30s_every_2min(rtk_run):
 
 
 @needs_comma
+@pytest.mark.slow
 def test_comma2k19_against_its_reference_pose(tmp_path):
     ds = tmp_path / "ds"
     convert_comma2k19(COMMA_DIR, ds)

@@ -262,6 +262,7 @@ def test_compare_report_side_by_side(run_folder, tmp_path):
 # ------------------------------------------------------------------ in a browser
 
 
+@pytest.mark.slow
 def test_report_in_headless_chromium(run_folder, tmp_path):
     from browser_helpers import Browser, chromium_path
 

@@ -91,6 +91,7 @@ def test_dataset_files_read_back(car, car_dir, car_rec):
         assert s in readme, s
 
 
+@pytest.mark.slow
 def test_truth_structure_of_car_s1(car_rec, car):
     tr = car_rec.truth
     t, v = tr.t_s, np.linalg.norm(tr.vel_enu_mps, axis=1)
@@ -127,6 +128,7 @@ def test_truth_structure_of_car_s1(car_rec, car):
     assert 0.2 < np.max(np.abs(tr.rph_deg[:, 0])) < 2.0  # body roll in turns, crossfall
 
 
+@pytest.mark.slow
 def test_gnss_epochs_and_schedule(car_rec, car):
     g, tr = car_rec.gnss, car_rec.truth
     assert np.all(g.t_s == np.round(g.t_s))  # exact multiples of the 1 s period
@@ -186,6 +188,7 @@ def test_overrides_are_checked():
 
 # --- reproducibility ---------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):
     a = simulate("car-s1", tmp_path / "a", seed=3, duration_s=300)
     b = simulate("car-s1", tmp_path / "b", seed=3, duration_s=300)
@@ -197,6 +200,7 @@ def test_same_seed_same_bytes_other_seed_other_noise(tmp_path):
     assert filecmp.cmp(a / "truth.csv", c / "truth.csv", shallow=False)  # the truth does not depend on the seed
 
 
+@pytest.mark.slow
 def test_error_sources_use_separate_streams():
     base = run(resolve("car-s1", duration_s=300), seed=5)
     other_gnss = run(resolve("car-s1", duration_s=300, gnss_rate_hz=2, gnss_outlier_probability=0.5), seed=5)
@@ -231,6 +235,7 @@ def _bartlett_sd(phi: float, lag: int, n_total: int) -> float:
     return np.sqrt(((1 + phi**2) * (1 - p2) / (1 - phi**2) - 2 * lag * p2) / n_total)
 
 
+@pytest.mark.slow
 def test_imu_white_noise_matches_arw_and_vrw(car):
     """First differences of (measured - ideal) remove the turn-on bias; for white noise w and GM bias b,
     d_k = w_k - w_{k-1} + (b_k - b_{k-1}) has var 2 s^2 + 2 (1 - phi) sigma_b^2.  d is MA(1) with
@@ -253,6 +258,7 @@ def test_imu_white_noise_matches_arw_and_vrw(car):
         assert abs(r2) < K / np.sqrt(n)
 
 
+@pytest.mark.slow
 def test_written_bias_is_the_applied_bias(car):
     e = car.imu_errors
     np.testing.assert_allclose(car.gyro_s - car.gyro_ideal_b - e.gyro_white_s, e.gyro_bias_s, rtol=0, atol=1e-15)
@@ -311,6 +317,7 @@ def test_gauss_markov_variance_and_correlation(dt_over_tau):
         assert abs(r - phi**lag) < K * _bartlett_sd(phi, lag, n * R)
 
 
+@pytest.mark.slow
 def test_gnss_white_noise_outliers(car):
     """White noise = err - bias on normal epochs without outlier; each axis: sd of s/sigma ~ 1/sqrt(2N)."""
     g, e = car.gnss, car.gnss_errors
@@ -469,6 +476,7 @@ def _gtsam_check(traj, frame, t_starts, rate, substeps=1):
 TOL_P, TOL_V, TOL_R = 1e-3, 1e-3, 1e-6
 
 
+@pytest.mark.slow
 def test_ideal_imu_through_gtsam_car():
     sc = PRESETS["car-s1"]
     route = sc.route()
@@ -526,6 +534,7 @@ def test_gtsam_predict_applies_the_centrifugal_term():
 
 # --- sensor axes ----------------------------------------------------------------------------------------------
 
+@pytest.mark.slow
 def test_imu_axes_frd(tmp_path):
     flu = simulate("car-s1", tmp_path / "flu", duration_s=300, imu_errors=False)
     frd = simulate("car-s1", tmp_path / "frd", duration_s=300, imu_errors=False, imu_axes="FRD")
