@@ -30,6 +30,7 @@ import pandas as pd
 from gtsam.symbol_shorthand import X
 
 from ..errors import ConfigError, InitialisationError
+from ..masks import true_runs
 from ..sensors.baseline import (
     BaselineDirectionModel,
     BaselineMeasurements,
@@ -55,12 +56,6 @@ def window_means(t_s, x, var, half_s: float):
     hi = np.searchsorted(t_s, t_s + half_s, side="right")
     sw = cw[hi] - cw[lo]
     return (cx[hi] - cx[lo]) / sw, 1.0 / np.sqrt(sw)
-
-
-def _runs(mask) -> list[tuple[int, int]]:
-    """``(start, stop)`` index ranges where a boolean array is true."""
-    edges = np.flatnonzero(np.diff(np.concatenate([[0], np.asarray(mask, int), [0]])))
-    return list(zip(edges[::2].tolist(), edges[1::2].tolist(), strict=True))
 
 
 @dataclass(frozen=True)
@@ -245,7 +240,7 @@ class BaselineBlock(SensorBlock):
         # a jump's edges: the centred window dilutes its first and last half window, so the stretch
         # around a detected jump (half a window each side, same sign of the residual) shares its weight
         t = self.t_s
-        for a, b in _runs(jump):
+        for a, b in true_runs(jump):
             lo = np.searchsorted(t, t[a] - 0.5 * o.jump_window_s, side="left")
             hi = np.searchsorted(t, t[b - 1] + 0.5 * o.jump_window_s, side="right")
             sgn = np.sign(mean[a:b].mean())
@@ -265,7 +260,7 @@ class BaselineBlock(SensorBlock):
 
     def _jump_runs(self):
         """``(start, stop)`` index ranges of jumps, stretches closer than a window merged."""
-        runs = _runs(self.flags() == "jump")
+        runs = true_runs(self.flags() == "jump")
         merged = []
         for a, b in runs:
             if merged and self.t_s[a] - self.t_s[merged[-1][1] - 1] < self.opt.jump_window_s:

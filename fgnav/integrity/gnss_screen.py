@@ -28,6 +28,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..errors import DataError
+from ..masks import true_runs
 from ..recording import GnssStream, ImuStream
 
 #: the usual slips, as functions of (lat, lon) -> (lat, lon)
@@ -396,12 +397,6 @@ def _check_blocks(g, idx, starts, ends, on_track, path, lines, opt):
                                   "be right; check the file", line=_line(first, lines), field="lat_deg/lon_deg")
 
 
-def _runs(mask: np.ndarray, min_length: int) -> list[tuple[int, int]]:
-    """``[start, stop)`` of the runs of true values at least ``min_length`` long."""
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return [(a, b) for a, b in zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True) if b - a >= min_length]
-
-
 def _explain_by_slip(g: GnssStream, bad: np.ndarray, path, lines, opt: ScreeningOptions) -> None:
     """Many epochs rejected: stop if undoing a slip on them makes them consistent (naming where it starts)."""
     for slip, fn in SLIPS.items():
@@ -440,7 +435,7 @@ def screen(g: GnssStream, imu: ImuStream | None, path, origin_latlon=None, lines
     share_bad = float(np.mean(~keep)) if len(keep) else 0.0
     if share_bad > 0.2:
         _explain_by_slip(g, ~keep, path, lines, opt)
-    for a, b in _runs(~keep, min_length=10):  # a long stretch of rejected epochs: a slip from some line on?
+    for a, b in (r for r in true_runs(~keep) if r[1] - r[0] >= 10):  # a long rejected stretch: a slip from a line on?
         stretch = np.zeros(len(keep), bool)
         stretch[a:b] = True
         _explain_by_slip(g, stretch, path, lines, opt)

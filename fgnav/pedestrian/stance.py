@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..masks import true_runs
+
 
 @dataclass(frozen=True)
 class ShoeOptions:
@@ -67,21 +69,15 @@ def shoe_statistic(t_s: np.ndarray, gyro_radps: np.ndarray, accel_mps2: np.ndarr
     return (acc_term + w2 / opt.sigma_gyro_radps ** 2) / 6.0
 
 
-def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
-    """``[start, stop)`` index ranges where ``mask`` is true."""
-    d = np.diff(np.concatenate([[0], mask.astype(np.int8), [0]]))
-    return list(zip(np.flatnonzero(d == 1), np.flatnonzero(d == -1), strict=True))
-
-
 def detect_stance(t_s: np.ndarray, gyro_radps: np.ndarray, accel_mps2: np.ndarray,
                   opt: ShoeOptions = ShoeOptions()) -> np.ndarray:
     """Boolean stance mask per sample (SHOE, then the short-run clean-up)."""
     still = shoe_statistic(t_s, gyro_radps, accel_mps2, opt) < opt.threshold
     dt = float(np.median(np.diff(t_s)))
-    for a, b in _runs(~still):  # short swings inside a stance: filled
+    for a, b in true_runs(~still):  # short swings inside a stance: filled
         if a > 0 and b < len(still) and (b - a) * dt < opt.min_swing_s:
             still[a:b] = True
-    for a, b in _runs(still):  # short stances inside a swing: dropped
+    for a, b in true_runs(still):  # short stances inside a swing: dropped
         if (b - a) * dt < opt.min_stance_s:
             still[a:b] = False
     return still
@@ -89,4 +85,4 @@ def detect_stance(t_s: np.ndarray, gyro_radps: np.ndarray, accel_mps2: np.ndarra
 
 def stance_intervals(t_s: np.ndarray, stance: np.ndarray) -> list[tuple[float, float]]:
     """``(start_s, end_s)`` of every stance."""
-    return [(float(t_s[a]), float(t_s[b - 1])) for a, b in _runs(stance)]
+    return [(float(t_s[a]), float(t_s[b - 1])) for a, b in true_runs(stance)]
