@@ -23,10 +23,11 @@ Everything here is vectorised numpy over the epochs (the screening of the 10 min
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from ..earth import LocalFrame
 from ..errors import DataError
 from ..masks import true_runs
 from ..recording import GnssStream, ImuStream
@@ -74,12 +75,10 @@ class ScreeningReport:
         return len(self.rejected)
 
 
-def _enu(lat, lon, h, lat0, lon0, h0):
-    """Local ENU of geodetic points about ``(lat0, lon0, h0)`` [m] (spherical-Earth scale, enough here)."""
-    R = 6378137.0
-    e = np.radians(((lon - lon0) + 180.0) % 360.0 - 180.0) * R * np.cos(np.radians(lat0))
-    n = np.radians(lat - lat0) * R
-    return np.stack([e, n, h - h0], axis=1)
+def _positions_m(g: GnssStream) -> np.ndarray:
+    """The fixes in the working frame of their median fix (ENU axes there) [m], (N, 3)."""
+    frame = LocalFrame(float(np.median(g.lat_deg)), float(np.median(g.lon_deg)), float(np.median(g.h_m)))
+    return frame.geodetic_to_w(g.lat_deg, g.lon_deg, g.h_m)
 
 
 def _origin_distance_m(lat, lon, lat0, lon0) -> np.ndarray:
@@ -140,8 +139,7 @@ def check_velocities(g: GnssStream, path) -> str | None:
     """Stop when the track's own displacements disagree with the receiver's velocities in sign or axes."""
     if g.vel_enu_mps is None:
         return None
-    lat0, lon0, h0 = float(np.median(g.lat_deg)), float(np.median(g.lon_deg)), float(np.median(g.h_m))
-    res = _velocity_agreement(_enu(g.lat_deg, g.lon_deg, g.h_m, lat0, lon0, h0), g.t_s, g.vel_enu_mps)
+    res = _velocity_agreement(_positions_m(g), g.t_s, g.vel_enu_mps)
     if res is None:
         return None
     se, sn, sen, sne, n = res
@@ -173,8 +171,7 @@ def check_turns(g: GnssStream, imu: ImuStream | None, path) -> str | None:
     """
     if imu is None or len(g) < 20 or len(imu) < 100:
         return None
-    lat0, lon0, h0 = float(np.median(g.lat_deg)), float(np.median(g.lon_deg)), float(np.median(g.h_m))
-    p = _enu(g.lat_deg, g.lon_deg, g.h_m, lat0, lon0, h0)
+    p = _positions_m(g)
     t = g.t_s
     if g.vel_enu_mps is not None and np.all(np.isfinite(g.vel_enu_mps[:, :2])):
         v = g.vel_enu_mps[:, :2]
@@ -248,8 +245,7 @@ def screen_epochs(g: GnssStream, path, lines=None, opt: ScreeningOptions | None 
     keep = np.ones(N, bool)
     if N < 3:
         return keep, []
-    lat0, lon0, h0 = float(np.median(g.lat_deg)), float(np.median(g.lon_deg)), float(np.median(g.h_m))
-    p = _enu(g.lat_deg, g.lon_deg, g.h_m, lat0, lon0, h0)
+    p = _positions_m(g)
     sig = np.nan_to_num(g.sigma_enu_m, nan=10.0)
     v = g.vel_enu_mps
     sig_v = None
@@ -405,7 +401,7 @@ def _explain_by_slip(g: GnssStream, bad: np.ndarray, path, lines, opt: Screening
             continue
         lat, lon = g.lat_deg.copy(), g.lon_deg.copy()
         lat[bad], lon[bad] = la, lo
-        g2 = GnssStream(g.t_s, lat, lon, g.h_m, g.sigma_enu_m, g.vel_enu_mps, g.sigma_vel_enu_mps, g.quality, g.nsat)
+        g2 = replace(g, lat_deg=lat, lon_deg=lon)
         keep2, _ = screen_epochs(g2, path, lines, opt)
         if np.mean(~keep2) <= opt.max_minority_share:
             ib = np.flatnonzero(bad)
