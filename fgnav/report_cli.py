@@ -89,7 +89,8 @@ def report_after_run(args, rec, options, summary: dict, stage: Path | None = Non
     out = Path(stage or args.out)
     run_cpu_s = time.process_time()  # this process so far: reading, solving, writing the run's outputs
     if options.mode != "online":
-        meta = write_forward(rec, options, out)
+        screened = [r["t_s"] for r in summary.get("input", {}).get("screened_gnss_epochs", [])]
+        meta = write_forward(rec, options, out, screened)
         if meta["written"]:
             print(f"  forward solution: {meta['note']}, {meta['seconds']:.1f} s (trajectory_forward.csv)")
         else:

@@ -31,10 +31,10 @@ def _file_lines(path: Path, t_s: np.ndarray) -> np.ndarray | None:
     return pos + 2
 
 
-def screen_recording(rec, opt) -> tuple[object, ScreeningReport | None]:
-    """The recording with the GNSS epochs the screening rejects removed (raises DataError on a slip)."""
+def _screen(rec, opt):
+    """``(keep, report, path)`` of the screening of ``rec``'s GNSS, or None when it does not apply."""
     if rec.gnss is None or not opt.integrity.screen_gnss or len(rec.gnss) < 3:
-        return rec, None
+        return None
     path = Path(rec.source) / rec.config.gnss.file if rec.source else Path(rec.config.gnss.file)
     io = opt.integrity
     sopt = ScreeningOptions(max_origin_distance_m=io.max_origin_distance_m, max_speed_mps=io.max_speed_mps)
@@ -43,6 +43,15 @@ def screen_recording(rec, opt) -> tuple[object, ScreeningReport | None]:
     keep, rep = screen(rec.gnss, rec.imu, path, None if origin is None else (origin.lat_deg, origin.lon_deg),
                        lines=_file_lines(path, rec.gnss.t_s), opt=sopt)
     rep.elapsed_s = time.perf_counter() - tic
+    return keep, rep, path
+
+
+def screen_recording(rec, opt) -> tuple[object, ScreeningReport | None]:
+    """The recording with the GNSS epochs the screening rejects removed (raises DataError on a slip)."""
+    screened = _screen(rec, opt)
+    if screened is None:
+        return rec, None
+    keep, rep, path = screened
     for r in rep.rejected[:5]:
         where = f"line {r['line']}" if r["line"] is not None else f"t = {r['t_s']:.3f} s"
         log.warning("%s, %s: GNSS epoch rejected before the solve: %s", path, where, r["reason"])
@@ -61,14 +70,7 @@ def check_conventions(rec, opt) -> None:
     handles those as they arrive.  A slip of the whole file (a sign, a swap) is a property of the file,
     checked before the replay starts.
     """
-    if rec.gnss is None or not opt.integrity.screen_gnss or len(rec.gnss) < 3:
-        return
-    path = Path(rec.source) / rec.config.gnss.file if rec.source else Path(rec.config.gnss.file)
-    io = opt.integrity
-    origin = rec.config.origin
-    screen(rec.gnss, rec.imu, path, None if origin is None else (origin.lat_deg, origin.lon_deg),
-           lines=_file_lines(path, rec.gnss.t_s),
-           opt=ScreeningOptions(max_origin_distance_m=io.max_origin_distance_m, max_speed_mps=io.max_speed_mps))
+    _screen(rec, opt)
 
 
 def _scaled_gnss(rec, s_pos: float, s_vel: float):

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import logging
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -25,21 +26,24 @@ FORWARD_CSV = "trajectory_forward.csv"
 FORWARD_JSON = "trajectory_forward.json"
 
 
-def write_forward(rec, options, out_dir) -> dict:
+def write_forward(rec, options, out_dir, screened_t_s=()) -> dict:
     """Run the EKF on ``rec`` with ``options`` and write its table into ``out_dir``.
 
     Returns the metadata written to ``trajectory_forward.json``; ``{"written": False, "reason": ...}``
     when the filter cannot run on this recording (no IMU, or it fails on the data), so that the
-    smoothed outputs of the run stand and the report says why the section is absent.
+    smoothed outputs of the run stand and the report says why the section is absent.  ``screened_t_s``:
+    the GNSS epochs the run rejected before its solve (``summary.json``, ``input.screened_gnss_epochs``),
+    left out here too so the filter has the epochs the smoother had.
     """
     from ..compare import like_for_like, run_ekf
-    from ..integrity.batch import screen_recording
     from ..kalman import KalmanOptions
 
     out = Path(out_dir)
     if rec.imu is None:
         return _absent(out, "the recording has no IMU: the error-state EKF needs one")
-    rec, _ = screen_recording(rec, options)  # the GNSS epochs the smoother had (docs/integrity.md)
+    if len(screened_t_s) and rec.gnss is not None:  # the GNSS epochs the smoother had (docs/integrity.md)
+        drop = np.isin(np.round(rec.gnss.t_s, 6), np.round(np.asarray(screened_t_s, float), 6))
+        rec = replace(rec, gnss=rec.gnss.select(~drop))
     opt, left_out = like_for_like(rec, ["ekf"], options)
     t0 = time.perf_counter()
     try:
