@@ -107,8 +107,9 @@ class Sensor:
         :class:`fgnav.graph.vehicle.VehicleCalibration`).
     withheld_after : bool
         Can be withheld after a time (``fgnav run --without NAME --after T``; the block drops its data).
-    noise_groups : tuple of str
-        Its groups of factors whose noise factor the noise calibration estimates (:mod:`fgnav.noise`;
+    noise : callable() -> fgnav.noise.sensors.SensorNoise, optional
+        Its groups of factors whose noise factor the noise calibration estimates, where their stated
+        sigmas live and how they are scaled (a :class:`Lazy` class of :mod:`fgnav.noise.sensors`;
         docs/integrity.md#noise-calibration); the IMU's are the backbone's, not a sensor's.
     """
 
@@ -121,12 +122,12 @@ class Sensor:
     needs_imu: bool = False
     vehicle: bool = False
     withheld_after: bool = False
-    noise_groups: tuple[str, ...] = ()
+    noise: Callable | None = None
 
 
 SENSORS: tuple[Sensor, ...] = (
     Sensor("gnss", lambda rec: rec.gnss is not None and rec.config.gnss is not None, Lazy("fgnav.graph.gnss_block:GnssBlock"),
-           kalman=KalmanSupport(), withheld_after=True, noise_groups=("gnss_pos", "gnss_vel")),
+           kalman=KalmanSupport(), withheld_after=True, noise=Lazy("fgnav.noise.sensors:GnssNoise")),
     Sensor("zupt", lambda rec: True, Lazy("fgnav.graph.zupt_block:ZuptBlock"), kalman=KalmanSupport(), needs_imu=True),
     Sensor("ranges", lambda rec: "ranges" in rec.streams, Lazy("fgnav.graph.range_block:RangeBlock"),
            lambda cfg: cfg.ranges, read_ranges, KalmanSupport(Lazy("fgnav.kalman.aiding:RangeUpdate"), 4, _range_refusal)),
@@ -144,10 +145,10 @@ SENSORS: tuple[Sensor, ...] = (
     Sensor("odometer", lambda rec: rec.config.odometer is not None and "odometer" in rec.streams,
            Lazy("fgnav.graph.odometer_block:OdometerBlock"), lambda cfg: cfg.odometer, read_odometer,
            KalmanSupport(Lazy("fgnav.kalman.aiding:OdometerSpeedUpdate"), 1, _odometer_refusal),
-           vehicle=True, withheld_after=True, noise_groups=("odometer",)),
+           vehicle=True, withheld_after=True, noise=Lazy("fgnav.noise.sensors:OdometerNoise")),
     Sensor("nhc", lambda rec: rec.config.odometer is not None, Lazy("fgnav.graph.nhc_block:NhcBlock"),
            kalman=KalmanSupport(Lazy("fgnav.kalman.aiding:NhcUpdate"), 2), vehicle=True, withheld_after=True,
-           noise_groups=("nhc",)),
+           noise=Lazy("fgnav.noise.sensors:NhcNoise")),
 )
 
 #: sensor name -> entry

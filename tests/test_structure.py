@@ -180,6 +180,12 @@ def test_every_registry_name_resolves():
         if s.kalman is not None and s.kalman.update is not None:
             assert isinstance(s.kalman.update, Lazy) and isinstance(resolve_name(s.kalman.update.name), type), s.name
         assert (s.section is None) == (s.reader is None), s.name
+        if s.noise is not None:
+            from fgnav.noise.sensors import SensorNoise
+
+            assert isinstance(s.noise, Lazy) and issubclass(resolve_name(s.noise.name), SensorNoise), s.name
+    groups = [g for s in SENSORS if s.noise is not None for g in s.noise().groups]
+    assert len(groups) == len(set(groups)), groups  # a group belongs to one sensor
 
 
 #: known exceptions, each with where it is to be fixed

@@ -39,6 +39,15 @@ _ACCESSORS = {
 }
 
 
+def speed_evidence(blocks) -> tuple[np.ndarray, np.ndarray]:
+    """Every block's :meth:`SensorBlock.speed_evidence` (GNSS speed, odometer, wheels), concatenated:
+    what the stop detectors (ZUPT, the Allan start of the noise calibration) are told of the speed."""
+    pairs = [b.speed_evidence() for b in blocks]
+    if not pairs:
+        return np.empty(0), np.empty(0)
+    return np.concatenate([t for t, _ in pairs]), np.concatenate([v for _, v in pairs])
+
+
 def value_of(values: gtsam.Values, key: int, getter: str):
     """The value at ``key`` read with the accessor named ``getter`` (``"atPose3"``, ``"atVector"``, ...)."""
     if getter not in _ACCESSORS:

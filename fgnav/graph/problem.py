@@ -33,7 +33,7 @@ from ..errors import ConfigError, FgnavError, InitialisationError, Underconstrai
 from ..options import RunOptions
 from ..recording import Recording
 from ..sensors.imu import ImuModel
-from .blocks import SensorBlock, value_of
+from .blocks import SensorBlock, speed_evidence, value_of
 from .context import BlockContext
 from .gnss_block import GnssBlock
 from .imu_scale import ImuScaleBlock, effective_bias_key
@@ -159,15 +159,9 @@ class BlockHost:
     def block_context(self, t_origin: float | None) -> BlockContext:
         """What the blocks attach to (:class:`~fgnav.graph.context.BlockContext`): the keyframes, the
         vehicle calibration, every block's speed evidence, a rough position from GNSS."""
-        ts, vs = [], []
-        for b in self.blocks:
-            t, v = b.speed_evidence()
-            ts.append(t)
-            vs.append(v)
-        evidence = (np.concatenate(ts), np.concatenate(vs)) if ts else (np.empty(0), np.empty(0))
         gnss = self.block("gnss")
         return BlockContext(self.t_kf, self.node_of, t_origin, self.imu, self.frame, self.opt,
-                            vehicle=self.block("vehicle"), speed_evidence=evidence,
+                            vehicle=self.block("vehicle"), speed_evidence=speed_evidence(self.blocks),
                             position_guess=gnss.position_guess if gnss is not None else None)
 
     def block_factors(self, values: gtsam.Values, i0: int, i1: int, first: bool):

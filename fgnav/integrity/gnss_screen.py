@@ -30,6 +30,7 @@ import numpy as np
 from ..earth import LocalFrame
 from ..errors import DataError
 from ..masks import true_runs
+from ..options import IntegrityOptions
 from ..recording import GnssStream, ImuStream
 
 #: the usual slips, as functions of (lat, lon) -> (lat, lon)
@@ -42,12 +43,13 @@ SLIPS = {
 
 @dataclass
 class ScreeningOptions:
-    """Thresholds of the screening (see :class:`fgnav.options.IntegrityOptions`)."""
+    """Thresholds of the screening.  The two a user sets are :class:`fgnav.options.IntegrityOptions`
+    fields, whose defaults these are; the others are the method's own."""
 
     #: positions further than this from the declared origin are implausible [m]
-    max_origin_distance_m: float = 1.0e6
+    max_origin_distance_m: float = IntegrityOptions.model_fields["max_origin_distance_m"].default
     #: speed bound when the file has no velocities [m/s]
-    max_speed_mps: float = 100.0
+    max_speed_mps: float = IntegrityOptions.model_fields["max_speed_mps"].default
     #: jerk bound of the vehicle [m/s^3]: the mean of two epochs' velocities predicts their
     #: displacement to within ``jerk dt^3 / 12`` (the trapezoid rule's error)
     max_jerk_mps3: float = 2.0

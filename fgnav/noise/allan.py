@@ -4,7 +4,7 @@ Standing still, a gyro or accelerometer reads its bias plus noise; for white noi
 overlapping Allan deviation is ``N / sqrt(tau)`` (IEEE Std 952), so ``N = adev(tau) * sqrt(tau)`` at
 averaging times short enough that the bias instability does not yet show (here ``tau <= 1 s`` and at
 most a tenth of the stretch), the median over 8 of them.  The stretches are those
-:class:`fgnav.motion.StationaryDetector` finds with the GNSS or odometer speed.  One value per
+:class:`fgnav.motion.StationaryDetector` finds with the sensors' speed evidence (GNSS, odometer, wheels).  One value per
 sensor type (the model has one ARW and one VRW for all axes): the RMS over the axes, pooled over the
 stretches by their length.
 
@@ -20,16 +20,6 @@ from ..motion import StationaryDetector
 
 #: longest averaging time used [s]
 TAU_MAX_S = 1.0
-
-
-def _speed_evidence(rec) -> tuple[np.ndarray, np.ndarray]:
-    g = rec.gnss
-    if g is not None and g.vel_enu_mps is not None:
-        return g.t_s, np.linalg.norm(g.vel_enu_mps, axis=1)
-    odo = rec.streams.get("odometer")
-    if odo is not None and odo.speed_mps is not None:
-        return odo.t_s, np.abs(odo.speed_mps)
-    return np.empty(0), np.empty(0)
 
 
 def overlapping_adev(x: np.ndarray, m: np.ndarray) -> np.ndarray:
@@ -56,13 +46,16 @@ def white_density(x: np.ndarray, rate_hz: float, tau_max_s: float) -> float:
     return float(np.median(overlapping_adev(x, m) * np.sqrt(m / rate_hz)))
 
 
-def allan_start(rec, min_duration_s: float) -> dict | None:
+def allan_start(rec, min_duration_s: float, speed_evidence: tuple[np.ndarray, np.ndarray]) -> dict | None:
     """``{"imu_gyro": ARW [deg/sqrt(h)], "imu_accel": VRW [m/s/sqrt(h)], "stationary_s": total,
-    "stretches": n}`` from the stationary stretches at least ``min_duration_s`` long, or None."""
+    "stretches": n}`` from the stationary stretches at least ``min_duration_s`` long, or None.
+
+    ``speed_evidence`` ``(t_s, speed_mps)``: what the sensors say of the speed, the same as the ZUPT
+    block is told (:func:`fgnav.graph.blocks.speed_evidence`)."""
     imu = rec.imu
     if imu is None or len(imu.t_s) < 100:
         return None
-    t_v, v = _speed_evidence(rec)
+    t_v, v = speed_evidence
     det = StationaryDetector(min_duration_s=min_duration_s)
     spans = det.intervals(imu, rec.config.imu.noise, t_v, v)
     if not spans:

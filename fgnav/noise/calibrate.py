@@ -24,7 +24,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from ..graph.problem import Problem
+from ..graph.blocks import speed_evidence
+from ..graph.problem import Problem, build_blocks
 from .allan import allan_start
 from .groups import scaled, stated
 from .vce import estimate
@@ -107,7 +108,9 @@ def calibrate(rec, opt, solve):
     lo, hi = io.noise_factor_min, io.noise_factor_max
     F = {g: 1.0 for g in cal.stated}
     src = {g: "stated" for g in cal.stated}
-    cal.allan = allan_start(rec, io.allan_min_duration_s) if rec.imu is not None else None
+    if rec.imu is not None:
+        evidence = speed_evidence(build_blocks(rec, opt, with_imu=False))
+        cal.allan = allan_start(rec, io.allan_min_duration_s, evidence)
     if cal.allan is not None:
         for g in ("imu_gyro", "imu_accel"):
             F[g] = float(np.clip(cal.allan[g] / cal.stated[g]["value"], lo, hi))

@@ -1,6 +1,8 @@
 """Where each noise group's stated sigmas live, and a recording and options with them scaled.
 
-A factor ``F`` multiplies the 1-sigma (the variance by ``F^2``) of every measurement of its group:
+A factor ``F`` multiplies the 1-sigma (the variance by ``F^2``) of every measurement of its group.
+The sensors' groups are their own (:mod:`fgnav.noise.sensors`, named by the registry's
+``Sensor.noise``); the IMU backbone's are here:
 
 ==================  ==========================================================  =====================
 group               scaled                                                      stated value reported
@@ -19,8 +21,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import numpy as np
-
 from ..recording import Recording
 
 
@@ -34,20 +34,19 @@ def _imu_fields(noise) -> dict[str, str]:
             "imu_gyro_bias": gyro_bias, "imu_accel_bias": accel_bias}
 
 
+def sensor_noise(rec: Recording):
+    """``[(sensor name, its noise groups' object)]`` for the sensors present in the recording, in
+    registry order."""
+    from ..registry import SENSORS
+
+    return [(s.name, s.noise()) for s in SENSORS if s.noise is not None and s.present(rec)]
+
+
 def stated(rec: Recording, opt) -> dict[str, dict]:
     """``{group: {"value": v, "unit": u, "field": where}}``: the stated noise of every group present."""
     out = {}
-    g = rec.gnss
-    if g is not None:
-        out["gnss_pos"] = {"value": float(np.nanmedian(g.sigma_enu_m[:, :2])), "unit": "m", "field": "gnss.csv sigma_e_m, sigma_n_m, sigma_u_m"}
-        if g.sigma_vel_enu_mps is not None and np.isfinite(g.sigma_vel_enu_mps).any():
-            out["gnss_vel"] = {"value": float(np.nanmedian(g.sigma_vel_enu_mps)), "unit": "m/s", "field": "gnss.csv velocity sigmas"}
-    odo = rec.streams.get("odometer")
-    if odo is not None:
-        unit = "m/s" if odo.kind == "speed" else "m"
-        out["odometer"] = {"value": float(odo.sigma), "unit": unit, "field": f"odometer sample sigma ({odo.kind})"}
-    nhc = opt.aiding.nhc
-    out["nhc"] = {"value": float(nhc.sigma_lateral_mps), "unit": "m/s", "field": "aiding.nhc.sigma_lateral_mps, sigma_vertical_mps"}
+    for _, noise in sensor_noise(rec):
+        out.update(noise.stated(rec, opt))
     if rec.imu is not None:
         noise = rec.config.imu.noise
         for group, fld in _imu_fields(noise).items():
@@ -67,29 +66,18 @@ def _unit_of(field: str) -> str:
 def scaled(rec: Recording, opt, factors: dict[str, float]) -> tuple[Recording, object]:
     """``(recording, options)`` with every group's sigmas multiplied by its factor (absent groups: 1).
 
-    Neither input is changed; the options are a copy when the NHC factor is not 1.
+    Neither input is changed; the options are a copy when a sensor's scaling changes them.
     """
     f = {k: float(v) for k, v in factors.items()}
-    g = rec.gnss
-    if g is not None and (f.get("gnss_pos", 1.0) != 1.0 or f.get("gnss_vel", 1.0) != 1.0):
-        sv = g.sigma_vel_enu_mps
-        g = replace(g, sigma_enu_m=g.sigma_enu_m * f.get("gnss_pos", 1.0),
-                    sigma_vel_enu_mps=None if sv is None else sv * f.get("gnss_vel", 1.0))
-    streams = dict(rec.streams)
-    if "odometer" in streams and f.get("odometer", 1.0) != 1.0:
-        streams["odometer"] = replace(streams["odometer"], sigma=streams["odometer"].sigma * f["odometer"])
-    config = rec.config
+    for _, noise in sensor_noise(rec):
+        rec, opt = noise.scaled(rec, opt, f)
     if rec.imu is not None:
+        config = rec.config
         noise = config.imu.noise
         dump = noise.model_dump()
         update = {fld: dump[fld] * f[group] for group, fld in _imu_fields(noise).items()
                   if f.get(group, 1.0) != 1.0}
         if update:
             imu = config.imu.model_copy(update={"noise": noise.model_copy(update=update)})
-            config = config.model_copy(update={"imu": imu})
-    rec = replace(rec, gnss=g, streams=streams, config=config)
-    if f.get("nhc", 1.0) != 1.0:
-        opt = opt.model_copy(deep=True)
-        opt.aiding.nhc.sigma_lateral_mps *= f["nhc"]
-        opt.aiding.nhc.sigma_vertical_mps *= f["nhc"]
+            rec = replace(rec, config=config.model_copy(update={"imu": imu}))
     return rec, opt

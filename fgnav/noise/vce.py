@@ -49,11 +49,11 @@ from scipy.sparse.linalg import splu
 
 from ..registry import SENSORS
 
-#: the IMU backbone's groups; the sensors' come from the registry (``Sensor.noise_groups``)
+#: sensor name -> its noise groups (:mod:`fgnav.noise.sensors`, named by the registry's ``Sensor.noise``)
+_SENSOR_NOISE = {s.name: s.noise() for s in SENSORS if s.noise is not None}
+#: the IMU backbone's groups
 IMU_GROUPS = ("imu_gyro", "imu_accel", "imu_gyro_bias", "imu_accel_bias")
-GROUPS = tuple(g for s in SENSORS for g in s.noise_groups) + IMU_GROUPS
-#: sensors whose factors form one group each (the group named as the sensor)
-_ONE_GROUP = frozenset(s.name for s in SENSORS if s.noise_groups == (s.name,))
+GROUPS = tuple(g for n in _SENSOR_NOISE.values() for g in n.groups) + IMU_GROUPS
 
 #: Rademacher probes of the trace estimate
 PROBES = 48
@@ -82,11 +82,8 @@ def _group_of(source: str, factor) -> str | None:
     if source == "imu_bias":
         n_b = sum(1 for k in factor.keys() if chr(gtsam.Symbol(k).chr()) == "b")
         return "imu_bias" if n_b == 2 else None  # a process factor between two nodes; not a turn-on prior
-    if source == "gnss":
-        return "gnss_vel" if "v" in chars else "gnss_pos" if "x" in chars else None
-    if source in _ONE_GROUP:
-        return source if chars & {"x", "v"} else None
-    return None
+    noise = _SENSOR_NOISE.get(source)
+    return noise.group_of(chars) if noise is not None else None
 
 
 def _imu_rewhitening(R: np.ndarray) -> np.ndarray:
