@@ -100,20 +100,81 @@ class ImuNoise(_Strict):
         return s0, self.accel_bias_rw_mps2_per_sqrt_h / 60.0, float("inf")
 
 
+class ImuColumns(_Strict):
+    """Which header column of the IMU file holds which quantity, for a file as its logger wrote it
+    (``Time (s)``, ``Gyroscope X (deg/s)``, ...); its units are ``ImuConfig.time_unit`` /
+    ``gyro_unit`` / ``accel_unit`` (docs/dataset-format.md#a-logger-s-own-imu-table)."""
+
+    t_s: str
+    gyro_x: str
+    gyro_y: str
+    gyro_z: str
+    accel_x: str
+    accel_y: str
+    accel_z: str
+
+    @model_validator(mode="after")
+    def _distinct(self):
+        names = list(self.model_dump().values())
+        dup = sorted({n for n in names if names.count(n) > 1})
+        if dup:
+            raise ValueError(f"each quantity needs its own column; {dup} named twice")
+        return self
+
+
+#: SI factor of each declared IMU unit and the format (rate or increment) it belongs to
+IMU_TIME_UNITS = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+IMU_GYRO_UNITS = {"rad/s": (1.0, "rate"), "deg/s": (DEG, "rate"), "rad": (1.0, "increment"), "deg": (DEG, "increment")}
+#: 1 g is standard gravity, 9.80665 m/s^2 (what accelerometer data sheets mean by g)
+IMU_ACCEL_UNITS = {"m/s^2": (1.0, "rate"), "g": (9.80665, "rate"), "m/s": (1.0, "increment")}
+
+
 class ImuConfig(_Strict):
-    """Inertial measurement unit."""
+    """Inertial measurement unit.
+
+    ``columns`` (with ``time_unit``, ``gyro_unit``, ``accel_unit``) reads a logger's own table as it
+    is; without it the file has ``imu.csv``'s columns, whose names carry their SI units.
+    """
 
     file: str = "imu.csv"
     format: Literal["rate", "increment"] = "rate"
     rate_hz: float = Field(gt=0)
     axes: str | list[list[float]] = "FLU"
     noise: ImuNoise
+    columns: ImuColumns | None = None
+    time_unit: Literal["s", "ms", "us", "ns"] | None = None
+    gyro_unit: Literal["rad/s", "deg/s", "rad", "deg"] | None = None
+    accel_unit: Literal["m/s^2", "g", "m/s"] | None = None
 
     @field_validator("axes")
     @classmethod
     def _valid_axes(cls, v):
         axes_to_R_bs(v)  # raises ValueError with a clear message
         return v
+
+    @model_validator(mode="after")
+    def _units_fit(self):
+        units = {"time_unit": self.time_unit, "gyro_unit": self.gyro_unit, "accel_unit": self.accel_unit}
+        if self.columns is None:
+            given = [k for k, v in units.items() if v is not None]
+            if given:
+                raise ValueError(f"{', '.join(given)} given without imu.columns: the columns of an imu.csv carry "
+                                 "their units in their names (wx_radps, ax_mps2); declare imu.columns to read a "
+                                 "table in other units")
+            return self
+        for key, table in (("gyro_unit", IMU_GYRO_UNITS), ("accel_unit", IMU_ACCEL_UNITS)):
+            u = units[key]
+            if u is not None and table[u][1] != self.format:
+                fits = [k for k, (_, f) in table.items() if f == self.format]
+                raise ValueError(f"{key} {u!r} is a{'n' if table[u][1] == 'increment' else ''} {table[u][1]} but "
+                                 f"imu.format is {self.format!r}: use one of {fits} or set imu.format")
+        return self
+
+    def si_scales(self) -> tuple[float, float, float]:
+        """Factors from the file's time, gyro and accelerometer units to s, rad(/s), m/s(^2)."""
+        g = self.gyro_unit or ("rad/s" if self.format == "rate" else "rad")
+        a = self.accel_unit or ("m/s^2" if self.format == "rate" else "m/s")
+        return IMU_TIME_UNITS[self.time_unit or "s"], IMU_GYRO_UNITS[g][0], IMU_ACCEL_UNITS[a][0]
 
     @property
     def R_bs(self) -> np.ndarray:

@@ -16,7 +16,7 @@ from ..earth import LocalFrame
 from ..errors import ConfigError, DataError
 from ..recording import GnssStream, ImuStream, Recording, Truth
 from ..registry import SENSORS
-from ..tables import DroppedRows, TableSpec, check_rate, read_rows, read_rows_chunked, read_text
+from ..tables import DroppedRows, Rows, TableSpec, check_rate, read_rows, read_rows_chunked, read_text
 from . import atomic
 from .imu_plausibility import IMU_INCREMENT_COLUMNS, IMU_RATE_COLUMNS, Evidence, bridge_gaps, check_imu
 
@@ -53,7 +53,11 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     path = Path(path)
     cols = IMU_RATE_COLUMNS if cfg.format == "rate" else IMU_INCREMENT_COLUMNS
     other = IMU_INCREMENT_COLUMNS if cfg.format == "rate" else IMU_RATE_COLUMNS
-    rows = read_rows_chunked(path, TableSpec(required=cols), "imu")  # None: not a plain file, read it the exact way
+    notes: list[str] = []
+    if cfg.columns is not None:  # a logger's own table, its columns and units declared in dataset.yaml
+        rows, notes = read_declared_imu(path, cfg, cols)
+    else:
+        rows = read_rows_chunked(path, TableSpec(required=cols), "imu")  # None: not a plain file, read it the exact way
     if rows is None:
         text = read_text(path, "imu")
         header = [c.strip() for c in text.split("\n", 1)[0].strip().split(",")]
@@ -70,12 +74,13 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     for c in cols[1:4]:
         rows.flag_spikes(c, rows[c] / per, _GYRO_MAX_RADPS, lambda k, a=rows[c]: (
             f"angular rate {a[k] / per:.4g} rad/s exceeds any gyro's range (2000 deg/s); "
-            "the data look like deg/s - convert to rad/s"))
+            "the data look like deg/s - convert to rad/s or declare imu.gyro_unit: deg/s with imu.columns "
+            "(docs/dataset-format.md)"))
     for c in cols[4:7]:
         rows.flag_spikes(c, rows[c] / per, _ACCEL_MAX_MPS2, lambda k, a=rows[c]: (
             f"specific force {a[k] / per:.4g} m/s^2 exceeds any accelerometer's range (200 g)"))
     dropped = rows.settle()
-    notes: list[str] = [dropped] if dropped else []
+    notes += [dropped] if dropped else []
     t = rows["t_s"]
     if len(t) < 2:
         raise DataError(path, "need at least two IMU samples")
@@ -99,6 +104,54 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     dt[0] = 1.0 / cfg.rate_hz
     R = cfg.R_bs
     return ImuStream(t, dt, a @ R.T, b @ R.T), notes
+
+
+def read_declared_imu(path, cfg, cols) -> tuple[Rows, list[str]]:
+    """A logger's IMU table read as it is: ``cfg.columns`` says which header column holds which quantity,
+    ``cfg.time_unit`` / ``gyro_unit`` / ``accel_unit`` their units (docs/dataset-format.md).
+
+    Returns the rows under ``imu.csv``'s column names ``cols`` in SI units (the checks that follow
+    are those of an ``imu.csv``) and the notes.  Columns the map does not name are read and ignored.
+    A line repeating the line before it character for character is a logger writing a sample twice
+    (the x-io NGIMU does, 205 and 252 times on the gait-tracking walks): dropped and counted, its
+    line number kept for the others; a repeated stamp with other values stays an error.
+    """
+    text = read_text(path, "imu")
+    raw = text.split("\n")
+    first = next((k for k, ln in enumerate(raw) if ln.strip()), None)
+    if first is None:
+        raise DataError(path, "imu file is empty (expected a header row)")
+    header = [c.strip() for c in raw[first].rstrip("\r").split(",")]
+    declared = cfg.columns.model_dump()  # quantity -> header name
+    for key, name in declared.items():
+        if name not in header:
+            raise DataError(path, f"dataset.yaml imu.columns.{key} names column {name!r}, which the header "
+                                  f"does not have; the header has {header}", line=first + 1, field=name)
+    rename = dict(zip(declared.values(), cols, strict=True))  # header name -> imu.csv name
+    clash = [c for c in header if c in cols and c not in rename]
+    if clash:
+        raise DataError(path, f"column(s) {clash} not in imu.columns carry imu.csv's names: map or rename them",
+                        line=first + 1, field=clash[0])
+    raw[first] = ",".join(rename.get(c, c) for c in header)
+    repeated = [k for k in range(first + 2, len(raw)) if raw[k].strip() and raw[k] == raw[k - 1]]
+    for k in repeated:
+        raw[k] = ""  # a blank line: skipped by the reader, the other lines keep their numbers
+    notes: list[str] = []
+    if repeated:
+        msg = (f"{path}: {len(repeated)} line(s) repeating the line before them (a logger writing a sample "
+               f"twice) dropped; first on line {repeated[0] + 1}")
+        log.warning(msg)
+        notes.append(msg)
+    extra = tuple(c for c in header if c not in rename)
+    rows = read_rows(path, TableSpec(required=tuple(cols), optional=extra), "imu", text="\n".join(raw))
+    del text, raw
+    st, sg, sa = cfg.si_scales()
+    for c, k in zip(cols, (st, sg, sg, sg, sa, sa, sa), strict=True):
+        if k != 1.0:
+            rows.columns[c] = rows.columns[c] * k
+    for c in extra:
+        del rows.columns[c]
+    return rows, notes
 
 
 def read_gnss(path, cfg=None) -> tuple[GnssStream, list[str]]:

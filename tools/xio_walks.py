@@ -1,0 +1,168 @@
+#!/usr/bin/env python3
+"""The two real closed walks of x-io's Gait-Tracking (``../shared/data/gait-tracking-walks``) through ``fgnav run``.
+
+Each walk is one foot-mounted x-io NGIMU (``Time (s)``, gyroscope in deg/s, accelerometer in g, about
+400 Hz) that ends where it started.  The tool writes a ``dataset.yaml`` into ``OUT/<walk>/`` that
+points at the shared CSV by its absolute path and declares its columns and units (``imu.columns``,
+``gyro_unit: deg/s``, ``accel_unit: g``; docs/dataset-format.md): the file is read as it is, nothing is
+converted or copied.  It then runs ``fgnav run`` twice per walk:
+
+- **without closure** (``--without closure``): the walk is closed, so the distance between the first
+  and the last keyframe (both in a standstill) IS the end-point error; given as a share of the walked
+  distance (the horizontal length of the smoothed track);
+- **with closure**: the end is then held at the start by the closure factor (its end error says
+  nothing); what is reported is how far the closure moved the end, and the integrity status.
+
+Nothing is tuned on these walks: the IMU noise is ``walk-s7``'s MPU-9250 model (not the NGIMU's own
+data sheet), the stance detector's and smoother's settings are fgnav's defaults.  (The SHOE sigmas
+of :class:`fgnav.pedestrian.stance.ShoeOptions` were chosen in an earlier session so that the
+stances of these walks are found one per step -- stance counts, not end errors, were looked at.)
+
+``--upstream`` also runs a reimplementation of the upstream script's method (x-io's Fusion AHRS from
+the ``imufusion`` PyPI package, a zero-velocity mask from |earth acceleration| > 3 m/s^2 widened by
+0.1 s, velocity integrated in motion with its drift removed linearly over each motion, position
+integrated), written here from the upstream description, not copied; its figure is the 3-D distance
+between the first and last position, as upstream prints it.
+
+    PYTHONPATH=. .venv/bin/python tools/xio_walks.py --out /tmp/xio [--upstream]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import yaml
+
+#: ../shared/data beside the repository, or $FGNAV_SHARED_DATA (as the tests find it)
+SHARED = Path(os.environ.get("FGNAV_SHARED_DATA") or Path(__file__).resolve().parents[1].parent / "shared" / "data") \
+    / "gait-tracking-walks"
+#: the upstream README's figures of its own method: walk -> (end error [m], walked distance "~" [m])
+UPSTREAM_README = {"short_walk": (0.082, 25.0), "long_walk": (0.421, 60.0)}
+#: the header of both files
+COLUMNS = {"t_s": "Time (s)", "gyro_x": "Gyroscope X (deg/s)", "gyro_y": "Gyroscope Y (deg/s)",
+           "gyro_z": "Gyroscope Z (deg/s)", "accel_x": "Accelerometer X (g)", "accel_y": "Accelerometer Y (g)",
+           "accel_z": "Accelerometer Z (g)"}
+#: the walks were recorded in Bristol (x-io's home); the origin only sets gravity and the Earth rate
+ORIGIN = {"lat_deg": 51.45, "lon_deg": -2.59, "h_m": 50.0}
+
+
+def dataset_yaml(csv: Path) -> dict:
+    """``dataset.yaml`` of one walk: the shared CSV by absolute path, its columns and units declared."""
+    from fgnav.sim.walk_s7 import MPU9250
+
+    noise = {k: v for k, v in MPU9250.items() if k != "rate_hz"}
+    return {"name": f"xio-{csv.stem}", "description": f"x-io NGIMU foot walk {csv} (read as it is)",
+            "origin": ORIGIN,
+            "imu": {"file": str(csv), "rate_hz": 400.0, "axes": "FLU", "noise": noise, "columns": COLUMNS,
+                    "time_unit": "s", "gyro_unit": "deg/s", "accel_unit": "g"},
+            "pedestrian": {"feet": [{"name": "foot", "imu_file": str(csv)}], "closed_loop": True}}
+
+
+def end_point(traj: pd.DataFrame) -> dict:
+    """First and last keyframe (both standing): their distance, the track's horizontal length."""
+    p = traj[["e_m", "n_m", "u_m"]].to_numpy()
+    d = p[-1] - p[0]
+    walked = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
+    return {"end_h_m": float(np.hypot(d[0], d[1])), "end_3d_m": float(np.linalg.norm(d)), "walked_m": walked,
+            "end_h_pct": 100.0 * float(np.hypot(d[0], d[1])) / walked, "end_3d_pct": 100.0 * float(np.linalg.norm(d)) / walked,
+            "p_end_m": p[-1].tolist()}
+
+
+def run_fgnav(csv: Path, out: Path) -> dict:
+    from fgnav.cli import main as fgnav
+
+    ds = out / csv.stem
+    ds.mkdir(parents=True, exist_ok=True)
+    (ds / "dataset.yaml").write_text(yaml.safe_dump(dataset_yaml(csv), sort_keys=False))
+    row = {}
+    for case, extra in (("no_closure", ["--without", "closure"]), ("closure", [])):
+        o = out / f"{csv.stem}-{case}"
+        code = fgnav(["run", str(ds), "--out", str(o), "--quiet", *extra])
+        if code != 0:
+            raise SystemExit(f"fgnav run {ds} {' '.join(extra)} exited {code}")
+        summary = json.loads((o / "summary.json").read_text())
+        row[case] = {**end_point(pd.read_csv(o / "trajectory.csv")), "integrity": summary["integrity"]["status"],
+                     "integrity_reasons": summary["integrity"]["reasons"],
+                     "stances": summary["solver"]["stances"]["foot"]}
+    row["closure_moved_end_m"] = float(np.linalg.norm(np.subtract(row["closure"]["p_end_m"], row["no_closure"]["p_end_m"])))
+    return row
+
+
+def upstream_method(csv: Path, rate_hz: float = 400.0) -> dict:
+    """The upstream script's method, reimplemented (see the module docstring); positions NWU [m]."""
+    import imufusion
+
+    raw = pd.read_csv(csv).to_numpy(float)
+    t, gyro_dps, accel_g = raw[:, 0], raw[:, 1:4].copy(), raw[:, 4:7]
+    dt = np.diff(t, prepend=t[0])
+    bias = imufusion.Bias()
+    bias.set_settings(imufusion.BiasSettings(sample_rate=rate_hz))
+    ahrs = imufusion.Ahrs()
+    # upstream's settings: NWU, gain 0.5, gyro range 2000 deg/s, acceleration rejection 10 deg, no
+    # magnetometer, rejection timeout 5 s (imufusion >= 1.3 takes the timeout in seconds)
+    ahrs.set_settings(imufusion.AhrsSettings(sample_rate=rate_hz, convention=imufusion.CONVENTION_NWU, gain=0.5,
+                                             gyroscope_range=2000.0, acceleration_rejection=10.0,
+                                             magnetic_rejection=0.0, rejection_timeout=5.0))
+    acc = np.empty_like(accel_g)
+    for k in range(len(t)):
+        g = bias.update(gyro_dps[k])
+        ahrs.set_sample_period(float(dt[k]))
+        ahrs.update_no_magnetometer(g, accel_g[k])
+        acc[k] = 9.81 * ahrs.get_earth_acceleration()  # upstream's g
+    moving = np.linalg.norm(acc, axis=1) > 3.0
+    m = int(0.1 * rate_hz)
+    # widened by the margin on both sides (a moving max over 2m+1 samples)
+    from scipy.ndimage import maximum_filter1d
+
+    moving = maximum_filter1d(moving.astype(np.uint8), size=2 * m + 1).astype(bool)
+    v = np.zeros_like(acc)
+    for k in range(1, len(t)):
+        v[k] = v[k - 1] + dt[k] * acc[k] if moving[k] else 0.0
+    from fgnav.masks import true_runs
+
+    for a, b in true_runs(moving):  # drift removed linearly over each motion
+        b = min(b, len(t) - 1)
+        w = (t[a:b + 1] - t[a]) / max(t[b] - t[a], 1e-12)
+        v[a:b + 1] -= v[a] + w[:, None] * (v[b] - v[a])
+    p = np.cumsum(dt[:, None] * v, axis=0)
+    walked = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
+    return {"end_3d_m": float(np.linalg.norm(p[-1] - p[0])), "end_h_m": float(np.hypot(*(p[-1, :2] - p[0, :2]))),
+            "walked_m": walked}
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--out", required=True, help="folder for the dataset.yaml files, the runs and xio_walks.json")
+    ap.add_argument("--upstream", action="store_true", help="also run the upstream method (needs imufusion)")
+    a = ap.parse_args()
+    if not SHARED.is_dir():
+        print(f"skipped: {SHARED} not present (../shared/data is not part of a user's clone)")
+        return 0
+    out = Path(a.out)
+    rows = {}
+    for walk in ("short_walk", "long_walk"):
+        csv = SHARED / f"{walk}.csv"
+        rows[walk] = run_fgnav(csv, out)
+        if a.upstream:
+            rows[walk]["upstream_reimplemented"] = upstream_method(csv)
+        rows[walk]["upstream_readme"] = dict(zip(("end_m", "walked_m"), UPSTREAM_README[walk], strict=True))
+    (out / "xio_walks.json").write_text(json.dumps(rows, indent=1))
+    print("| walk | walked m | fgnav no closure: end h / 3-D [m] (% of walked) | fgnav with closure: end moved by [m], integrity "
+          "| upstream README end m (~walked m) | upstream reimplemented end 3-D m (walked m) |")
+    print("|---|---|---|---|---|---|")
+    for walk, r in rows.items():
+        n, c, u = r["no_closure"], r["closure"], r["upstream_readme"]
+        up = r.get("upstream_reimplemented")
+        ups = f"{up['end_3d_m']:.3f} ({up['walked_m']:.1f})" if up else "-"
+        print(f"| {walk} | {n['walked_m']:.1f} | {n['end_h_m']:.3f} / {n['end_3d_m']:.3f} ({n['end_h_pct']:.2f} / "
+              f"{n['end_3d_pct']:.2f} %) | {r['closure_moved_end_m']:.3f}, {c['integrity']} | {u['end_m']:.3f} (~{u['walked_m']:.0f}) | {ups} |")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
