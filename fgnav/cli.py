@@ -309,6 +309,7 @@ def cmd_evaluate(args) -> int:
 
     from .errors import DataError
     from .evaluate import evaluate, evaluated_outages, format_metrics
+    from .evaluate_dtw import feet_dtw
     from .io.atomic import write_csv
     from .io.dataset import read_truth
     from .io.outputs import write_json
@@ -332,6 +333,7 @@ def cmd_evaluate(args) -> int:
         except ValueError as exc:
             raise DataError(args.truth, str(exc)) from None
         m["truth"] = str(args.truth)
+        m["dtw_feet"] = feet_dtw(out)  # a two-foot walk's folder: left against right (None otherwise)
         write_json(out / "metrics.json", m)
         write_csv(out / "errors.csv", errors, float_format="%.10g")
         if not args.no_plots:
@@ -486,7 +488,10 @@ def build_parser() -> argparse.ArgumentParser:
                    "samples to propagated.csv")
     r.set_defaults(func=cmd_run)
 
-    e = sub.add_parser("evaluate", help="errors, consistency (NEES) and outage drift against a reference")
+    from .evaluate_dtw import EVALUATE_HELP  # numpy only
+
+    e = sub.add_parser("evaluate", help="errors, consistency (NEES) and outage drift against a reference",
+                       description=EVALUATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     e.add_argument("out", help="output folder of 'fgnav run'")
     e.add_argument("--truth", required=True, help="reference trajectory CSV (truth.csv format)")
     e.add_argument("--max-gap", type=float, default=1.0, metavar="S", help="never interpolate the reference across gaps longer than this")

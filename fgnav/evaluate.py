@@ -249,6 +249,9 @@ def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]
 
     m["rpe"] = rpe_per_distance(traj, truth, interpolate_truth, max_gap_s)
     m["compared"] = compared(errors, traj, truth)
+    from .evaluate_dtw import dtw_to_truth  # the path's shape, as walks are scored (docs/pedestrian.md#dtw-distance)
+
+    m["dtw"] = dtw_to_truth(traj, truth)
     return m, errors
 
 
@@ -280,6 +283,9 @@ def format_metrics(m: dict) -> str:
         from .evaluate_rpe import format_rpe
 
         lines.append(format_rpe(m["rpe"]))
+    from .evaluate_dtw import format_dtw
+
+    lines += format_dtw(m)
     if m.get("outages"):
         lines.append(f"GNSS outages: {len(m['outages'])}, RMS of maximum horizontal drift {m['outage_horiz_drift_rms_m']:.3f} m")
         for o in m["outages"]:

@@ -93,6 +93,27 @@ def run_fgnav(csv: Path, out: Path) -> dict:
     return row
 
 
+#: stance settings for a foot that rolls (chosen on short_walk only, so long_walk is the test): every
+#: SHOE stance of these walks turns the foot by 4-10 deg (gyro-integrated), which fgnav's default hold
+#: (0.05 deg/sqrt(s), a flat still foot as walk-s7's) cannot take; the ends of each stance trimmed by
+#: 0.1 s and the rotation hold loosened to 0.5 deg/sqrt(s)
+ROLLING_FOOT = {"trim_s": 0.1, "sigma_hold_deg_per_sqrt_s": 0.5}
+
+
+def rolling_foot(ds: Path) -> dict:
+    """The walk without closure under :data:`ROLLING_FOOT` (the Python API: ``fgnav run`` has no such option)."""
+    from fgnav.io.dataset import read_dataset
+    from fgnav.pedestrian.backbone import WalkOptions
+    from fgnav.pedestrian.stance import ShoeOptions
+    from fgnav.pedestrian.walk import WalkSettings, solve_walk
+
+    opt = WalkOptions(shoe=ShoeOptions(trim_s=ROLLING_FOOT["trim_s"]),
+                      sigma_hold_deg_per_sqrt_s=ROLLING_FOOT["sigma_hold_deg_per_sqrt_s"])
+    res = solve_walk(read_dataset(ds), opt, WalkSettings(closure=False, marginals=False))
+    return {**end_point(res.solutions["foot"].navigation_table()), "settings": ROLLING_FOOT,
+            "integrity": res.integrity["status"], "zupt_noise_scale": res.integrity["zupt_noise_scale"]["foot"]}
+
+
 def upstream_method(csv: Path, rate_hz: float = 400.0) -> dict:
     """The upstream script's method, reimplemented (see the module docstring); positions NWU [m]."""
     import imufusion
@@ -148,19 +169,22 @@ def main() -> int:
     for walk in ("short_walk", "long_walk"):
         csv = SHARED / f"{walk}.csv"
         rows[walk] = run_fgnav(csv, out)
+        rows[walk]["rolling_foot_no_closure"] = rolling_foot(out / walk)
         if a.upstream:
             rows[walk]["upstream_reimplemented"] = upstream_method(csv)
         rows[walk]["upstream_readme"] = dict(zip(("end_m", "walked_m"), UPSTREAM_README[walk], strict=True))
     (out / "xio_walks.json").write_text(json.dumps(rows, indent=1))
-    print("| walk | walked m | fgnav no closure: end h / 3-D [m] (% of walked) | fgnav with closure: end moved by [m], integrity "
-          "| upstream README end m (~walked m) | upstream reimplemented end 3-D m (walked m) |")
-    print("|---|---|---|---|---|---|")
+    print("| walk | walked m | fgnav no closure: end h / 3-D [m] (% of walked) | fgnav with closure: end 3-D [m] (held by the closure), integrity "
+          "| rolling-foot settings, no closure: end 3-D m (%) | upstream README end m (~walked m) "
+          "| upstream reimplemented end 3-D m (walked m) |")
+    print("|---|---|---|---|---|---|---|")
     for walk, r in rows.items():
-        n, c, u = r["no_closure"], r["closure"], r["upstream_readme"]
+        n, c, u, rf = r["no_closure"], r["closure"], r["upstream_readme"], r["rolling_foot_no_closure"]
         up = r.get("upstream_reimplemented")
         ups = f"{up['end_3d_m']:.3f} ({up['walked_m']:.1f})" if up else "-"
         print(f"| {walk} | {n['walked_m']:.1f} | {n['end_h_m']:.3f} / {n['end_3d_m']:.3f} ({n['end_h_pct']:.2f} / "
-              f"{n['end_3d_pct']:.2f} %) | {r['closure_moved_end_m']:.3f}, {c['integrity']} | {u['end_m']:.3f} (~{u['walked_m']:.0f}) | {ups} |")
+              f"{n['end_3d_pct']:.2f} %) | {c['end_3d_m']:.3f}, {c['integrity']} | "
+              f"{rf['end_3d_m']:.3f} ({rf['end_3d_pct']:.2f} %) | {u['end_m']:.3f} (~{u['walked_m']:.0f}) | {ups} |")
     return 0
 
 

@@ -44,6 +44,8 @@ class ShoeOptions:
     #: stances shorter than this are dropped, swing gaps shorter than this filled [s]
     min_stance_s: float = 0.08
     min_swing_s: float = 0.05
+    #: each stance shortened by this at both ends (not at the recording's start and end) [s]
+    trim_s: float = 0.0
     #: gravity [m/s^2]
     g_mps2: float = 9.80665
 
@@ -80,6 +82,16 @@ def detect_stance(t_s: np.ndarray, gyro_radps: np.ndarray, accel_mps2: np.ndarra
     for a, b in true_runs(still):  # short stances inside a swing: dropped
         if (b - a) * dt < opt.min_stance_s:
             still[a:b] = False
+    n = int(round(opt.trim_s / dt))
+    if n > 0:
+        for a, b in true_runs(still):
+            lo = a if a == 0 else a + n
+            hi = b if b == len(still) else b - n
+            if hi <= lo:  # shorter than the trim: its middle sample
+                lo = (a + b) // 2
+                hi = lo + 1
+            still[a:lo] = False
+            still[hi:b] = False
     return still
 
 
