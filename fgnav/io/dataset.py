@@ -55,7 +55,7 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     other = IMU_INCREMENT_COLUMNS if cfg.format == "rate" else IMU_RATE_COLUMNS
     notes: list[str] = []
     if cfg.columns is not None:  # a logger's own table, its columns and units declared in dataset.yaml
-        rows, notes = read_declared_imu(path, cfg, cols)
+        rows, notes, cols = read_declared_imu(path, cfg)
     else:
         rows = read_rows_chunked(path, TableSpec(required=cols), "imu")  # None: not a plain file, read it the exact way
     if rows is None:
@@ -81,7 +81,7 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
             f"specific force {a[k] / per:.4g} m/s^2 exceeds any accelerometer's range (200 g)"))
     dropped = rows.settle()
     notes += [dropped] if dropped else []
-    t = rows["t_s"]
+    t = rows[cols[0]]
     if len(t) < 2:
         raise DataError(path, "need at least two IMU samples")
     notes += check_rate(path, t, cfg.rate_hz, "imu", warn_gaps=False)
@@ -106,15 +106,16 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     return ImuStream(t, dt, a @ R.T, b @ R.T), notes
 
 
-def read_declared_imu(path, cfg, cols) -> tuple[Rows, list[str]]:
+def read_declared_imu(path, cfg) -> tuple[Rows, list[str], tuple[str, ...]]:
     """A logger's IMU table read as it is: ``cfg.columns`` says which header column holds which quantity,
     ``cfg.time_unit`` / ``gyro_unit`` / ``accel_unit`` their units (docs/dataset-format.md).
 
-    Returns the rows under ``imu.csv``'s column names ``cols`` in SI units (the checks that follow
-    are those of an ``imu.csv``) and the notes.  Columns the map does not name are read and ignored.
-    A line repeating the line before it character for character is a logger writing a sample twice
-    (the x-io NGIMU does, 205 and 252 times on the gait-tracking walks): dropped and counted, its
-    line number kept for the others; a repeated stamp with other values stays an error.
+    Returns the rows (under the file's own column names, so that every message names the user's
+    column) in SI units, the notes, and the names of time, gyro x, y, z and accelerometer x, y, z.
+    The checks that follow are those of an ``imu.csv``.  Columns the map does not name are read and
+    ignored.  A line repeating the line before it character for character is a logger writing a
+    sample twice (the x-io NGIMU does, 205 and 252 times on the gait-tracking walks): dropped and
+    counted, the other lines keep their numbers; a repeated stamp with other values stays an error.
     """
     text = read_text(path, "imu")
     raw = text.split("\n")
@@ -127,12 +128,6 @@ def read_declared_imu(path, cfg, cols) -> tuple[Rows, list[str]]:
         if name not in header:
             raise DataError(path, f"dataset.yaml imu.columns.{key} names column {name!r}, which the header "
                                   f"does not have; the header has {header}", line=first + 1, field=name)
-    rename = dict(zip(declared.values(), cols, strict=True))  # header name -> imu.csv name
-    clash = [c for c in header if c in cols and c not in rename]
-    if clash:
-        raise DataError(path, f"column(s) {clash} not in imu.columns carry imu.csv's names: map or rename them",
-                        line=first + 1, field=clash[0])
-    raw[first] = ",".join(rename.get(c, c) for c in header)
     repeated = [k for k in range(first + 2, len(raw)) if raw[k].strip() and raw[k] == raw[k - 1]]
     for k in repeated:
         raw[k] = ""  # a blank line: skipped by the reader, the other lines keep their numbers
@@ -142,16 +137,17 @@ def read_declared_imu(path, cfg, cols) -> tuple[Rows, list[str]]:
                f"twice) dropped; first on line {repeated[0] + 1}")
         log.warning(msg)
         notes.append(msg)
-    extra = tuple(c for c in header if c not in rename)
-    rows = read_rows(path, TableSpec(required=tuple(cols), optional=extra), "imu", text="\n".join(raw))
+    names = tuple(declared.values())
+    extra = tuple(c for c in header if c not in names)
+    rows = read_rows(path, TableSpec(required=names, optional=extra), "imu", text="\n".join(raw))
     del text, raw
     st, sg, sa = cfg.si_scales()
-    for c, k in zip(cols, (st, sg, sg, sg, sa, sa, sa), strict=True):
+    for c, k in zip(names, (st, sg, sg, sg, sa, sa, sa), strict=True):
         if k != 1.0:
             rows.columns[c] = rows.columns[c] * k
-    for c in extra:
+    for c in extra:  # read (their rows checked like any other) and not used
         del rows.columns[c]
-    return rows, notes
+    return rows, notes, names
 
 
 def read_gnss(path, cfg=None) -> tuple[GnssStream, list[str]]:
