@@ -103,7 +103,7 @@ class ImuNoise(_Strict):
 class ImuColumns(_Strict):
     """Which header column of the IMU file holds which quantity, for a file as its logger wrote it
     (``Time (s)``, ``Gyroscope X (deg/s)``, ...); its units are ``ImuConfig.time_unit`` /
-    ``gyro_unit`` / ``accel_unit`` (docs/dataset-format.md#a-logger-s-own-imu-table)."""
+    ``gyro_unit`` / ``accel_unit`` (docs/dataset-format.md#a-loggers-own-imu-table)."""
 
     t_s: str
     gyro_x: str

@@ -6,7 +6,7 @@ within the stated sigmas) and smoothed with ``fgnav run``'s settings (both feet,
 marginals).  Per seed and state group (position, velocity, attitude; 3 degrees of freedom each) the
 NEES is averaged over both feet's keyframes; the ANEES per degree of freedom over the N seeds is then
 compared with the two-sided 95 % bounds ``chi2.ppf([0.025, 0.975], 3 N) / (3 N)``
-(:func:`fgnav.evaluate.anees_consistency`; N = 20: [0.683, 1.355]).  A seed's feet share its
+(N = 20: [0.675, 1.388]).  A seed's feet share its
 bound factors and are not independent, hence one sample per seed, not per foot.
 
     PYTHONPATH=. .venv/bin/python tools/walk_consistency.py --walk straight-93 --seeds 20 --out /tmp/cons
@@ -38,15 +38,33 @@ def one_seed(folder: Path, walk: str, seed: int) -> dict:
     cpu = time.process_time() - t0
     out = {"seed": seed, "cpu_s": cpu, "feet": {}}
     for foot in rec.config.pedestrian.feet:
-        err = error_table(res.solutions[foot.name].navigation_table(), read_truth(folder / foot.truth_file))
+        traj = res.solutions[foot.name].navigation_table()
+        err = error_table(traj, read_truth(folder / foot.truth_file))
+        tr = traj.iloc[err["row"].to_numpy()].reset_index(drop=True)
         out["feet"][foot.name] = {
             **{f"nees_{g}": err[f"nees_{g}"].to_numpy() for g in GROUPS},
+            **{f"axes_{g}": principal_axes(err, tr, g) for g in GROUPS},
             "t_s": err["t_s"].to_numpy(),
             "horiz_rms_m": float(np.sqrt(np.mean(err.err_e_m ** 2 + err.err_n_m ** 2))),
             "heading_rms_deg": float(np.sqrt(np.mean(err.err_heading_deg ** 2))),
             "err_heading_start_deg": float(err.err_heading_deg.iloc[0]),
         }
     return out
+
+
+ERR_COLUMNS = {"position": ["err_e_m", "err_n_m", "err_u_m"], "velocity": ["err_ve_mps", "err_vn_mps", "err_vu_mps"],
+               "attitude": ["err_roll_deg", "err_pitch_deg", "err_heading_deg"]}
+
+
+def principal_axes(err, traj, group: str) -> np.ndarray:
+    """Mean squared error along each principal axis of the group's covariance, in its sigma there,
+    smallest axis first (each about 1 when consistent): which direction is too loose or too tight."""
+    from fgnav.solution import covariance_from_table
+
+    P = covariance_from_table(traj, group)
+    w, V = np.linalg.eigh(P)
+    z = np.einsum("kji,kj->ki", V, err[ERR_COLUMNS[group]].to_numpy()) / np.sqrt(w)
+    return np.mean(z ** 2, axis=0)
 
 
 def summarise(runs: list[dict]) -> dict:
@@ -59,7 +77,9 @@ def summarise(runs: list[dict]) -> dict:
         per_seed = np.array([np.nanmean(np.concatenate([f[f"nees_{g}"] for f in r["feet"].values()])) / 3.0
                              for r in runs])
         a = float(per_seed.mean())
-        out[g] = {"anees": a, "inside": bool(lo <= a <= hi), "per_seed": per_seed.round(3).tolist()}
+        axes = np.mean([f[f"axes_{g}"] for r in runs for f in r["feet"].values()], axis=0)
+        out[g] = {"anees": a, "inside": bool(lo <= a <= hi), "per_seed": per_seed.round(3).tolist(),
+                  "principal_axes_small_to_large": axes.round(3).tolist()}
     out["horiz_rms_m"] = [round(f["horiz_rms_m"], 3) for r in runs for f in r["feet"].values()]
     out["cpu_s_mean"] = float(np.mean([r["cpu_s"] for r in runs]))
     return out
@@ -78,11 +98,13 @@ def main() -> int:
         r = one_seed(out / f"{a.walk}-s{seed}", a.walk, seed)
         runs.append(r)
         print(seed, {n: {k: (round(float(np.nanmean(v)) / 3, 3) if k.startswith("nees") else v) for k, v in f.items()
-                         if k != "t_s"} for n, f in r["feet"].items()}, f"cpu {r['cpu_s']:.1f} s", flush=True)
+                         if k != "t_s" and not k.startswith("axes")} for n, f in r["feet"].items()},
+              f"cpu {r['cpu_s']:.1f} s", flush=True)
     s = summarise(runs)
     print(f"{a.walk}, {s['seeds']} seeds; 95 % bounds of the ANEES per dof [{s['bounds'][0]:.3f}, {s['bounds'][1]:.3f}]")
     for g in GROUPS:
-        print(f"  {g:9s} {s[g]['anees']:.3f}  inside: {s[g]['inside']}")
+        print(f"  {g:9s} {s[g]['anees']:.3f}  inside: {s[g]['inside']}; along the covariance's principal axes "
+              f"(small to large) {s[g]['principal_axes_small_to_large']}")
     (out / f"walk_consistency_{a.walk}.json").write_text(json.dumps(s, indent=1))
     return 0
 

@@ -12,7 +12,9 @@ Skog, Handel, Nilsson, Rantakokko, "Zero-velocity detection -- an algorithm eval
 
 Short misdetections are cleaned afterwards: stances shorter than ``min_stance_s`` are dropped (a
 still moment in the swing) and gaps shorter than ``min_swing_s`` inside a stance are filled (a heel
-strike shock inside the stance).
+strike shock inside the stance).  ``trim_s`` (default 0) then shortens every stance at both ends
+(not at the recording's first and last sample, the standstills that anchor a walk): a real foot rolls
+heel to toe there, 4-10 deg within each SHOE stance of the x-io walks (docs/pedestrian.md, Real walks).
 """
 from __future__ import annotations
 
