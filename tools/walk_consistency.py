@@ -23,7 +23,26 @@ import numpy as np
 GROUPS = ("position", "velocity", "attitude")
 
 
-def one_seed(folder: Path, walk: str, seed: int) -> dict:
+#: ``--declare-feet``: what walk-s7's simulated feet do, declared as a walker would in dataset.yaml's
+#: pedestrian section (docs/pedestrian.md#consistency): a stance still but for the heel strike's ringing
+#: (5-6 mm/s vertically at the first stance keyframe, 0 horizontally: 0.003 m/s RMS over the stance
+#: keyframes, measured on the truth), trimmed by 0.05 s; no sliding; the feet 0.28-0.30 m apart at the
+#: moving foot's mid-swing keyframe (the truth; 0.15 m sigma, a walker's spread)
+WALK_S7_FEET = {"stance": {"speed_sigma_mps": 0.003, "hold_m_per_sqrt_s": 0.0005, "trim_s": 0.05},
+                "mid_swing_distance_m": 0.3}
+
+
+def declared(rec, extra: dict):
+    """The recording with ``extra`` added to its pedestrian section (as if dataset.yaml said so)."""
+    from dataclasses import replace
+
+    from fgnav.pedestrian.config import PedestrianConfig
+
+    ped = PedestrianConfig.model_validate({**rec.config.pedestrian.model_dump(), **extra})
+    return replace(rec, config=rec.config.model_copy(update={"pedestrian": ped}))
+
+
+def one_seed(folder: Path, walk: str, seed: int, extra: dict | None = None) -> dict:
     """Simulate (unless present) and smooth one seed; per-foot NEES and errors against the truth."""
     from fgnav.evaluate import error_table
     from fgnav.io.dataset import read_dataset, read_truth
@@ -33,6 +52,8 @@ def one_seed(folder: Path, walk: str, seed: int) -> dict:
     if not (folder / "dataset.yaml").is_file():
         simulate("walk-s7", folder, seed=seed, walk=walk)
     rec = read_dataset(folder)
+    if extra:
+        rec = declared(rec, extra)
     t0 = time.process_time()
     res = solve_walk(rec)
     cpu = time.process_time() - t0
@@ -91,11 +112,12 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--out", required=True, help="folder for the simulated walks and walk_consistency.json")
+    ap.add_argument("--declare-feet", action="store_true", help="declare what walk-s7's feet do (WALK_S7_FEET)")
     a = ap.parse_args()
     out = Path(a.out)
     runs = []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        r = one_seed(out / f"{a.walk}-s{seed}", a.walk, seed)
+        r = one_seed(out / f"{a.walk}-s{seed}", a.walk, seed, WALK_S7_FEET if a.declare_feet else None)
         runs.append(r)
         print(seed, {n: {k: (round(float(np.nanmean(v)) / 3, 3) if k.startswith("nees") else v) for k, v in f.items()
                          if k != "t_s" and not k.startswith("axes")} for n, f in r["feet"].items()},
@@ -105,7 +127,8 @@ def main() -> int:
     for g in GROUPS:
         print(f"  {g:9s} {s[g]['anees']:.3f}  inside: {s[g]['inside']}; along the covariance's principal axes "
               f"(small to large) {s[g]['principal_axes_small_to_large']}")
-    (out / f"walk_consistency_{a.walk}.json").write_text(json.dumps(s, indent=1))
+    s["declared"] = WALK_S7_FEET if a.declare_feet else None
+    (out / f"walk_consistency_{a.walk}{'_declared' if a.declare_feet else ''}.json").write_text(json.dumps(s, indent=1))
     return 0
 
 

@@ -5,18 +5,20 @@ Each walk is one foot-mounted x-io NGIMU (``Time (s)``, gyroscope in deg/s, acce
 400 Hz) that ends where it started.  The tool writes a ``dataset.yaml`` into ``OUT/<walk>/`` that
 points at the shared CSV by its absolute path and declares its columns and units (``imu.columns``,
 ``gyro_unit: deg/s``, ``accel_unit: g``; docs/dataset-format.md): the file is read as it is, nothing is
-converted or copied.  It then runs ``fgnav run`` twice per walk:
+converted or copied.  It then runs ``fgnav run`` twice per walk and stance model (fgnav's defaults, and
+:data:`ROLLING_FOOT` declared as ``pedestrian.stance``):
 
 - **without closure** (``--without closure``): the walk is closed, so the distance between the first
   and the last keyframe (both in a standstill) IS the end-point error; given as a share of the walked
   distance (the horizontal length of the smoothed track);
-- **with closure**: the end is then held at the start by the closure factor (its end error says
-  nothing); what is reported is how far the closure moved the end, and the integrity status.
+- **with closure**: the closure factor (0.05 m) then pulls the end to the start; what is left of the
+  end error says how well the stance model and the closure agree, not how good the track is.
 
-Nothing is tuned on these walks: the IMU noise is ``walk-s7``'s MPU-9250 model (not the NGIMU's own
-data sheet), the stance detector's and smoother's settings are fgnav's defaults.  (The SHOE sigmas
-of :class:`fgnav.pedestrian.stance.ShoeOptions` were chosen in an earlier session so that the
-stances of these walks are found one per step -- stance counts, not end errors, were looked at.)
+The IMU noise is ``walk-s7``'s MPU-9250 model (not the NGIMU's own data sheet).  The default stance
+model is fgnav's, not chosen on these walks (the SHOE sigmas of
+:class:`fgnav.pedestrian.stance.ShoeOptions` were set in an earlier session so that these walks give one
+stance per step: stance counts, not end errors, were looked at).  :data:`ROLLING_FOOT` was chosen on
+``short_walk`` only: ``long_walk`` is its test.
 
 ``--upstream`` also runs a reimplementation of the upstream script's method (x-io's Fusion AHRS from
 the ``imufusion`` PyPI package, a zero-velocity mask from |earth acceleration| > 3 m/s^2 widened by
@@ -51,8 +53,9 @@ COLUMNS = {"t_s": "Time (s)", "gyro_x": "Gyroscope X (deg/s)", "gyro_y": "Gyrosc
 ORIGIN = {"lat_deg": 51.45, "lon_deg": -2.59, "h_m": 50.0}
 
 
-def dataset_yaml(csv: Path) -> dict:
-    """``dataset.yaml`` of one walk: the shared CSV by absolute path, its columns and units declared."""
+def dataset_yaml(csv: Path, stance: dict | None = None) -> dict:
+    """``dataset.yaml`` of one walk: the shared CSV by absolute path, its columns and units declared;
+    ``stance``: the walker's stance model (``pedestrian.stance``), None for fgnav's defaults."""
     from fgnav.sim.walk_s7 import MPU9250
 
     noise = {k: v for k, v in MPU9250.items() if k != "rate_hz"}
@@ -60,7 +63,8 @@ def dataset_yaml(csv: Path) -> dict:
             "origin": ORIGIN,
             "imu": {"file": str(csv), "rate_hz": 400.0, "axes": "FLU", "noise": noise, "columns": COLUMNS,
                     "time_unit": "s", "gyro_unit": "deg/s", "accel_unit": "g"},
-            "pedestrian": {"feet": [{"name": "foot", "imu_file": str(csv)}], "closed_loop": True}}
+            "pedestrian": {"feet": [{"name": "foot", "imu_file": str(csv)}], "closed_loop": True,
+                           **({"stance": stance} if stance else {})}}
 
 
 def end_point(traj: pd.DataFrame) -> dict:
@@ -73,15 +77,16 @@ def end_point(traj: pd.DataFrame) -> dict:
             "p_end_m": p[-1].tolist()}
 
 
-def run_fgnav(csv: Path, out: Path) -> dict:
+def run_fgnav(csv: Path, out: Path, stance: dict | None = None) -> dict:
+    """``fgnav run`` on one walk without and with the closure (``stance``: declared in its dataset.yaml)."""
     from fgnav.cli import main as fgnav
 
-    ds = out / csv.stem
+    ds = out / (csv.stem + ("-rolling" if stance else ""))
     ds.mkdir(parents=True, exist_ok=True)
-    (ds / "dataset.yaml").write_text(yaml.safe_dump(dataset_yaml(csv), sort_keys=False))
+    (ds / "dataset.yaml").write_text(yaml.safe_dump(dataset_yaml(csv, stance), sort_keys=False))
     row = {}
     for case, extra in (("no_closure", ["--without", "closure"]), ("closure", [])):
-        o = out / f"{csv.stem}-{case}"
+        o = out / f"{ds.name}-{case}"
         code = fgnav(["run", str(ds), "--out", str(o), "--quiet", *extra])
         if code != 0:
             raise SystemExit(f"fgnav run {ds} {' '.join(extra)} exited {code}")
@@ -89,7 +94,6 @@ def run_fgnav(csv: Path, out: Path) -> dict:
         row[case] = {**end_point(pd.read_csv(o / "trajectory.csv")), "integrity": summary["integrity"]["status"],
                      "integrity_reasons": summary["integrity"]["reasons"],
                      "stances": summary["solver"]["stances"]["foot"]}
-    row["closure_moved_end_m"] = float(np.linalg.norm(np.subtract(row["closure"]["p_end_m"], row["no_closure"]["p_end_m"])))
     return row
 
 
@@ -97,21 +101,7 @@ def run_fgnav(csv: Path, out: Path) -> dict:
 #: SHOE stance of these walks turns the foot by 4-10 deg (gyro-integrated), which fgnav's default hold
 #: (0.05 deg/sqrt(s), a flat still foot as walk-s7's) cannot take; the ends of each stance trimmed by
 #: 0.1 s and the rotation hold loosened to 0.5 deg/sqrt(s)
-ROLLING_FOOT = {"trim_s": 0.1, "sigma_hold_deg_per_sqrt_s": 0.5}
-
-
-def rolling_foot(ds: Path) -> dict:
-    """The walk without closure under :data:`ROLLING_FOOT` (the Python API: ``fgnav run`` has no such option)."""
-    from fgnav.io.dataset import read_dataset
-    from fgnav.pedestrian.backbone import WalkOptions
-    from fgnav.pedestrian.stance import ShoeOptions
-    from fgnav.pedestrian.walk import WalkSettings, solve_walk
-
-    opt = WalkOptions(shoe=ShoeOptions(trim_s=ROLLING_FOOT["trim_s"]),
-                      sigma_hold_deg_per_sqrt_s=ROLLING_FOOT["sigma_hold_deg_per_sqrt_s"])
-    res = solve_walk(read_dataset(ds), opt, WalkSettings(closure=False, marginals=False))
-    return {**end_point(res.solutions["foot"].navigation_table()), "settings": ROLLING_FOOT,
-            "integrity": res.integrity["status"], "zupt_noise_scale": res.integrity["zupt_noise_scale"]["foot"]}
+ROLLING_FOOT = {"trim_s": 0.1, "hold_deg_per_sqrt_s": 0.5}
 
 
 def upstream_method(csv: Path, rate_hz: float = 400.0) -> dict:
@@ -168,23 +158,21 @@ def main() -> int:
     rows = {}
     for walk in ("short_walk", "long_walk"):
         csv = SHARED / f"{walk}.csv"
-        rows[walk] = run_fgnav(csv, out)
-        rows[walk]["rolling_foot_no_closure"] = rolling_foot(out / walk)
+        rows[walk] = {"default": run_fgnav(csv, out), "rolling_foot": run_fgnav(csv, out, ROLLING_FOOT)}
         if a.upstream:
             rows[walk]["upstream_reimplemented"] = upstream_method(csv)
         rows[walk]["upstream_readme"] = dict(zip(("end_m", "walked_m"), UPSTREAM_README[walk], strict=True))
     (out / "xio_walks.json").write_text(json.dumps(rows, indent=1))
-    print("| walk | walked m | fgnav no closure: end h / 3-D [m] (% of walked) | fgnav with closure: end 3-D [m] (held by the closure), integrity "
-          "| rolling-foot settings, no closure: end 3-D m (%) | upstream README end m (~walked m) "
-          "| upstream reimplemented end 3-D m (walked m) |")
+    print("| walk | stance model | walked m | `--without closure`: end 3-D m (% of walked) | with closure: end 3-D m, "
+          "integrity | upstream README end m (~walked m) | upstream reimplemented end 3-D m (walked m) |")
     print("|---|---|---|---|---|---|---|")
     for walk, r in rows.items():
-        n, c, u, rf = r["no_closure"], r["closure"], r["upstream_readme"], r["rolling_foot_no_closure"]
-        up = r.get("upstream_reimplemented")
+        u, up = r["upstream_readme"], r.get("upstream_reimplemented")
         ups = f"{up['end_3d_m']:.3f} ({up['walked_m']:.1f})" if up else "-"
-        print(f"| {walk} | {n['walked_m']:.1f} | {n['end_h_m']:.3f} / {n['end_3d_m']:.3f} ({n['end_h_pct']:.2f} / "
-              f"{n['end_3d_pct']:.2f} %) | {c['end_3d_m']:.3f}, {c['integrity']} | "
-              f"{rf['end_3d_m']:.3f} ({rf['end_3d_pct']:.2f} %) | {u['end_m']:.3f} (~{u['walked_m']:.0f}) | {ups} |")
+        for model in ("default", "rolling_foot"):
+            n, c = r[model]["no_closure"], r[model]["closure"]
+            print(f"| {walk} | {model} | {n['walked_m']:.1f} | {n['end_3d_m']:.3f} ({n['end_3d_pct']:.2f} %) | "
+                  f"{c['end_3d_m']:.3f}, {c['integrity']} | {u['end_m']:.3f} (~{u['walked_m']:.0f}) | {ups} |")
     return 0
 
 

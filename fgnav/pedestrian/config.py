@@ -28,6 +28,21 @@ class FootConfig(_Strict):
     start_heading_deg: float | None = None
 
 
+class StanceModel(_Strict):
+    """How still the walker's foot is in stance: the smoother's zero-velocity and hold factors (None: the
+    defaults of :class:`fgnav.pedestrian.backbone.WalkOptions`, sized for a real foot).
+
+    ``speed_sigma_mps``: the foot's velocity at a stance keyframe; ``hold_deg_per_sqrt_s`` and
+    ``hold_m_per_sqrt_s``: its turning and sliding over a stance, random walks; ``trim_s``: each stance
+    shortened at both ends (a foot that rolls heel to toe, or a heel strike still ringing).
+    """
+
+    speed_sigma_mps: float | None = Field(default=None, gt=0)
+    hold_deg_per_sqrt_s: float | None = Field(default=None, gt=0)
+    hold_m_per_sqrt_s: float | None = Field(default=None, gt=0)
+    trim_s: float | None = Field(default=None, ge=0)
+
+
 class PedestrianConfig(_Strict):
     """Foot-mounted IMUs (one or two feet) and what is known of the walk.
 
@@ -35,6 +50,8 @@ class PedestrianConfig(_Strict):
     place); ``closure_sigma_m`` how well [m].  ``start_sigma_m`` and ``start_heading_sigma_deg``: how
     well the starting spot and heading are known.  ``max_foot_separation_m``: the largest horizontal
     distance between the feet (two feet: the moving foot's mid-swing against the standing foot).
+    ``stance``: how still a foot is in stance (:class:`StanceModel`); ``mid_swing_distance_m``: the
+    feet's distance when they pass, a two-sided factor beside the bound.
     """
 
     feet: list[FootConfig] = Field(min_length=1, max_length=2)
@@ -43,6 +60,11 @@ class PedestrianConfig(_Strict):
     start_sigma_m: float = Field(default=0.01, gt=0)
     start_heading_sigma_deg: float = Field(default=1.0, gt=0)
     max_foot_separation_m: float = Field(default=0.9, gt=0)
+    stance: StanceModel = Field(default_factory=StanceModel)
+    #: two feet: their distance at the moving foot's mid-swing (the feet pass side by side), and how well;
+    #: None: only the bound (docs/pedestrian.md, Two feet)
+    mid_swing_distance_m: float | None = Field(default=None, gt=0)
+    mid_swing_distance_sigma_m: float = Field(default=0.15, gt=0)
 
     @model_validator(mode="after")
     def _distinct(self):

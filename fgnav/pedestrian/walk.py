@@ -9,13 +9,17 @@ the bound: no cost inside, ``((d - bound) / sigma)^2 / 2`` outside -- no Python 
 range is 3-D: with the swing foot at most ~0.1 m above the standing one it bounds the horizontal
 distance at ``sqrt(0.9^2 - 0.1^2) = 0.894`` m instead of 0.9 m, on the safe side.
 
+With ``pedestrian.mid_swing_distance_m`` declared, the same pairs also get a two-sided range factor
+(Huber) at that distance: the feet pass side by side at mid-swing, which a Gaussian marginal can carry
+where an inactive one-sided bound carries nothing (docs/pedestrian.md#consistency).
+
 ``--without closure``, ``--without foot_bound`` and ``--without <foot>`` (``left``, ``right``)
 switch the pieces off, which is how ``tools/s7_table.py`` makes the S7 table's columns.
 """
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import gtsam
@@ -41,7 +45,21 @@ class WalkSettings:
     closure: bool = True  #: use a declared closed loop
     foot_bound: bool = True  #: the inter-foot bound (two feet)
     bound_sigma_m: float = 0.05
+    #: (mean, sigma) [m] of the feet's distance at the moving foot's mid-swing, a two-sided range factor
+    #: (Huber) beside the bound; None: the dataset's ``pedestrian.mid_swing_distance_m`` (when declared)
+    mid_swing_distance_m: tuple[float, float] | None = None
     marginals: bool = True  #: the sigmas (most of the run time; tools/s7_table.py needs none)
+
+
+def walk_options(rec: Recording) -> WalkOptions:
+    """:class:`WalkOptions` with the dataset's declared stance model (``pedestrian.stance``) applied."""
+    st = rec.config.pedestrian.stance
+    opt = WalkOptions()
+    over = {k: v for k, v in (("sigma_zupt_mps", st.speed_sigma_mps), ("sigma_hold_deg_per_sqrt_s", st.hold_deg_per_sqrt_s),
+                              ("sigma_hold_m_per_sqrt_s", st.hold_m_per_sqrt_s)) if v is not None}
+    if st.trim_s is not None:
+        over["shoe"] = replace(opt.shoe, trim_s=st.trim_s)
+    return replace(opt, **over)
 
 
 def foot_imus(rec: Recording) -> dict[str, ImuStream]:
@@ -86,7 +104,7 @@ def _bound_pairs(a: FootBackbone, b: FootBackbone) -> list[tuple[int, int]]:
 def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSettings | None = None,
                imus: dict[str, ImuStream] | None = None) -> WalkResult:
     """Smooth a walk: build every foot's backbone, the bounds between feet, solve with LM, marginals."""
-    opt = opt or WalkOptions()
+    opt = opt or walk_options(rec)
     settings = settings or WalkSettings()
     ped = rec.config.pedestrian
     imus = imus if imus is not None else foot_imus(rec)
@@ -108,15 +126,24 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
                                    ped.start_heading_sigma_deg, states))
         fb.insert_initial(values, states, bg)
         feet[name] = fb
-    bounds = 0
+    bounds = sides = 0
     if settings.foot_bound and len(feet) == 2:
         a, b = feet.values()
         s = settings.bound_sigma_m
         noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.L2WithDeadZone(ped.max_foot_separation_m / s),
                                                gtsam.noiseModel.Isotropic.Sigma(1, s))
+        side, mid = None, settings.mid_swing_distance_m
+        if mid is None and ped.mid_swing_distance_m is not None:
+            mid = (ped.mid_swing_distance_m, ped.mid_swing_distance_sigma_m)
+        if mid is not None:
+            d, sd = mid
+            side = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Huber(2.0), gtsam.noiseModel.Isotropic.Sigma(1, sd))
         for x, y in ((a, b), (b, a)):
             for i, j in _bound_pairs(x, y):
                 graph.add(gtsam.RangeFactorPose3(x.X(i), y.X(j), 0.0, noise))
+                if side is not None:
+                    graph.add(gtsam.RangeFactorPose3(x.X(i), y.X(j), d, side))
+                    sides += 1
                 bounds += 1
     t_build = time.perf_counter() - t0
     params = gtsam.LevenbergMarquardtParams()
@@ -140,7 +167,7 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
                  "zupt_noise_scale": zupt_scale}
     factors = {"imu": sum(len(fb.pims) for fb in feet.values()), "zero_velocity": sum(fb.n_zupt for fb in feet.values()),
                "stance_hold": sum(fb.n_hold for fb in feet.values()), "closure": sum(fb.closed for fb in feet.values()),
-               "foot_bound": bounds}
+               "foot_bound": bounds, "mid_swing_distance": sides}
     stats = {"keyframes": int(sum(len(fb.kf.t_s) for fb in feet.values())),
              "bias_nodes": int(sum(fb.n_bias for fb in feet.values())), "variables": int(result.size()),
              "lm_iterations": int(lm.iterations()), "outer_iterations": 1, "initial_error": float(err0),
@@ -186,7 +213,7 @@ def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
     if not names:
         raise ConfigError("--without leaves no foot to smooth")
     settings = WalkSettings(feet=tuple(names), closure="closure" not in without, foot_bound="foot_bound" not in without)
-    res = solve_walk(rec, WalkOptions(), settings)
+    res = solve_walk(rec, walk_options(rec), settings)
     first = names[0]
     sol = res.solutions[first]
     for name, s in res.solutions.items():
