@@ -19,27 +19,9 @@ import time
 from pathlib import Path
 
 import numpy as np
+from s7_table import WALK_S7_FEET, declared  # tools/ is the script's folder
 
 GROUPS = ("position", "velocity", "attitude")
-
-
-#: ``--declare-feet``: what walk-s7's simulated feet do, declared as a walker would in dataset.yaml's
-#: pedestrian section (docs/pedestrian.md#consistency): a stance still but for the heel strike's ringing
-#: (5-6 mm/s vertically at the first stance keyframe, 0 horizontally: 0.003 m/s RMS over the stance
-#: keyframes, measured on the truth), trimmed by 0.05 s; no sliding; the feet 0.28-0.30 m apart at the
-#: moving foot's mid-swing keyframe (the truth; 0.15 m sigma, a walker's spread)
-WALK_S7_FEET = {"stance": {"speed_sigma_mps": 0.003, "hold_m_per_sqrt_s": 0.0005, "trim_s": 0.05},
-                "mid_swing_distance_m": 0.3}
-
-
-def declared(rec, extra: dict):
-    """The recording with ``extra`` added to its pedestrian section (as if dataset.yaml said so)."""
-    from dataclasses import replace
-
-    from fgnav.pedestrian.config import PedestrianConfig
-
-    ped = PedestrianConfig.model_validate({**rec.config.pedestrian.model_dump(), **extra})
-    return replace(rec, config=rec.config.model_copy(update={"pedestrian": ped}))
 
 
 def one_seed(folder: Path, walk: str, seed: int, extra: dict | None = None) -> dict:
