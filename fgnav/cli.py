@@ -329,7 +329,8 @@ def cmd_evaluate(args) -> int:
             summary = json.loads(sp.read_text())
         outages = evaluated_outages(summary)
         try:
-            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap)
+            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap,
+                                 dtw=args.dtw or "pedestrian" in summary)
         except ValueError as exc:
             raise DataError(args.truth, str(exc)) from None
         m["truth"] = str(args.truth)
@@ -370,7 +371,8 @@ def cmd_demo(args) -> int:
     cmd_run(build_parser().parse_args(["run", str(ds), "--out", args.out] + (["-q"] if args.quiet else [])))
     print()
     print(f"demo: accuracy against the simulation's truth ({ds / 'truth.csv'})")
-    return cmd_evaluate(argparse.Namespace(out=args.out, truth=str(ds / "truth.csv"), max_gap=1.0, no_plots=False))
+    return cmd_evaluate(argparse.Namespace(out=args.out, truth=str(ds / "truth.csv"), max_gap=1.0, no_plots=False,
+                                           dtw=False))
 
 
 def cmd_compare(args) -> int:
@@ -496,6 +498,7 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--truth", required=True, help="reference trajectory CSV (truth.csv format)")
     e.add_argument("--max-gap", type=float, default=1.0, metavar="S", help="never interpolate the reference across gaps longer than this")
     e.add_argument("--no-plots", action="store_true", help="do not write errors.png")
+    e.add_argument("--dtw", action="store_true", help="the DTW distance for a run that is not a walk too")
     e.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("simulate", help="write a simulated dataset with truth")

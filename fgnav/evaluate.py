@@ -236,10 +236,12 @@ def compared(errors: pd.DataFrame, traj: pd.DataFrame, truth: Truth) -> dict:
 
 
 def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]] | None = None,
-             max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
+             max_gap_s: float = 1.0, dtw: bool = False) -> tuple[dict, pd.DataFrame]:
     """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``.
 
-    ``metrics["compared"]`` says what was compared (:func:`compared`)."""
+    ``metrics["compared"]`` says what was compared (:func:`compared`); with ``dtw``, ``metrics["dtw"]``
+    the DTW distance of the horizontal path (:func:`fgnav.evaluate_dtw.dtw_to_truth`; a walk's metric:
+    its cost matrix is 8 N M bytes, 290 MB for 10 minutes), else None."""
     errors = error_table(traj, truth, max_gap_s)
     if len(errors) == 0:
         raise ValueError("the trajectory and the reference do not overlap in time")
@@ -251,7 +253,7 @@ def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]
     m["compared"] = compared(errors, traj, truth)
     from .evaluate_dtw import dtw_to_truth  # the path's shape, as walks are scored (docs/pedestrian.md#dtw-distance)
 
-    m["dtw"] = dtw_to_truth(traj, truth)
+    m["dtw"] = dtw_to_truth(traj, truth) if dtw else None
     return m, errors
 
 

@@ -67,21 +67,26 @@ def test_fgnav_evaluate_writes_both_dtws_for_a_two_foot_folder(tmp_path):
     right.to_csv(out / "trajectory_right.csv", index=False)
     lat, lon, h = _line(t)
     pd.DataFrame({"t_s": t, "lat_deg": lat, "lon_deg": lon, "h_m": h}).to_csv(tmp_path / "truth.csv", index=False)
-    assert main(["evaluate", str(out), "--truth", str(tmp_path / "truth.csv"), "--no-plots"]) == 0
+    assert main(["evaluate", str(out), "--truth", str(tmp_path / "truth.csv"), "--no-plots", "--dtw"]) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["dtw"]["dtw_m"] == pytest.approx(0.0, abs=1e-6)  # the estimate is the truth
     assert m["dtw_feet"]["feet"] == ["left", "right"]
     assert m["dtw_feet"]["dtw_mean_m"] == pytest.approx(D_M, abs=1e-6)
 
 
-def test_a_one_track_folder_has_no_feet_dtw(tmp_path):
+def test_a_walk_gets_the_dtw_by_itself_and_another_run_only_with_dtw(tmp_path):
     t = np.arange(0, 20, 0.1)
     out = tmp_path / "run"
     out.mkdir()
     _table(t).to_csv(out / "trajectory.csv", index=False)
     lat, lon, h = _line(t, offset_n_m=D_M)
     pd.DataFrame({"t_s": t, "lat_deg": lat, "lon_deg": lon, "h_m": h}).to_csv(tmp_path / "truth.csv", index=False)
-    assert main(["evaluate", str(out), "--truth", str(tmp_path / "truth.csv"), "--no-plots"]) == 0
+    args = ["evaluate", str(out), "--truth", str(tmp_path / "truth.csv"), "--no-plots"]
+    assert main(args) == 0
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["dtw"] is None and m["dtw_feet"] is None  # not a walk: no cost matrix spent
+    (out / "summary.json").write_text(json.dumps({"pedestrian": {"feet": ["left"]}}))  # a one-foot walk's run
+    assert main(args) == 0
     m = json.loads((out / "metrics.json").read_text())
     assert m["dtw_feet"] is None
     assert m["dtw"]["dtw_mean_m"] == pytest.approx(D_M, abs=1e-6)
