@@ -22,7 +22,7 @@ stance per step: stance counts, not end errors, were looked at).  :data:`ROLLING
 
 ``--upstream`` also runs a reimplementation of the upstream script's method (x-io's Fusion AHRS from
 the ``imufusion`` PyPI package, a zero-velocity mask from |earth acceleration| > 3 m/s^2 widened by
-0.1 s, velocity integrated in motion with its drift removed linearly over each motion, position
+0.1 s as the script's two passes do, velocity integrated in motion with its drift removed linearly over each motion, position
 integrated), written here from the upstream description, not copied; its figure is the 3-D distance
 between the first and last position, as upstream prints it.
 
@@ -126,20 +126,24 @@ def upstream_method(csv: Path, rate_hz: float = 400.0) -> dict:
         ahrs.update_no_magnetometer(g, accel_g[k])
         acc[k] = 9.81 * ahrs.get_earth_acceleration()  # upstream's g
     moving = np.linalg.norm(acc, axis=1) > 3.0
-    m = int(0.1 * rate_hz)
-    # widened by the margin on both sides (a moving max over 2m+1 samples)
-    from scipy.ndimage import maximum_filter1d
+    # widened by 0.1 s as the upstream script's two passes do: first each sample takes the motion of the
+    # m samples from it on, then (on that result) of the m samples before it
+    from numpy.lib.stride_tricks import sliding_window_view as windows
 
-    moving = maximum_filter1d(moving.astype(np.uint8), size=2 * m + 1).astype(bool)
+    m, n = int(0.1 * rate_hz), len(t)
+    lead = moving.copy()
+    lead[:n - m] = windows(moving, m).any(axis=1)[:n - m]
+    moving = lead.copy()
+    moving[m + 1:] = windows(lead, m).any(axis=1)[1:n - m]
     v = np.zeros_like(acc)
-    for k in range(1, len(t)):
+    for k in range(1, n):  # integrated in motion only
         v[k] = v[k - 1] + dt[k] * acc[k] if moving[k] else 0.0
     from fgnav.masks import true_runs
 
-    for a, b in true_runs(moving):  # drift removed linearly over each motion
-        b = min(b, len(t) - 1)
-        w = (t[a:b + 1] - t[a]) / max(t[b] - t[a], 1e-12)
-        v[a:b + 1] -= v[a] + w[:, None] * (v[b] - v[a])
+    for a, b in true_runs(moving):  # each motion's drift removed linearly, from the last still sample to its end
+        lo, hi = max(a - 1, 0), b - 1
+        w = (t[lo:hi + 1] - t[lo]) / max(t[hi] - t[lo], 1e-12)
+        v[lo:hi + 1] -= v[lo] + w[:, None] * (v[hi] - v[lo])
     p = np.cumsum(dt[:, None] * v, axis=0)
     walked = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
     return {"end_3d_m": float(np.linalg.norm(p[-1] - p[0])), "end_h_m": float(np.hypot(*(p[-1, :2] - p[0, :2]))),
