@@ -71,3 +71,32 @@ def test_a_misspelt_stance_key_is_refused_naming_it(tmp_path, walk40):
     (tmp_path / "dataset.yaml").write_text(yaml.safe_dump(src))
     with pytest.raises(ConfigError, match=r"pedestrian\.stance\.zupt_sigma"):
         load_dataset_config(tmp_path / "dataset.yaml")
+
+
+def test_a_closure_the_smoother_cannot_meet_degrades_the_integrity(tmp_path):
+    """The x-io short walk with the default (still-foot) stance model ends 0.7 m from its start although
+    declared closed (docs/pedestrian.md, Real walks): the status says so; walk-s7's closures are met."""
+    from helpers import SHARED
+
+    csv = SHARED / "gait-tracking-walks" / "short_walk.csv"
+    if not csv.is_file():
+        pytest.skip(f"{csv} not present (../shared/data is not part of a user's clone)")
+    import pandas as pd
+
+    from fgnav.sim.walk_s7 import MPU9250
+
+    cols = list(pd.read_csv(csv, nrows=1).columns)
+    keys = ("t_s", "gyro_x", "gyro_y", "gyro_z", "accel_x", "accel_y", "accel_z")
+    (tmp_path / "dataset.yaml").write_text(yaml.safe_dump({
+        "name": "xio", "origin": {"lat_deg": 51.45, "lon_deg": -2.59, "h_m": 50.0},
+        "imu": {"file": str(csv), "rate_hz": 400, "noise": {k: v for k, v in MPU9250.items() if k != "rate_hz"},
+                "columns": dict(zip(keys, cols, strict=True)), "gyro_unit": "deg/s", "accel_unit": "g"},
+        "pedestrian": {"feet": [{"name": "foot", "imu_file": str(csv)}], "closed_loop": True}}))
+    res = solve_walk(read_dataset(tmp_path), settings=WalkSettings(marginals=False))
+    assert res.integrity["status"] == "degraded"
+    assert any("declared closed but its end stays" in r for r in res.integrity["reasons"])
+
+
+def test_a_met_closure_leaves_the_integrity_ok(walk40):
+    res = solve_walk(walk40, settings=WalkSettings(marginals=False))
+    assert not any("declared closed" in r for r in res.integrity["reasons"])

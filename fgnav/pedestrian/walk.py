@@ -161,6 +161,13 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
     t_marg = time.perf_counter() - t0 - t_build - t_solve
     zupt_scale = {name: _zupt_scale(fb, result) for name, fb in feet.items()}
     reasons = [f"foot {n}: velocity in stance {z:.1f} times its stated sigma (RMS)" for n, z in zupt_scale.items() if z > 3.0]
+    for n, fb in feet.items():  # a closure the smoother could not meet: the model and the walk disagree
+        if fb.closed:
+            gap = float(np.linalg.norm(result.atPose3(fb.X(len(fb.kf.t_s) - 1)).translation() - result.atPose3(fb.X(0)).translation()))
+            if gap > 3.0 * ped.closure_sigma_m:
+                reasons.append(f"foot {n}: the walk is declared closed but its end stays {gap:.2f} m from its start "
+                               f"({gap / ped.closure_sigma_m:.0f} times closure_sigma_m): the stance model does not fit "
+                               "this walk (docs/pedestrian.md, Real walks)")
     if lm.iterations() >= opt.max_iterations:
         reasons.append(f"the smoother stopped at its iteration limit ({opt.max_iterations}) before converging")
     integrity = {"status": "degraded" if reasons else "ok", "reasons": reasons, "checks": [],
