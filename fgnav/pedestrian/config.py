@@ -60,7 +60,7 @@ class PedestrianConfig(_Strict):
     start_sigma_m: float = Field(default=0.01, gt=0)
     start_heading_sigma_deg: float = Field(default=1.0, gt=0)
     max_foot_separation_m: float = Field(default=0.9, gt=0)
-    stance: StanceModel = Field(default_factory=StanceModel)
+    stance: StanceModel | None = None  #: None: fgnav's defaults
     #: two feet: their distance at the moving foot's mid-swing (the feet pass side by side), and how well;
     #: None: only the bound (docs/pedestrian.md, Two feet)
     mid_swing_distance_m: float | None = Field(default=None, gt=0)

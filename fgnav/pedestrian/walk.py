@@ -53,8 +53,10 @@ class WalkSettings:
 
 def walk_options(rec: Recording) -> WalkOptions:
     """:class:`WalkOptions` with the dataset's declared stance model (``pedestrian.stance``) applied."""
-    st = rec.config.pedestrian.stance
     opt = WalkOptions()
+    st = rec.config.pedestrian.stance
+    if st is None:
+        return opt
     over = {k: v for k, v in (("sigma_zupt_mps", st.speed_sigma_mps), ("sigma_hold_deg_per_sqrt_s", st.hold_deg_per_sqrt_s),
                               ("sigma_hold_m_per_sqrt_s", st.hold_m_per_sqrt_s)) if v is not None}
     if st.trim_s is not None:
