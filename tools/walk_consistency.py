@@ -6,10 +6,15 @@ within the stated sigmas) and smoothed with ``fgnav run``'s settings (both feet,
 marginals).  Per seed and state group (position, velocity, attitude; 3 degrees of freedom each) the
 NEES is averaged over both feet's keyframes; the ANEES per degree of freedom over the N seeds is then
 compared with the two-sided 95 % bounds ``chi2.ppf([0.025, 0.975], 3 N) / (3 N)``
-(N = 20: [0.675, 1.388]).  A seed's feet share its
-bound factors and are not independent, hence one sample per seed, not per foot.
+(N = 20: [0.675, 1.388]).  A seed's feet share its bound factors and are not independent, hence one
+sample per seed, not per foot.  Each group is also split along its covariance's principal axes (the
+mean squared error there in units of its sigma), which says which direction is too loose or too tight.
 
-    PYTHONPATH=. .venv/bin/python tools/walk_consistency.py --walk straight-93 --seeds 20 --out /tmp/cons
+``--declare-feet`` adds to each walk's pedestrian section what the simulated feet do
+(``WALK_S7_FEET`` in tools/s7_table.py: their stance model and the feet's distance at mid-swing), as a
+walker would declare it (docs/pedestrian.md#consistency).
+
+    PYTHONPATH=. .venv/bin/python tools/walk_consistency.py --walk straight-93 --seeds 20 --out /tmp/cons [--declare-feet]
 """
 from __future__ import annotations
 
