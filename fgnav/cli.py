@@ -309,6 +309,7 @@ def cmd_evaluate(args) -> int:
 
     from .errors import DataError
     from .evaluate import evaluate, evaluated_outages, format_metrics
+    from .evaluate_dtw import feet_dtw
     from .io.atomic import write_csv
     from .io.dataset import read_truth
     from .io.outputs import write_json
@@ -328,10 +329,12 @@ def cmd_evaluate(args) -> int:
             summary = json.loads(sp.read_text())
         outages = evaluated_outages(summary)
         try:
-            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap)
+            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap,
+                                 dtw=args.dtw or "pedestrian" in summary)
         except ValueError as exc:
             raise DataError(args.truth, str(exc)) from None
         m["truth"] = str(args.truth)
+        m["dtw_feet"] = feet_dtw(out)  # a two-foot walk's folder: left against right (None otherwise)
         write_json(out / "metrics.json", m)
         write_csv(out / "errors.csv", errors, float_format="%.10g")
         if not args.no_plots:
@@ -368,7 +371,8 @@ def cmd_demo(args) -> int:
     cmd_run(build_parser().parse_args(["run", str(ds), "--out", args.out] + (["-q"] if args.quiet else [])))
     print()
     print(f"demo: accuracy against the simulation's truth ({ds / 'truth.csv'})")
-    return cmd_evaluate(argparse.Namespace(out=args.out, truth=str(ds / "truth.csv"), max_gap=1.0, no_plots=False))
+    return cmd_evaluate(argparse.Namespace(out=args.out, truth=str(ds / "truth.csv"), max_gap=1.0, no_plots=False,
+                                           dtw=False))
 
 
 def cmd_compare(args) -> int:
@@ -486,11 +490,15 @@ def build_parser() -> argparse.ArgumentParser:
                    "samples to propagated.csv")
     r.set_defaults(func=cmd_run)
 
-    e = sub.add_parser("evaluate", help="errors, consistency (NEES) and outage drift against a reference")
+    from .evaluate_dtw import EVALUATE_HELP  # numpy only
+
+    e = sub.add_parser("evaluate", help="errors, consistency (NEES) and outage drift against a reference",
+                       description=EVALUATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)
     e.add_argument("out", help="output folder of 'fgnav run'")
     e.add_argument("--truth", required=True, help="reference trajectory CSV (truth.csv format)")
     e.add_argument("--max-gap", type=float, default=1.0, metavar="S", help="never interpolate the reference across gaps longer than this")
     e.add_argument("--no-plots", action="store_true", help="do not write errors.png")
+    e.add_argument("--dtw", action="store_true", help="the DTW distance for a run that is not a walk too")
     e.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("simulate", help="write a simulated dataset with truth")

@@ -236,10 +236,12 @@ def compared(errors: pd.DataFrame, traj: pd.DataFrame, truth: Truth) -> dict:
 
 
 def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]] | None = None,
-             max_gap_s: float = 1.0) -> tuple[dict, pd.DataFrame]:
+             max_gap_s: float = 1.0, dtw: bool = False) -> tuple[dict, pd.DataFrame]:
     """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``.
 
-    ``metrics["compared"]`` says what was compared (:func:`compared`)."""
+    ``metrics["compared"]`` says what was compared (:func:`compared`); with ``dtw``, ``metrics["dtw"]``
+    the DTW distance of the horizontal path (:func:`fgnav.evaluate_dtw.dtw_to_truth`; a walk's metric:
+    its cost matrix is 8 N M bytes, 290 MB for 10 minutes), else None."""
     errors = error_table(traj, truth, max_gap_s)
     if len(errors) == 0:
         raise ValueError("the trajectory and the reference do not overlap in time")
@@ -249,6 +251,9 @@ def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]
 
     m["rpe"] = rpe_per_distance(traj, truth, interpolate_truth, max_gap_s)
     m["compared"] = compared(errors, traj, truth)
+    from .evaluate_dtw import dtw_to_truth  # the path's shape, as walks are scored (docs/pedestrian.md#dtw-distance)
+
+    m["dtw"] = dtw_to_truth(traj, truth) if dtw else None
     return m, errors
 
 
@@ -280,6 +285,9 @@ def format_metrics(m: dict) -> str:
         from .evaluate_rpe import format_rpe
 
         lines.append(format_rpe(m["rpe"]))
+    from .evaluate_dtw import format_dtw
+
+    lines += format_dtw(m)
     if m.get("outages"):
         lines.append(f"GNSS outages: {len(m['outages'])}, RMS of maximum horizontal drift {m['outage_horiz_drift_rms_m']:.3f} m")
         for o in m["outages"]:

@@ -16,7 +16,7 @@ from ..earth import LocalFrame
 from ..errors import ConfigError, DataError
 from ..recording import GnssStream, ImuStream, Recording, Truth
 from ..registry import SENSORS
-from ..tables import DroppedRows, TableSpec, check_rate, read_rows, read_rows_chunked, read_text
+from ..tables import DroppedRows, Rows, TableSpec, check_rate, read_rows, read_rows_chunked, read_text
 from . import atomic
 from .imu_plausibility import IMU_INCREMENT_COLUMNS, IMU_RATE_COLUMNS, Evidence, bridge_gaps, check_imu
 
@@ -53,7 +53,11 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     path = Path(path)
     cols = IMU_RATE_COLUMNS if cfg.format == "rate" else IMU_INCREMENT_COLUMNS
     other = IMU_INCREMENT_COLUMNS if cfg.format == "rate" else IMU_RATE_COLUMNS
-    rows = read_rows_chunked(path, TableSpec(required=cols), "imu")  # None: not a plain file, read it the exact way
+    notes: list[str] = []
+    if cfg.columns is not None:  # a logger's own table, its columns and units declared in dataset.yaml
+        rows, notes, cols = read_declared_imu(path, cfg)
+    else:
+        rows = read_rows_chunked(path, TableSpec(required=cols), "imu")  # None: not a plain file, read it the exact way
     if rows is None:
         text = read_text(path, "imu")
         header = [c.strip() for c in text.split("\n", 1)[0].strip().split(",")]
@@ -70,13 +74,14 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     for c in cols[1:4]:
         rows.flag_spikes(c, rows[c] / per, _GYRO_MAX_RADPS, lambda k, a=rows[c]: (
             f"angular rate {a[k] / per:.4g} rad/s exceeds any gyro's range (2000 deg/s); "
-            "the data look like deg/s - convert to rad/s"))
+            "the data look like deg/s - convert to rad/s or declare imu.gyro_unit: deg/s with imu.columns "
+            "(docs/dataset-format.md)"))
     for c in cols[4:7]:
         rows.flag_spikes(c, rows[c] / per, _ACCEL_MAX_MPS2, lambda k, a=rows[c]: (
             f"specific force {a[k] / per:.4g} m/s^2 exceeds any accelerometer's range (200 g)"))
     dropped = rows.settle()
-    notes: list[str] = [dropped] if dropped else []
-    t = rows["t_s"]
+    notes += [dropped] if dropped else []
+    t = rows[cols[0]]
     if len(t) < 2:
         raise DataError(path, "need at least two IMU samples")
     notes += check_rate(path, t, cfg.rate_hz, "imu", warn_gaps=False)
@@ -99,6 +104,50 @@ def read_imu(path, cfg) -> tuple[ImuStream, list[str]]:
     dt[0] = 1.0 / cfg.rate_hz
     R = cfg.R_bs
     return ImuStream(t, dt, a @ R.T, b @ R.T), notes
+
+
+def read_declared_imu(path, cfg) -> tuple[Rows, list[str], tuple[str, ...]]:
+    """A logger's IMU table read as it is: ``cfg.columns`` says which header column holds which quantity,
+    ``cfg.time_unit`` / ``gyro_unit`` / ``accel_unit`` their units (docs/dataset-format.md).
+
+    Returns the rows (under the file's own column names, so that every message names the user's
+    column) in SI units, the notes, and the names of time, gyro x, y, z and accelerometer x, y, z.
+    The checks that follow are those of an ``imu.csv``.  Columns the map does not name are read and
+    ignored.  A line repeating the line before it character for character is a logger writing a
+    sample twice (the x-io NGIMU does, 205 and 252 times on the gait-tracking walks): dropped and
+    counted, the other lines keep their numbers; a repeated stamp with other values stays an error.
+    """
+    text = read_text(path, "imu")
+    raw = text.split("\n")
+    first = next((k for k, ln in enumerate(raw) if ln.strip()), None)
+    if first is None:
+        raise DataError(path, "imu file is empty (expected a header row)")
+    header = [c.strip() for c in raw[first].rstrip("\r").split(",")]
+    declared = cfg.columns.model_dump()  # quantity -> header name
+    for key, name in declared.items():
+        if name not in header:
+            raise DataError(path, f"dataset.yaml imu.columns.{key} names column {name!r}, which the header "
+                                  f"does not have; the header has {header}", line=first + 1, field=name)
+    repeated = [k for k in range(first + 2, len(raw)) if raw[k].strip() and raw[k] == raw[k - 1]]
+    for k in repeated:
+        raw[k] = ""  # a blank line: skipped by the reader, the other lines keep their numbers
+    notes: list[str] = []
+    if repeated:
+        msg = (f"{path}: {len(repeated)} line(s) repeating the line before them (a logger writing a sample "
+               f"twice) dropped; first on line {repeated[0] + 1}")
+        log.warning(msg)
+        notes.append(msg)
+    names = tuple(declared.values())
+    extra = tuple(c for c in header if c not in names)
+    rows = read_rows(path, TableSpec(required=names, optional=extra), "imu", text="\n".join(raw))
+    del text, raw
+    st, sg, sa = cfg.si_scales()
+    for c, k in zip(names, (st, sg, sg, sg, sa, sa, sa), strict=True):
+        if k != 1.0:
+            rows.columns[c] = rows.columns[c] * k
+    for c in extra:  # read (their rows checked like any other) and not used
+        del rows.columns[c]
+    return rows, notes, names
 
 
 def read_gnss(path, cfg=None) -> tuple[GnssStream, list[str]]:

@@ -12,7 +12,9 @@ Skog, Handel, Nilsson, Rantakokko, "Zero-velocity detection -- an algorithm eval
 
 Short misdetections are cleaned afterwards: stances shorter than ``min_stance_s`` are dropped (a
 still moment in the swing) and gaps shorter than ``min_swing_s`` inside a stance are filled (a heel
-strike shock inside the stance).
+strike shock inside the stance).  ``trim_s`` (default 0) then shortens every stance at both ends
+(not at the recording's first and last sample, the standstills that anchor a walk): a real foot rolls
+heel to toe there, 4-10 deg within each SHOE stance of the x-io walks (docs/pedestrian.md, Real walks).
 """
 from __future__ import annotations
 
@@ -44,6 +46,8 @@ class ShoeOptions:
     #: stances shorter than this are dropped, swing gaps shorter than this filled [s]
     min_stance_s: float = 0.08
     min_swing_s: float = 0.05
+    #: each stance shortened by this at both ends (not at the recording's start and end) [s]
+    trim_s: float = 0.0
     #: gravity [m/s^2]
     g_mps2: float = 9.80665
 
@@ -80,6 +84,16 @@ def detect_stance(t_s: np.ndarray, gyro_radps: np.ndarray, accel_mps2: np.ndarra
     for a, b in true_runs(still):  # short stances inside a swing: dropped
         if (b - a) * dt < opt.min_stance_s:
             still[a:b] = False
+    n = int(round(opt.trim_s / dt))
+    if n > 0:
+        for a, b in true_runs(still):
+            lo = a if a == 0 else a + n
+            hi = b if b == len(still) else b - n
+            if hi <= lo:  # shorter than the trim: its middle sample
+                lo = (a + b) // 2
+                hi = lo + 1
+            still[a:lo] = False
+            still[hi:b] = False
     return still
 
 
