@@ -6,6 +6,7 @@ positions in the working frame (ENU at the dataset origin) [m], heading clockwis
 """
 from __future__ import annotations
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
@@ -26,6 +27,32 @@ class FootConfig(_Strict):
     truth_file: str | None = None
     start_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     start_heading_deg: float | None = None
+    #: the foot's magnetometer table (``t_s, mx_b_uT, my_b_uT, mz_b_uT``, body axes x forward, y left,
+    #: z up), used when the ``magnetometer`` section states the local field
+    mag_file: str | None = None
+    #: its hard-iron offset as calibrated, body axes [uT] (subtracted from the readings)
+    mag_hard_iron_uT: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+class MagnetometerConfig(_Strict):
+    """The local geomagnetic field (e.g. the WMM at the site) and how well a stance's mean field is known.
+
+    ``declination_deg``: magnetic north east of true north; ``inclination_deg``: the field's dip below
+    the horizontal (positive down, northern hemisphere); ``intensity_uT``: its magnitude.
+    ``sigma_uT``: error of one stance's mean reading, per axis (sensor noise and the unmodelled indoor
+    field); ``robust_k``: the Cauchy kernel's threshold in sigmas (indoor disturbances are rejected).
+    """
+
+    declination_deg: float = Field(ge=-180, le=180)
+    inclination_deg: float = Field(ge=-90, le=90)
+    intensity_uT: float = Field(gt=0)
+    sigma_uT: float = Field(default=1.0, gt=0)
+    robust_k: float = Field(default=2.0, gt=0)
+
+    def field_w_uT(self):
+        """The field in the working frame (ENU) [uT] (the walk's extent ignored: indoor walks)."""
+        D, I = np.radians(self.declination_deg), np.radians(self.inclination_deg)
+        return self.intensity_uT * np.array([np.cos(I) * np.sin(D), np.cos(I) * np.cos(D), -np.sin(I)])
 
 
 class PedestrianConfig(_Strict):
@@ -35,6 +62,7 @@ class PedestrianConfig(_Strict):
     place); ``closure_sigma_m`` how well [m].  ``start_sigma_m`` and ``start_heading_sigma_deg``: how
     well the starting spot and heading are known.  ``max_foot_separation_m``: the largest horizontal
     distance between the feet (two feet: the moving foot's mid-swing against the standing foot).
+    ``flat_floor``: every stance's height held at the first one's within ``flat_floor_sigma_m``.
     """
 
     feet: list[FootConfig] = Field(min_length=1, max_length=2)
@@ -43,6 +71,11 @@ class PedestrianConfig(_Strict):
     start_sigma_m: float = Field(default=0.01, gt=0)
     start_heading_sigma_deg: float = Field(default=1.0, gt=0)
     max_foot_separation_m: float = Field(default=0.9, gt=0)
+    #: the walk is on one flat floor: every stance at the first stance's (declared) height
+    flat_floor: bool = False
+    flat_floor_sigma_m: float = Field(default=0.01, gt=0)
+    #: the local field, for the feet that have a ``mag_file``
+    magnetometer: MagnetometerConfig | None = None
 
     @model_validator(mode="after")
     def _distinct(self):

@@ -9,7 +9,8 @@ the bound: no cost inside, ``((d - bound) / sigma)^2 / 2`` outside -- no Python 
 range is 3-D: with the swing foot at most ~0.1 m above the standing one it bounds the horizontal
 distance at ``sqrt(0.9^2 - 0.1^2) = 0.894`` m instead of 0.9 m, on the safe side.
 
-``--without closure``, ``--without foot_bound`` and ``--without <foot>`` (``left``, ``right``)
+``--without closure``, ``--without foot_bound``, ``--without magnetometer``, ``--without flat_floor`` and
+``--without <foot>`` (``left``, ``right``)
 switch the pieces off, which is how ``tools/s7_table.py`` makes the S7 table's columns.
 """
 from __future__ import annotations
@@ -28,6 +29,7 @@ from ..recording import ImuStream, Recording
 from ..sensors.imu import ImuModel
 from ..solution import Solution
 from ..solvers.marginals import QrMarginals
+from .magnetometer import flat_floor_factors, mag_factors, read_mag, stance_means
 from .backbone import FootBackbone, FootKeyframes, WalkOptions, foot_keyframes
 
 _KEYS = ("xvb", "ywc", "zud")
@@ -42,6 +44,8 @@ class WalkSettings:
     foot_bound: bool = True  #: the inter-foot bound (two feet)
     bound_sigma_m: float = 0.05
     marginals: bool = True  #: the sigmas (most of the run time; tools/s7_table.py needs none)
+    magnetometer: bool = True  #: the stance heading from the feet's magnetometers, when the dataset has them
+    flat_floor: bool = True  #: the declared flat floor, when the dataset declares it
 
 
 def foot_imus(rec: Recording) -> dict[str, ImuStream]:
@@ -107,6 +111,19 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
         graph.push_back(fb.factors(settings.closure and ped.closed_loop, ped.closure_sigma_m, ped.start_sigma_m,
                                    ped.start_heading_sigma_deg, states))
         fb.insert_initial(values, states, bg)
+        fb.n_mag = fb.n_floor = 0
+        if settings.flat_floor and ped.flat_floor:
+            floor = flat_floor_factors(fb.X, kf.stance, fb.start_w[2], ped.flat_floor_sigma_m)
+            graph.push_back(floor)
+            fb.n_floor = floor.size()
+        if settings.magnetometer and ped.magnetometer is not None and f.mag_file is not None:
+            t_m, m_b = read_mag(Path(rec.source) / f.mag_file)
+            means, counts = stance_means(t_m, m_b, kf.stances)
+            mag = ped.magnetometer
+            fm = mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT, mag.sigma_uT,
+                             mag.robust_k)
+            graph.push_back(fm)
+            fb.n_mag = fm.size()
         feet[name] = fb
     bounds = 0
     if settings.foot_bound and len(feet) == 2:
@@ -140,7 +157,8 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
                  "zupt_noise_scale": zupt_scale}
     factors = {"imu": sum(len(fb.pims) for fb in feet.values()), "zero_velocity": sum(fb.n_zupt for fb in feet.values()),
                "stance_hold": sum(fb.n_hold for fb in feet.values()), "closure": sum(fb.closed for fb in feet.values()),
-               "foot_bound": bounds}
+               "foot_bound": bounds, "magnetometer": sum(fb.n_mag for fb in feet.values()),
+               "flat_floor": sum(fb.n_floor for fb in feet.values())}
     stats = {"keyframes": int(sum(len(fb.kf.t_s) for fb in feet.values())),
              "bias_nodes": int(sum(fb.n_bias for fb in feet.values())), "variables": int(result.size()),
              "lm_iterations": int(lm.iterations()), "outer_iterations": 1, "initial_error": float(err0),
@@ -185,7 +203,8 @@ def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
     names = [f.name for f in rec.config.pedestrian.feet if f.name not in without]
     if not names:
         raise ConfigError("--without leaves no foot to smooth")
-    settings = WalkSettings(feet=tuple(names), closure="closure" not in without, foot_bound="foot_bound" not in without)
+    settings = WalkSettings(feet=tuple(names), closure="closure" not in without, foot_bound="foot_bound" not in without,
+                            magnetometer="magnetometer" not in without, flat_floor="flat_floor" not in without)
     res = solve_walk(rec, WalkOptions(), settings)
     first = names[0]
     sol = res.solutions[first]

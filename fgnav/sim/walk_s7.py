@@ -34,12 +34,14 @@ import numpy as np
 import pandas as pd
 
 from ..config import DatasetConfig, ImuConfig, Origin, TruthConfig
-from ..earth import radii_of_curvature
+from ..earth import LocalFrame, radii_of_curvature
 from ..errors import ConfigError
 from ..io.dataset import imu_frame, truth_frame, write_dataset
 from ..pedestrian.config import FootConfig, PedestrianConfig
 from ..recording import Truth
+from ..pedestrian.config import MagnetometerConfig
 from .imu import ideal_imu
+from .walk_mag import MagSpec, disturbances, magnetometer_table
 from .imu_errors import ImuSpec, measure, realise_errors
 from .rng import stream
 from .scenario import Route, Scenario
@@ -330,6 +332,11 @@ class WalkS7(Scenario):
     gait: Gait = field(default_factory=Gait)
     standstill_s: float = 10.0
     heading_deg: float = 30.0
+    #: write ``mag_<foot>.csv`` and the field (``pedestrian.magnetometer``): the smoother then uses them
+    magnetometer: bool = True
+    #: declare the (simulated, flat) floor: ``pedestrian.flat_floor``
+    flat_floor: bool = False
+    mag: MagSpec = field(default_factory=MagSpec)
 
     @property
     def walk_duration_s(self) -> float:
@@ -392,7 +399,12 @@ class WalkS7(Scenario):
             "The S7 walks' shapes (not their sizes) are from the issue: the path length is what the walker covers in "
             f"the S7 duration at this gait after {self.standstill_s:g} s standstills; the U-turns of a there-and-back "
             "are walked as a loop of 0.8 m radius, so that the walk ends where it began (closed).",
-            "Flat floor, no magnetometer, no GNSS.",
+            "Flat floor, no GNSS."
+            + (f" Magnetometer (AK8963) at {self.mag.rate_hz:g} Hz in the body frame, {self.mag.noise_uT:g} uT noise "
+               f"(assumed), field {self.mag.intensity_uT:g} uT, declination {self.mag.declination_deg:g} deg, inclination "
+               f"{self.mag.inclination_deg:g} deg (declared), hard iron {self.mag.hard_iron_uT:g} uT (declared as "
+               f"calibrated), indoor disturbances {self.mag.disturbance_uT:g} uT (not declared; fgnav/sim/walk_mag.py)."
+               if self.magnetometer else " No magnetometer."),
             "The declared start of each foot (dataset.yaml) is its true one with an error drawn within the stated "
             "sigmas (pedestrian.start_sigma_m horizontally, pedestrian.start_heading_sigma_deg), independently per foot.",
         ]
@@ -405,6 +417,9 @@ class WalkS7(Scenario):
         t_truth = np.arange(int(np.floor(D * self.truth_rate_hz + 1e-9)) + 1) / self.truth_rate_hz
         tables, feet_cfg, first = {}, [], None
         ped = PedestrianConfig(feet=[FootConfig(name="x", imu_file="x")], closed_loop=True)  # its default sigmas
+        frame = LocalFrame(self.origin_lat_deg, self.origin_lon_deg, self.origin_h_m)
+        path, _ = self.plan()
+        blobs = disturbances(self.mag, path.at(np.linspace(0.0, path.total_m, 2000))[0], stream(seed, "walk.mag.field"))
         for n, (name, traj) in enumerate(self.foot_trajectories().items()):
             gyro_b, accel_b = ideal_imu(traj, t, 1.0 / spec.rate_hz)
             errors = realise_errors(spec, t, _foot_seed(seed, n)) if spec.errors else None
@@ -421,15 +436,25 @@ class WalkS7(Scenario):
             known = stream(seed, f"walk.{name}.start").standard_normal(3)
             start = np.append(traj.fp[0] + known[:2] * ped.start_sigma_m, 0.0)
             heading = np.degrees(traj.psi[0]) + known[2] * ped.start_heading_sigma_deg
+            mag = {}
+            if self.magnetometer:
+                rng = stream(seed, f"walk.{name}.mag")
+                d = rng.standard_normal(3)
+                hard = (self.mag.hard_iron_uT if spec.errors else 0.0) * d / np.linalg.norm(d)
+                tables[f"mag_{name}.csv"] = magnetometer_table(self.mag, traj, frame, blobs, hard, rng, D, spec.errors)
+                mag = {"mag_file": f"mag_{name}.csv", "mag_hard_iron_uT": tuple(float(x) for x in hard)}
             feet_cfg.append(FootConfig(name=name, imu_file=f"imu_{name}.csv", truth_file=f"truth_{name}.csv",
-                                       start_enu_m=tuple(float(x) for x in start), start_heading_deg=float(heading % 360.0)))
+                                       start_enu_m=tuple(float(x) for x in start), start_heading_deg=float(heading % 360.0),
+                                       **mag))
             first = first or name
         cfg = DatasetConfig(
             name=self.name, description=f"{self.description}: {self.walk}",
             origin=Origin(lat_deg=self.origin_lat_deg, lon_deg=self.origin_lon_deg, h_m=self.origin_h_m),
             imu=ImuConfig(file=f"imu_{first}.csv", format="rate", rate_hz=spec.rate_hz, axes=spec.yaml_axes, noise=spec.noise),
             truth=TruthConfig(file=f"truth_{first}.csv", description=f"exact simulated trajectory of the {first} foot's IMU"),
-            pedestrian=ped.model_copy(update={"feet": feet_cfg}),
+            pedestrian=ped.model_copy(update={"feet": feet_cfg, "flat_floor": bool(self.flat_floor), "magnetometer": MagnetometerConfig(
+                declination_deg=self.mag.declination_deg, inclination_deg=self.mag.inclination_deg,
+                intensity_uT=self.mag.intensity_uT) if self.magnetometer else None}),
         )
         imu_table = tables.pop(f"imu_{first}.csv")
         tables.pop(f"truth_{first}.csv")
@@ -446,7 +471,8 @@ class WalkS7(Scenario):
             f"path {path.total_m:.1f} m, feet walked {', '.join(f'{n} {d:.1f} m' for n, d in dist.items())}; "
             "closed (ends where it began).\n",
             f"Files: `imu_<foot>.csv` ({self.imu.rate_hz:g} Hz rates, {self.imu.axes}), `truth_<foot>.csv` (the foot's IMU), "
-            "`truth_imu_bias_<foot>.csv` (1 Hz); the `pedestrian` section of dataset.yaml names the feet, their "
+            "`truth_imu_bias_<foot>.csv` (1 Hz), `mag_<foot>.csv` (magnetometer, uT, body axes x forward, y left, "
+            "z up, when written); the `pedestrian` section of dataset.yaml names the feet, their "
             "starting spot and heading (docs/pedestrian.md).\n",
             "## Assumptions\n", *[f"- {a}" for a in self.assumptions()], "",
             "Run with `fgnav run DATASET --out OUT` (ZUPT smoother, both feet, closure).\n"])
