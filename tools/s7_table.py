@@ -11,7 +11,8 @@ Each row gives the DTW distance between the left and right foot's estimated traj
 ``dtw_mean_m``: the mean distance along it; :mod:`fgnav.evaluate_dtw`), the same for the true feet
 (the floor: the feet walk 0.2 m apart), and the horizontal position error against the truth (RMS over
 both feet's keyframes, and the worst end point).  S7's published figures (its normalisation unstated)
-stand beside them.  CPU time per smoother is ``time.process_time`` of the solve (no marginals).
+stand beside them.  The magnetometer that ``walk-s7`` writes is left out in every column (S7's system did
+not use it; with it see docs/pedestrian.md, Magnetometer heading).  CPU time per smoother is ``time.process_time`` of the solve (no marginals).
 
     .venv/bin/python tools/s7_table.py --out /tmp/s7 [--walks straight-93,room-x2] [--seed 0]
 """
@@ -40,9 +41,9 @@ PUBLISHED = {
     "l-corridor-x2": (45.630, 17.917, 1.546),
 }
 COLUMNS = {
-    "zupt": WalkSettings(closure=False, foot_bound=False, marginals=False),
-    "closure": WalkSettings(closure=True, foot_bound=False, marginals=False),
-    "two_feet": WalkSettings(closure=True, foot_bound=True, marginals=False),
+    "zupt": WalkSettings(closure=False, foot_bound=False, marginals=False, magnetometer=False),
+    "closure": WalkSettings(closure=True, foot_bound=False, marginals=False, magnetometer=False),
+    "two_feet": WalkSettings(closure=True, foot_bound=True, marginals=False, magnetometer=False),
 }
 
 
