@@ -141,3 +141,45 @@ def test_magnetometer_in_gauss_is_refused(tmp_path):
     pd.DataFrame({"t_s": np.arange(10) * 0.01, "mx_b_uT": 0.16, "my_b_uT": 0.05, "mz_b_uT": -0.5}).to_csv(p, index=False)
     with pytest.raises(DataError, match="uT"):
         read_mag(p)
+
+
+def test_hard_iron_is_subtracted_as_declared(tmp_path):
+    """A 30 uT hard-iron offset (twice the horizontal field) and a start heading declared 6 deg off (known
+    to 10 deg): with the offset declared the stances correct the heading (as without an offset); declared
+    as zero, every stance reads a field turned by tens of degrees, the kernel rejects them, and the wrong
+    start heading stays."""
+    from fgnav.sim import simulate
+
+    rec = read_dataset(simulate("walk-s7", tmp_path / "w", seed=5, duration_s=40.0, mag_hard_iron_uT=30.0))
+    ped = rec.config.pedestrian
+    assert np.linalg.norm(ped.feet[0].mag_hard_iron_uT) == pytest.approx(30.0)
+    off = [f.model_copy(update={"start_heading_deg": f.start_heading_deg + 6.0}) for f in ped.feet]
+    declared = _with(rec, feet=off, start_heading_sigma_deg=10.0)
+    ignored = _with(rec, feet=[f.model_copy(update={"mag_hard_iron_uT": (0.0, 0.0, 0.0)}) for f in off],
+                    start_heading_sigma_deg=10.0)
+    err = {}
+    for name, r in (("declared", declared), ("ignored", ignored)):
+        res = solve_walk(r, settings=WalkSettings(feet=("left",), closure=False, marginals=False))
+        err[name] = abs(np.median(_heading_error_deg(r, res.solutions["left"])))
+    assert err["declared"] < 1.5
+    assert err["ignored"] > 4.0
+
+
+def test_a_mag_file_needs_the_field():
+    from fgnav.pedestrian.config import FootConfig, PedestrianConfig
+
+    with pytest.raises(ValueError, match="local field"):
+        PedestrianConfig(feet=[FootConfig(name="left", imu_file="imu_left.csv", mag_file="mag_left.csv")])
+
+
+def test_fgnav_run_without_magnetometer(walks, tmp_path):
+    import json
+
+    from fgnav.cli import main
+
+    rec, _ = walks
+    for without, expected in (("right", True), ("right,magnetometer", False)):
+        out = tmp_path / without.replace(",", "_")
+        assert main(["run", rec.source, "--out", str(out), "--no-plots", "--without", without]) == 0
+        factors = json.loads((out / "summary.json").read_text())["factors"]
+        assert (factors["magnetometer"] > 0) == expected

@@ -34,6 +34,12 @@ class FootConfig(_Strict):
     mag_hard_iron_uT: tuple[float, float, float] = (0.0, 0.0, 0.0)
 
 
+def field_enu_uT(declination_deg: float, inclination_deg: float, intensity_uT: float) -> np.ndarray:
+    """The geomagnetic field vector in ENU [uT] from its declination (east of north), inclination (down) and intensity."""
+    dec, inc = np.radians(declination_deg), np.radians(inclination_deg)
+    return intensity_uT * np.array([np.cos(inc) * np.sin(dec), np.cos(inc) * np.cos(dec), -np.sin(inc)])
+
+
 class MagnetometerConfig(_Strict):
     """The local geomagnetic field (e.g. the WMM at the site) and how well a stance's mean field is known.
 
@@ -49,10 +55,9 @@ class MagnetometerConfig(_Strict):
     sigma_uT: float = Field(default=1.0, gt=0)
     robust_k: float = Field(default=2.0, gt=0)
 
-    def field_w_uT(self):
+    def field_w_uT(self) -> np.ndarray:
         """The field in the working frame (ENU) [uT] (the walk's extent ignored: indoor walks)."""
-        D, I = np.radians(self.declination_deg), np.radians(self.inclination_deg)
-        return self.intensity_uT * np.array([np.cos(I) * np.sin(D), np.cos(I) * np.cos(D), -np.sin(I)])
+        return field_enu_uT(self.declination_deg, self.inclination_deg, self.intensity_uT)
 
 
 class PedestrianConfig(_Strict):
@@ -82,6 +87,9 @@ class PedestrianConfig(_Strict):
         names = [f.name for f in self.feet]
         if len(set(names)) != len(names):
             raise ValueError(f"pedestrian.feet: foot names must differ, got {names}")
+        if self.magnetometer is None and any(f.mag_file for f in self.feet):
+            raise ValueError("pedestrian: a foot has a mag_file but the local field is not stated "
+                             "(pedestrian.magnetometer: declination_deg, inclination_deg, intensity_uT)")
         files = [f.imu_file for f in self.feet]
         if len(set(files)) != len(files):
             raise ValueError(f"pedestrian.feet: each foot needs its own imu_file, got {files}")

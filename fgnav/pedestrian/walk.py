@@ -29,8 +29,8 @@ from ..recording import ImuStream, Recording
 from ..sensors.imu import ImuModel
 from ..solution import Solution
 from ..solvers.marginals import QrMarginals
-from .magnetometer import flat_floor_factors, mag_factors, read_mag, stance_means
 from .backbone import FootBackbone, FootKeyframes, WalkOptions, foot_keyframes
+from .magnetometer import flat_floor_factors, mag_factors, read_mag, stance_means
 
 _KEYS = ("xvb", "ywc", "zud")
 

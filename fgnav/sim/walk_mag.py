@@ -27,6 +27,7 @@ import numpy as np
 import pandas as pd
 
 from ..earth import LocalFrame
+from ..pedestrian.config import field_enu_uT
 from ..transform import euler_to_R_nb
 
 
@@ -45,8 +46,7 @@ class MagSpec:
     disturbance_radius_m: float = 1.0
 
     def field_w_uT(self) -> np.ndarray:
-        D, I = np.radians(self.declination_deg), np.radians(self.inclination_deg)
-        return self.intensity_uT * np.array([np.cos(I) * np.sin(D), np.cos(I) * np.cos(D), -np.sin(I)])
+        return field_enu_uT(self.declination_deg, self.inclination_deg, self.intensity_uT)
 
 
 def disturbances(spec: MagSpec, path_en: np.ndarray, rng) -> tuple[np.ndarray, np.ndarray]:

@@ -37,15 +37,14 @@ from ..config import DatasetConfig, ImuConfig, Origin, TruthConfig
 from ..earth import LocalFrame, radii_of_curvature
 from ..errors import ConfigError
 from ..io.dataset import imu_frame, truth_frame, write_dataset
-from ..pedestrian.config import FootConfig, PedestrianConfig
+from ..pedestrian.config import FootConfig, MagnetometerConfig, PedestrianConfig
 from ..recording import Truth
-from ..pedestrian.config import MagnetometerConfig
 from .imu import ideal_imu
-from .walk_mag import MagSpec, disturbances, magnetometer_table
 from .imu_errors import ImuSpec, measure, realise_errors
 from .rng import stream
 from .scenario import Route, Scenario
 from .trajectory import Kinematics
+from .walk_mag import MagSpec, disturbances, magnetometer_table
 
 #: MPU-9250 (InvenSense datasheet PS-MPU-9250A-01): gyro rate noise 0.01 deg/s/sqrt(Hz) = 0.6 deg/sqrt(h),
 #: accelerometer noise 300 ug/sqrt(Hz) = 0.177 m/s/sqrt(h); turn-on: initial zero-rate output +-5 deg/s and
