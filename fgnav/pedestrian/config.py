@@ -6,6 +6,7 @@ positions in the working frame (ENU at the dataset origin) [m], heading clockwis
 """
 from __future__ import annotations
 
+import numpy as np
 from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 
@@ -26,6 +27,37 @@ class FootConfig(_Strict):
     truth_file: str | None = None
     start_enu_m: tuple[float, float, float] = (0.0, 0.0, 0.0)
     start_heading_deg: float | None = None
+    #: the foot's magnetometer table (``t_s, mx_b_uT, my_b_uT, mz_b_uT``, body axes x forward, y left,
+    #: z up), used when the ``magnetometer`` section states the local field
+    mag_file: str | None = None
+    #: its hard-iron offset as calibrated, body axes [uT] (subtracted from the readings)
+    mag_hard_iron_uT: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+def field_enu_uT(declination_deg: float, inclination_deg: float, intensity_uT: float) -> np.ndarray:
+    """The geomagnetic field vector in ENU [uT] from its declination (east of north), inclination (down) and intensity."""
+    dec, inc = np.radians(declination_deg), np.radians(inclination_deg)
+    return intensity_uT * np.array([np.cos(inc) * np.sin(dec), np.cos(inc) * np.cos(dec), -np.sin(inc)])
+
+
+class MagnetometerConfig(_Strict):
+    """The local geomagnetic field (e.g. the WMM at the site) and how well a stance's mean field is known.
+
+    ``declination_deg``: magnetic north east of true north; ``inclination_deg``: the field's dip below
+    the horizontal (positive down, northern hemisphere); ``intensity_uT``: its magnitude.
+    ``sigma_uT``: error of one stance's mean reading, per axis (sensor noise and the unmodelled indoor
+    field); ``robust_k``: the Cauchy kernel's threshold in sigmas (indoor disturbances are rejected).
+    """
+
+    declination_deg: float = Field(ge=-180, le=180)
+    inclination_deg: float = Field(ge=-90, le=90)
+    intensity_uT: float = Field(gt=0)
+    sigma_uT: float = Field(default=1.0, gt=0)
+    robust_k: float = Field(default=2.0, gt=0)
+
+    def field_w_uT(self) -> np.ndarray:
+        """The field in the working frame (ENU) [uT] (the walk's extent ignored: indoor walks)."""
+        return field_enu_uT(self.declination_deg, self.inclination_deg, self.intensity_uT)
 
 
 class StanceModel(_Strict):
@@ -52,6 +84,7 @@ class PedestrianConfig(_Strict):
     distance between the feet (two feet: the moving foot's mid-swing against the standing foot).
     ``stance``: how still a foot is in stance (:class:`StanceModel`); ``mid_swing_distance_m``: the
     feet's distance when they pass, a two-sided factor beside the bound.
+    ``flat_floor``: every stance's height held at the first one's within ``flat_floor_sigma_m``.
     """
 
     feet: list[FootConfig] = Field(min_length=1, max_length=2)
@@ -65,12 +98,20 @@ class PedestrianConfig(_Strict):
     #: None: only the bound (docs/pedestrian.md, Two feet)
     mid_swing_distance_m: float | None = Field(default=None, gt=0)
     mid_swing_distance_sigma_m: float = Field(default=0.15, gt=0)
+    #: the walk is on one flat floor: every stance at the first stance's (declared) height
+    flat_floor: bool = False
+    flat_floor_sigma_m: float = Field(default=0.01, gt=0)
+    #: the local field, for the feet that have a ``mag_file``
+    magnetometer: MagnetometerConfig | None = None
 
     @model_validator(mode="after")
     def _distinct(self):
         names = [f.name for f in self.feet]
         if len(set(names)) != len(names):
             raise ValueError(f"pedestrian.feet: foot names must differ, got {names}")
+        if self.magnetometer is None and any(f.mag_file for f in self.feet):
+            raise ValueError("pedestrian: a foot has a mag_file but the local field is not stated "
+                             "(pedestrian.magnetometer: declination_deg, inclination_deg, intensity_uT)")
         files = [f.imu_file for f in self.feet]
         if len(set(files)) != len(files):
             raise ValueError(f"pedestrian.feet: each foot needs its own imu_file, got {files}")
