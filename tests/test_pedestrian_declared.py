@@ -44,13 +44,13 @@ def test_the_declared_stance_model_sets_the_smoother(walk40):
 
 def test_feet_side_by_side_tie_the_two_start_headings(walk40):
     """Each foot's start heading has its own 1 deg prior and nothing else observes heading (the closure
-    leaves rotation free), so each posterior sigma is 1 deg, bound or not (an inactive bound carries
+    leaves rotation free, and the simulated magnetometer is left out), so each posterior sigma is 1 deg, bound or not (an inactive bound carries
     nothing into the marginals).  Tied by the mid-swing distance, the headings move together: with a
     heading-difference sigma s_d each posterior is sqrt(s^2 (s^2 + s_d^2) / (2 s^2 + s_d^2)), never below
     s / sqrt(2) (the common heading is seen by the two priors only)."""
     s = walk40.config.pedestrian.start_heading_sigma_deg
-    bound_only = solve_walk(walk40, settings=WalkSettings(closure=False))
-    tied = solve_walk(_declare(walk40, mid_swing_distance_m=0.3), settings=WalkSettings(closure=False))
+    bound_only = solve_walk(walk40, settings=WalkSettings(closure=False, magnetometer=False))
+    tied = solve_walk(_declare(walk40, mid_swing_distance_m=0.3), settings=WalkSettings(closure=False, magnetometer=False))
     assert bound_only.stats["factors"]["mid_swing_distance"] == 0
     assert tied.stats["factors"]["mid_swing_distance"] == tied.stats["factors"]["foot_bound"] > 30
     for name in ("left", "right"):
