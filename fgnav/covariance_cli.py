@@ -7,8 +7,9 @@
   against one GTSAM factor graph, or from the graph (``--method graph``) checked against the
   Riccati filter + RTS; steady values; estimability; plots; outage tables; with ``--data``, the
   graph's estimates;
-- ``fgnav predict DATASET [--without S] [--set K=V] [--trade]``: the sigmas the full navigation
-  problem reaches with the dataset's sensors, from its linearisation at the truth (no optimisation).
+- ``fgnav predict DATASET [--without S] [--set K=V] [--true-noise K=V] [--trade]``: the sigmas the full
+  navigation problem reaches with the dataset's sensors, from its linearisation at the truth (no
+  optimisation); with a truth model of the noise, also the actual error of that estimator.
 """
 from __future__ import annotations
 
@@ -155,6 +156,7 @@ def _dataset_or_preset(args):
 
 def cmd_predict(args) -> int:
     from .covariance.predict import apply_overrides, group_rms, predict, trade_study
+    from .covariance.truth_model import TrueNoise
     from .io.atomic import write_csv
     from .options import RunOptions, load_options
 
@@ -164,11 +166,23 @@ def cmd_predict(args) -> int:
     without = [s for w in args.without or [] for s in w.split(",") if s]
     rec2, opt2 = apply_overrides(rec, opt, args.set or [])
     opt2.without = sorted(set(opt2.without) | set(without))
-    nav, _, problem = predict(rec2, opt2)
+    true_noise = [TrueNoise.parse(k, v) for k, v in args.true_noise or []]
+    out = predict(rec2, opt2, true_noise or None)
+    nav, problem = out[0], out[2]
     print(f"fgnav predict: {rec.config.name}: {problem.K} keyframes, sensors "
           f"{', '.join(b.name for b in problem.blocks)}; linearised at the truth, not optimised")
     rms = group_rms(nav)
     print("  predicted 1-sigma, RMS over the run: " + ", ".join(f"{k} {v:.4g}" for k, v in rms.items()))
+    if true_noise:
+        act = out[3]
+        derived = ", ".join(f"{k} {v:.4g}" for k, v in act.true_rms.items())
+        print(f"  truth model: {', '.join(f'{e.key}={e.value}' for e in true_noise)}"
+              + (f" (RMS of the true error on those rows: {derived})" if derived else ""))
+        arms = group_rms(act.nav)
+        print(f"  actual error (root mean square expected under the truth model, {act.cpu_s:.1f} s CPU), RMS over the run: "
+              + ", ".join(f"{k} {v:.4g} ({v / rms[k]:.3f} x configured)" for k, v in arms.items()))
+        sig = [c for c in nav.columns if c.startswith("sigma_")]
+        nav = nav.join(act.nav[sig].add_prefix("actual_"))
     if args.out:
         write_csv(Path(args.out) / "predicted_sigmas.csv", nav)
     if args.trade:
@@ -215,5 +229,9 @@ def add_parsers(sub) -> None:
     p.add_argument("--without", action="append", metavar="NAME", help="leave a sensor out (comma-separated, repeatable)")
     p.add_argument("--set", action="append", type=_override, metavar="KEY=VALUE",
                    help="a run option (aiding.nhc.sigma_lateral_mps=0.5) or gnss.sigma_scale=F (repeatable)")
+    p.add_argument("--true-noise", action="append", type=_override, metavar="KEY=VALUE",
+                   help="truth model for the actual-error sigmas: the true sigma of a run option's rows "
+                        "(aiding.nhc.sigma_lateral_mps=0.0145; 0 = exact), or =truth-rms / =truth to take it from the "
+                        "truth (docs/covariance.md#actual-error-truth-model-against-filter-model; repeatable)")
     p.add_argument("--trade", action="store_true", help="also a trade table: each sensor removed, GNSS 5x noisier")
     p.set_defaults(func=cmd_predict)

@@ -314,3 +314,154 @@ def test_affine_recursion_equals_loop():
         for k in range(M):
             ref.append(G[k] @ ref[-1] @ G[k].T + D[k])
         np.testing.assert_allclose(affine_recursion(G, D, np.eye(4)), np.array(ref), rtol=1e-10, atol=1e-12)
+
+
+# ---------------------------------------------------------------- actual error: truth model vs filter model
+def _unit_factor(key_dims: list[tuple[int, np.ndarray]], rhs: np.ndarray) -> gtsam.JacobianFactor:
+    """A whitened factor on ``(key, A)`` pairs with unit noise."""
+    if len(key_dims) == 1:
+        (k, A), = key_dims
+        return gtsam.JacobianFactor(k, A, rhs, gtsam.noiseModel.Unit.Create(len(rhs)))
+    (k1, A1), (k2, A2) = key_dims
+    return gtsam.JacobianFactor(k1, A1, k2, A2, rhs, gtsam.noiseModel.Unit.Create(len(rhs)))
+
+
+def test_actual_error_random_constant_closed_form():
+    """x constant, y_i = x + v_i (N times), assumed sigma a, true sigma t: the estimator's own variance is
+    a^2/N, its actual one t^2/N; a known error u_i on the rows biases it by mean(u)."""
+    from fgnav.covariance.actual import Rows, System, correction_blocks
+
+    N, a, t = 40, 0.3, 0.07
+    lin = gtsam.GaussianFactorGraph()
+    for _ in range(N):
+        lin.push_back(_unit_factor([(0, np.array([[1.0 / a]]))], np.zeros(1)))
+    values = gtsam.Values()
+    values.insert(0, np.zeros(1))
+    system = System(lin, values)
+    facs = [lin.at(i) for i in range(N)]
+    u = np.linspace(-0.05, 0.12, N)
+    C, b = correction_blocks(system, Rows(system.factor_rows(facs, [0]), np.full(N, (t / a) ** 2), u / a),
+                             np.array([[0]]), chunk=7)
+    P = a**2 / N
+    assert P - C[0, 0, 0] == pytest.approx(t**2 / N, rel=1e-10)
+    assert b[0, 0] == pytest.approx(np.mean(u), rel=1e-10)
+
+
+def test_actual_error_equals_dense_sandwich():
+    """A random sparse problem of 12 variables (some 3-D, some 1-D), 20 rows with a true noise that differs
+    (some exact, some larger than assumed) and a known signal on them: the chunked sparse correction
+    against the dense ``P J^T S J P + b b^T`` with ``P = (J^T J)^-1``."""
+    from fgnav.covariance.actual import Rows, System, correction_blocks
+
+    rng = np.random.default_rng(5)
+    dims = [3 if k % 3 else 1 for k in range(12)]
+    values = gtsam.Values()
+    for k, d in enumerate(dims):
+        values.insert(k, np.zeros(d))
+    off = np.concatenate([[0], np.cumsum(dims)])
+    n = off[-1]
+    lin, dense = gtsam.GaussianFactorGraph(), []
+    for k in range(12):  # a prior on each, and a chain between neighbours
+        A = rng.normal(size=(dims[k], dims[k])) + 3 * np.eye(dims[k])
+        lin.push_back(_unit_factor([(k, A)], np.zeros(dims[k])))
+        row = np.zeros((dims[k], n))
+        row[:, off[k]:off[k + 1]] = A
+        dense.append(row)
+    d_facs, d_rows = [], []
+    for k in range(11):
+        m = 2
+        A1, A2 = rng.normal(size=(m, dims[k])), rng.normal(size=(m, dims[k + 1]))
+        f = _unit_factor([(k, A1), (k + 1, A2)], np.zeros(m))
+        lin.push_back(f)
+        row = np.zeros((m, n))
+        row[:, off[k]:off[k + 1]], row[:, off[k + 1]:off[k + 2]] = A1, A2
+        dense.append(row)
+        if k < 10:
+            d_facs.append(f)
+            d_rows.append(row[[1]])  # the second row of the first ten chain factors
+    J = np.vstack(dense)
+    Jd = np.vstack(d_rows)
+    s = rng.choice([0.0, 0.25, 2.0], size=len(Jd))
+    u = rng.normal(size=len(Jd))
+    system = System(lin, values)
+    blocks = np.array([np.arange(off[k], off[k] + 3) for k in (1, 2, 4, 5)])
+    C, b = correction_blocks(system, Rows(system.factor_rows(d_facs, [1]), s, u), blocks, chunk=3)
+    P = np.linalg.inv(J.T @ J)
+    P_act = P - P @ Jd.T @ np.diag(1 - s) @ Jd @ P
+    bias = P @ Jd.T @ u
+    for i, idx in enumerate(blocks):
+        np.testing.assert_allclose(P[np.ix_(idx, idx)] - C[i], P_act[np.ix_(idx, idx)], rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(b[i], bias[idx], rtol=1e-9, atol=1e-12)
+    # the sandwich written out, S as a full diagonal over all rows of J
+    S = np.ones(len(J))
+    S[[sum(len(x) for x in dense[:12 + k]) + 1 for k in range(10)]] = s
+    np.testing.assert_allclose(P_act, P @ J.T @ np.diag(S) @ J @ P, rtol=1e-9, atol=1e-12)
+
+
+def test_nhc_true_velocity_from_truth_csv(short_drive):
+    """The truth model's NHC error: the block's residual at the true state and mounting equals the IMU
+    velocity turned into vehicle axes straight from truth.csv and truth_odometer.csv (NHC point at the IMU)."""
+    import pandas as pd
+
+    from fgnav.covariance.predict import truth_values
+    from fgnav.covariance.truth_model import nhc_true_velocity
+    from fgnav.graph.problem import Problem
+    from fgnav.io.dataset import read_dataset
+    from fgnav.options import RunOptions
+    from fgnav.sensors.odometer import R_vb
+    from fgnav.transform import euler_to_R_nb
+
+    rec = read_dataset(short_drive)
+    problem = Problem(rec, RunOptions(progress=False))
+    values = truth_values(problem, rec)
+    block = problem.block("nhc")
+    assert np.allclose(block.point_b, 0.0)
+    u = nhc_true_velocity(problem, values, rec)
+    tr = pd.read_csv(Path(short_drive) / "truth.csv").set_index("t_s")
+    to = pd.read_csv(Path(short_drive) / "truth_odometer.csv").set_index("t_s")
+    t = np.round(problem.t_kf[block.kf], 6)
+    tr, to = tr.loc[t], to.loc[t]
+    R_nb = euler_to_R_nb(tr.roll_deg.to_numpy(), tr.pitch_deg.to_numpy(), tr.heading_deg.to_numpy())
+    v_b = np.einsum("kji,kj->ki", R_nb, tr[["ve_mps", "vn_mps", "vu_mps"]].to_numpy())
+    v_v = np.einsum("kij,kj->ki", R_vb(np.radians(to.mount_pitch_deg.to_numpy()), np.radians(to.mount_heading_deg.to_numpy())), v_b)
+    np.testing.assert_allclose(u, v_v[:, 1:], atol=1e-9)
+    assert np.sqrt(np.mean(u[:, 0] ** 2)) > 5 * np.sqrt(np.mean(u[:, 1] ** 2))  # slip: lateral, hardly vertical
+
+
+def test_predict_actual_error(short_drive):
+    """True noise equal to the assumed one leaves the sigmas as they are; a lateral NHC noise smaller than
+    assumed makes the actual heading error smaller than the estimator's own sigma, never larger."""
+    from fgnav.covariance.predict import group_rms, predict
+    from fgnav.covariance.truth_model import TrueNoise
+    from fgnav.io.dataset import read_dataset
+    from fgnav.options import RunOptions
+
+    rec = read_dataset(short_drive)
+    opts = RunOptions(progress=False)
+    nav, _, _, same = predict(rec, opts, [TrueNoise.parse("aiding.nhc.sigma_lateral_mps", 0.1),
+                                          TrueNoise.parse("aiding.nhc.sigma_vertical_mps", 0.1)])
+    for c in ("sigma_e_m", "sigma_u_m", "sigma_vn_mps", "sigma_pitch_deg", "sigma_heading_deg"):
+        np.testing.assert_allclose(same.nav[c], nav[c], rtol=1e-6)
+    _, _, _, act = predict(rec, opts, [TrueNoise.parse("aiding.nhc.sigma_lateral_mps", 0.02)])
+    a, c = group_rms(act.nav), group_rms(nav)
+    assert a["heading_deg"] < 0.98 * c["heading_deg"]
+    assert all(act.nav[k].le(nav[k] * (1 + 1e-9)).all() for k in ("sigma_heading_deg", "sigma_ve_mps", "sigma_roll_deg"))
+    with pytest.raises(ConfigError, match="not a key of the truth model"):
+        TrueNoise.parse("gnss.sigma_scale", 1.0)
+    with pytest.raises(ConfigError, match=">= 0"):
+        TrueNoise.parse("aiding.nhc.sigma_lateral_mps", -1)
+
+
+def test_cli_predict_true_noise(short_drive, tmp_path, capsys):
+    import pandas as pd
+
+    from fgnav.cli import main
+
+    assert main(["predict", str(short_drive), "--true-noise", "aiding.nhc.sigma_lateral_mps=truth",
+                 "--true-noise", "aiding.nhc.sigma_vertical_mps=0", "--out", str(tmp_path)]) == 0
+    out = capsys.readouterr().out
+    assert "actual error" in out and "RMS of the true error on those rows: aiding.nhc.sigma_lateral_mps" in out
+    tab = pd.read_csv(tmp_path / "predicted_sigmas.csv")
+    assert {"sigma_heading_deg", "actual_sigma_heading_deg"} <= set(tab.columns)
+    assert main(["predict", str(short_drive), "--without", "nhc", "--true-noise", "aiding.nhc.sigma_lateral_mps=0"]) == 2
+    assert "nhc block is not in the problem" in capsys.readouterr().err

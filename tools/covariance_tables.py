@@ -166,9 +166,11 @@ def _cv_mean(x: np.ndarray, c: np.ndarray, ec: float) -> float:
     return float(np.mean(x) - beta * (np.mean(c) - ec))
 
 
-def predict_mc(seeds: int, duration: float, root: Path, without=(), overrides=()) -> None:
+def predict_mc(seeds: int, duration: float, root: Path, without=(), overrides=(), true_noise=(), first_seed: int = 0) -> None:
     """``without`` / ``overrides`` (``(key, value)``, as ``fgnav predict --set``) change the smoother
-    and the prediction alike, on the same simulated datasets (a cache per variant).
+    and the prediction alike, on the same simulated datasets (a cache per variant); ``true_noise``
+    (``(key, value)``, as ``fgnav predict --true-noise``) is the truth model of the actual-error
+    prediction, compared with the errors next to the estimator's own (as configured) sigma.
 
     The position groups are dominated by the receiver's slow bias (tau 600 s): a 600 s run holds about
     one independent draw of it, so the plain ratio over 20 seeds moves by about +-16 % with the draws
@@ -176,6 +178,7 @@ def predict_mc(seeds: int, duration: float, root: Path, without=(), overrides=()
     (its expectation is known exactly); both are printed.
     """
     from fgnav.covariance.predict import apply_overrides, group_sigmas, predict
+    from fgnav.covariance.truth_model import TrueNoise
     from fgnav.errors import FgnavError
     from fgnav.evaluate import error_table
     from fgnav.io.dataset import read_dataset
@@ -185,15 +188,18 @@ def predict_mc(seeds: int, duration: float, root: Path, without=(), overrides=()
     groups = ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg", "heading_deg")
     err2 = {g: [] for g in groups}
     sig2 = {g: [] for g in groups}
+    act2 = {g: [] for g in groups}
     ctrl = {g: [] for g in CONTROLS}
-    refused = []
-    for seed in range(seeds):
+    refused, cpu_s = [], []
+    variant = "".join(f"-{w}" for w in without) + "".join(f"-{k}={v}" for k, v in overrides)
+    truth = "".join(f"-{k}={v}" for k, v in true_noise)
+    for seed in range(first_seed, first_seed + seeds):
         d = _sim(seed, duration, root)
-        variant = "".join(f"-{w}" for w in without) + "".join(f"-{k}={v}" for k, v in overrides)
-        cache = d / f"predict_mc{variant}.npz"  # per-seed squared errors and predicted variances (re-runs are instant)
-        if not cache.exists():
-            rec, opts = apply_overrides(read_dataset(d), RunOptions(progress=False), list(overrides))
-            opts.without = sorted(set(opts.without) | set(without))
+        run_cache = d / f"predict_mc_run{variant}.npz"  # per-seed squared errors (re-runs are instant)
+        pred_cache = d / f"predict_mc_pred{variant}{'-truth' + truth if truth else ''}.npz"
+        rec, opts = apply_overrides(read_dataset(d), RunOptions(progress=False), list(overrides))
+        opts.without = sorted(set(opts.without) | set(without))
+        if not run_cache.exists():
             try:
                 sol, _ = run(rec, options=opts)
             except FgnavError as err:  # the pipeline refused the dataset: counted and reported, not averaged
@@ -201,36 +207,48 @@ def predict_mc(seeds: int, duration: float, root: Path, without=(), overrides=()
                 refused.append(seed)
                 continue
             e = error_table(sol.navigation_table(), rec.truth)
-            nav, _, _ = predict(rec, opts)
-            gs = group_sigmas(nav)
-            rows = e["row"].to_numpy()
             err = {"horizontal_m": e.err_e_m**2 + e.err_n_m**2, "vertical_m": e.err_u_m**2,
                    "velocity_mps": e.err_ve_mps**2 + e.err_vn_mps**2 + e.err_vu_mps**2,
                    "roll_deg": e.err_roll_deg**2, "pitch_deg": e.err_pitch_deg**2, "heading_deg": e.err_heading_deg**2}
-            np.savez(cache, **{f"e_{g}": np.asarray(err[g]) for g in groups}, **{f"s_{g}": gs[g][rows] ** 2 for g in groups})
-        z = np.load(cache)
+            np.savez(run_cache, rows=e["row"].to_numpy(), **{f"e_{g}": np.asarray(err[g]) for g in groups})
+        z = np.load(run_cache)
+        if not pred_cache.exists():
+            tn = [TrueNoise.parse(k, v) for k, v in true_noise]
+            out = predict(rec, opts, tn or None)
+            gs = group_sigmas(out[0])
+            ga = group_sigmas(out[3].nav) if tn else gs
+            np.savez(pred_cache, cpu_s=out[3].cpu_s if tn else 0.0,
+                     **{f"s_{g}": gs[g][z["rows"]] ** 2 for g in groups}, **{f"a_{g}": ga[g][z["rows"]] ** 2 for g in groups})
+        p = np.load(pred_cache)
+        cpu_s.append(float(p["cpu_s"]))
         for g in groups:
             err2[g].append(z[f"e_{g}"])
-            sig2[g].append(z[f"s_{g}"])
+            sig2[g].append(p[f"s_{g}"])
+            act2[g].append(p[f"a_{g}"])
         for g, v in _controls(d).items():
             ctrl[g].append(v)
-        print(f"  seed {seed}: horizontal RMS {np.sqrt(np.mean(err2['horizontal_m'][-1])):.3f} m, predicted "
-              f"{np.sqrt(np.mean(sig2['horizontal_m'][-1])):.3f} m", flush=True)
+        print(f"  seed {seed}: heading RMS {np.sqrt(np.mean(err2['heading_deg'][-1])):.4f} deg, predicted "
+              f"{np.sqrt(np.mean(sig2['heading_deg'][-1])):.4f} as configured, {np.sqrt(np.mean(act2['heading_deg'][-1])):.4f} "
+              f"actual", flush=True)
     n = len(err2[groups[0]])
     rng = np.random.default_rng(0)
     boot = rng.integers(0, n, size=(2000, n))  # resample whole seeds: errors within a run are correlated
-    print(f"car-s1 {duration:g} s, {n} seeds ({len(refused)} refused by fgnav run: {refused}): RMS error over seeds and "
-          f"keyframes vs RMS predicted sigma (95 % interval of the ratio from resampling the seeds); position groups "
-          f"also with the realised receiver bias as control variate")
-    print(f"{'group':14s} {'RMS error':>11s} {'predicted':>11s} {'ratio':>7s} {'95 % interval':>16s} "
-          f"{'ratio (cv)':>11s} {'95 % interval':>16s} {'bias RMS / sigma':>17s}")
+    print(f"car-s1 {duration:g} s, seeds {first_seed}-{first_seed + seeds - 1}: {n} used ({len(refused)} refused by fgnav "
+          f"run: {refused}); truth model {dict(true_noise) or 'none'} (actual-error CPU {np.median(cpu_s):.1f} s per "
+          f"seed, median).  RMS error over seeds and keyframes vs RMS predicted sigma, as configured and actual "
+          f"(95 % interval of the ratio from resampling the seeds); position groups also with the realised receiver "
+          f"bias as control variate (against the actual prediction)")
+    print(f"{'group':14s} {'RMS error':>11s} {'configured':>11s} {'ratio':>7s} {'95 % interval':>16s} {'actual':>11s} "
+          f"{'ratio':>7s} {'95 % interval':>16s} {'ratio (cv)':>11s} {'95 % interval':>16s} {'bias RMS / sigma':>17s}")
     for g in groups:
         me = np.array([x.mean() for x in err2[g]])  # each seed has the same keyframes
-        ms = np.array([x.mean() for x in sig2[g]])
-        e, s = np.sqrt(me.mean()), np.sqrt(ms.mean())
-        r = np.sqrt(me[boot].mean(axis=1) / ms[boot].mean(axis=1))
-        lo, hi = np.percentile(r, [2.5, 97.5])
-        line = f"{g:14s} {e:11.4g} {s:11.4g} {e / s:7.3f}      [{lo:.3f}, {hi:.3f}]"
+        line = f"{g:14s} {np.sqrt(me.mean()):11.4g}"
+        for pred in (sig2[g], act2[g]):
+            ms = np.array([x.mean() for x in pred])
+            s = np.sqrt(ms.mean())
+            r = np.sqrt(me[boot].mean(axis=1) / ms[boot].mean(axis=1))
+            lo, hi = np.percentile(r, [2.5, 97.5])
+            line += f" {s:11.4g} {np.sqrt(me.mean()) / s:7.3f}      [{lo:.3f}, {hi:.3f}]"
         if g in ctrl:
             c = np.array([v[0] for v in ctrl[g]])
             ec = ctrl[g][0][1]
@@ -268,14 +286,23 @@ def main() -> None:
     ap.add_argument("--without", default="", help="predict-mc: sensors left out of the smoother and the prediction (comma-separated)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="predict-mc: a run option for the smoother and the prediction (as fgnav predict --set)")
+    ap.add_argument("--true-noise", action="append", default=None, metavar="KEY=VALUE",
+                    help="predict-mc: the truth model of the actual-error prediction (as fgnav predict --true-noise; "
+                         "default: the NHC's lateral and vertical rows from the truth, 'none' for no truth model)")
+    ap.add_argument("--first-seed", type=int, default=0, help="predict-mc: the first seed (seeds first .. first + seeds - 1)")
     a = ap.parse_args()
     root = Path(a.work)
     root.mkdir(parents=True, exist_ok=True)
+    without = [w for w in a.without.split(",") if w]
+    if a.true_noise is None:  # the NHC's rows from the truth, unless the NHC is left out
+        true_noise = [] if "nhc" in without else [("aiding.nhc.sigma_lateral_mps", "truth"), ("aiding.nhc.sigma_vertical_mps", "truth")]
+    else:
+        true_noise = [] if a.true_noise == ["none"] else [_override(x) for x in a.true_noise]
     todo = ["textbook", "coloured", "gaps", "speed", "trade", "predict-mc"] if a.what == "all" else [a.what]
     for w in todo:
         {"textbook": textbook, "coloured": coloured, "speed": speed,
-         "gaps": lambda: gaps(root), "predict-mc": lambda: predict_mc(a.seeds, a.duration, root, [w for w in a.without.split(",") if w],
-                                         [_override(x) for x in a.set]),
+         "gaps": lambda: gaps(root), "predict-mc": lambda: predict_mc(a.seeds, a.duration, root, without, [_override(x) for x in a.set],
+                                         true_noise, a.first_seed),
          "trade": lambda: trade(a.duration, root)}[w]()
         print()
 

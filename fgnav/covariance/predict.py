@@ -21,6 +21,7 @@ a run option (``aiding.nhc.sigma_lateral_mps=0.5``) or scale the GNSS sigmas (``
 from __future__ import annotations
 
 import dataclasses
+from dataclasses import dataclass
 
 import gtsam
 import numpy as np
@@ -119,8 +120,10 @@ def _truth_bias(rec: Recording, t_s: np.ndarray) -> np.ndarray:
     return np.stack([np.interp(t_s, df["t_s"].to_numpy(), df[c].to_numpy()) for c in cols], axis=1)
 
 
-def predict(rec: Recording, options: RunOptions | None = None):
-    """The navigation table (``trajectory.csv`` columns, sigmas of the truth-linearised problem) and the Problem."""
+def predict(rec: Recording, options: RunOptions | None = None, true_noise=None):
+    """The navigation table (``trajectory.csv`` columns, sigmas of the truth-linearised problem), the
+    Solution and the Problem; with ``true_noise`` (a list of
+    :class:`~fgnav.covariance.truth_model.TrueNoise`) also an :class:`ActualError` as a fourth item."""
     from ..graph.problem import Problem
     from ..solvers.batch import extract_solution
 
@@ -131,7 +134,54 @@ def predict(rec: Recording, options: RunOptions | None = None):
     values = truth_values(problem, rec)
     graph = problem.graph(values)
     sol = extract_solution(problem, graph, values, marginals=True)
-    return sol.navigation_table(), sol, problem
+    if true_noise is None:
+        return sol.navigation_table(), sol, problem
+    return sol.navigation_table(), sol, problem, actual_error(problem, graph, values, sol, rec, options, true_noise)
+
+
+@dataclass
+class ActualError:
+    """The actual-error prediction: ``nav`` has the columns of ``trajectory.csv`` with the root mean
+    squared error expected of the estimator under the truth model as its sigmas (the ``rho_*`` are the
+    correlations of that mean squared error); ``true_rms`` the RMS of the true error on the rows that
+    were derived from the truth, per key; ``cpu_s`` the cost of the correction."""
+
+    nav: pd.DataFrame
+    true_rms: dict[str, float]
+    cpu_s: float
+
+
+def actual_error(problem, graph, values, sol, rec: Recording, options: RunOptions, true_noise) -> ActualError:
+    """Mean squared error per keyframe under the truth model (:mod:`fgnav.covariance.actual`)."""
+    import resource
+
+    from .actual import Rows, System, correction_blocks
+    from .truth_model import row_models
+
+    def cpu() -> float:
+        r = resource.getrusage(resource.RUSAGE_SELF)
+        return r.ru_utime + r.ru_stime
+
+    c0 = cpu()
+    system = System(graph.linearize(values), values)
+    models = row_models(list(true_noise), problem, values, rec, options)
+    blocks = np.array([np.concatenate([system.columns(X(i)), system.columns(V(i))]) for i in range(problem.K)])
+    C = np.zeros((problem.K, 9, 9))
+    b = np.zeros((problem.K, 9))
+    true_rms = {}
+    for m in models:
+        block = problem.block(m.block)
+        factors = [f.linearize(values) for f in block.linearized_factors(values, 0, problem.K - 1)]
+        Cm, bm = correction_blocks(system, Rows(system.factor_rows(factors, m.rows), m.s, m.u), blocks)
+        C += Cm
+        b += bm
+        true_rms.update(m.true_rms)
+    mse = np.zeros((problem.K, 9, 9))
+    mse[:, :6, :6] = sol.P_pose
+    mse[:, 6:, 6:] = sol.P_vel
+    mse += -C + b[:, :, None] * b[:, None, :]
+    act = dataclasses.replace(sol, P_pose=mse[:, :6, :6].copy(), P_vel=mse[:, 6:, 6:].copy())
+    return ActualError(act.navigation_table(), true_rms, cpu() - c0)
 
 
 def group_sigmas(nav: pd.DataFrame) -> dict[str, np.ndarray]:
