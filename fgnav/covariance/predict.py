@@ -15,6 +15,11 @@ Robust weights are all 1 (no residual is looked at); epochs that quality control
 solve are left out as ``fgnav run`` would.  The preintegrated IMU is the recording's own (its noise
 moves the Jacobians by far less than the sigmas, and the noise settings are the dataset's).
 
+With a truth model of the noise (``true_noise``, :mod:`fgnav.covariance.truth_model`), the same
+linearisation also gives the *actual* error of that estimator when its noise settings are not the
+true noise (:mod:`fgnav.covariance.actual`): the estimator's own sigmas are what a consistent smoother
+reports, the actual ones what it really achieves (docs/covariance.md, "Actual error").
+
 Trade studies change the problem before it is built: ``without`` leaves a sensor out, overrides set
 a run option (``aiding.nhc.sigma_lateral_mps=0.5``) or scale the GNSS sigmas (``gnss.sigma_scale=5``).
 """
