@@ -4,12 +4,16 @@
     .venv/bin/python tools/covariance_tables.py coloured     # scan and graph vs Riccati + RTS, 10 Hz over 2 h
     .venv/bin/python tools/covariance_tables.py gaps         # 2, 4, 6, 10 min gaps: peak sigmas
     .venv/bin/python tools/covariance_tables.py speed        # 2 h at 10 Hz of a 10-state model
-    .venv/bin/python tools/covariance_tables.py predict-mc --seeds 20 --duration 300   # car-s1
+    .venv/bin/python tools/covariance_tables.py predict-mc --seeds 20 --duration 600   # car-s1
+    .venv/bin/python tools/covariance_tables.py predict-mc --seeds 20 --first-seed 100 --duration 600 \
+        --set aiding.nhc.sigma_lateral_mps=0.02 --true-noise aiding.nhc.sigma_lateral_mps=truth-rms
     .venv/bin/python tools/covariance_tables.py trade --duration 300                   # car-s1
 
 The Monte Carlo part simulates each seed of car-s1 (50 Hz IMU), smooths it with ``fgnav run``'s
 pipeline, and compares the RMS errors over all seeds and keyframes with the RMS of the sigmas that
-``fgnav predict`` gives for the same seed (no optimisation, truth linearisation).
+``fgnav predict`` gives for the same seed (no optimisation, truth linearisation): the estimator's own
+(as configured) and its actual error under the truth model (``--true-noise``, by default the NHC's
+lateral and vertical rows from the truth; docs/covariance.md, "Actual error").
 """
 from __future__ import annotations
 
