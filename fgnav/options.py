@@ -153,6 +153,12 @@ class RangeOptions(_Strict):
     #: 3-D snapshot fixes from near-coplanar beacons have a mirror solution about their mean height:
     #: "any" takes the better fit, "above"/"below" the side the vehicle is on (aircraft over ground stations)
     fix_side: Literal["any", "above", "below"] = "any"
+    #: "interpolate": ranges at their own time stamps tied to the two neighbouring keyframes by the motion
+    #: model, keyframes every keyframe_interval_s; "keyframe": a keyframe at every range epoch; "auto":
+    #: interpolate when the range epochs come more often than keyframe_interval_s (docs/ranges.md)
+    timing: Literal["auto", "interpolate", "keyframe"] = "auto"
+    #: keyframe grid when the ranges are interpolated [s]
+    keyframe_interval_s: float = Field(default=0.1, gt=0)
 
 
 class KinematicOptions(_Strict):

@@ -29,15 +29,16 @@ def robot_truth(duration_s: float = 60.0, rate_hz: float = 10.0):
 
 def robot_dataset(folder, duration_s: float = 60.0, seed: int = 0, sigma_range_m: float = 0.05, sigma_wheel_mps: float = 0.01,
                   outlier_fraction: float = 0.0, outlier_m: float = 2.0, offset_m: float = 0.0, beacons: str = "known",
-                  offset_per: str = "none", wheel_noise: bool = True) -> Path:
-    """Write a 2-D range + wheel-odometry dataset with truth; ranges cycle through four beacons at 10 Hz.
+                  offset_per: str = "none", wheel_noise: bool = True, rate_hz: float = 10.0) -> Path:
+    """Write a 2-D range + wheel-odometry dataset with truth; ranges cycle through four beacons at
+    ``rate_hz`` (one beacon per stamp: 10 Hz, or 40 Hz for 10 Hz per beacon each at its own stamp).
 
     ``beacons``: ``known``, ``uncertain`` (positions perturbed by 0.2 m, prior sigma 0.2 m) or ``unknown``.
     """
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
-    t, x, y, psi, vl, vr, b = robot_truth(duration_s)
+    t, x, y, psi, vl, vr, b = robot_truth(duration_s, rate_hz)
     B = np.array([bb[1:] for bb in BEACONS])
     j = np.arange(len(t)) % len(BEACONS)
     rho = np.hypot(x - B[j, 0], y - B[j, 1])

@@ -34,15 +34,17 @@ from __future__ import annotations
 
 import numpy as np
 
-from ..transform import skew
-
 #: below this rotation angle the SO(3) Jacobians use their Taylor series [rad]
 _SMALL = 1e-5
 
 
 def _skew_n(w: np.ndarray) -> np.ndarray:
-    """``(N, 3, 3)`` cross-product matrices of ``(N, 3)`` vectors."""
-    return np.stack([skew(x) for x in w]) if len(w) else np.zeros((0, 3, 3))
+    """``(N, 3, 3)`` cross-product matrices of ``(N, 3)`` vectors (:func:`fgnav.transform.skew`, vectorised)."""
+    w = np.asarray(w, float).reshape(-1, 3)
+    W = np.zeros((len(w), 3, 3))
+    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
+    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
+    return W
 
 
 def so3_exp(w: np.ndarray) -> np.ndarray:

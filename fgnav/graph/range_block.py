@@ -40,6 +40,7 @@ from .keyframes import index_of
 from .linear import linear_container, robust_weight
 from .range_init import BeaconInitialisation
 from .range_outputs import RangeOutputs
+from .range_timing import RangeTiming
 from .robust import kernel_from_options
 
 log = logging.getLogger("fgnav")
@@ -74,7 +75,7 @@ class RangeKalmanView:
         return len(self.cal_sigma)
 
 
-class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
+class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
     """Range, TOA or TDOA measurements to beacons.
 
     Parameters
@@ -130,6 +131,7 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
         self.init_sigma[unc] = np.max(self.prior_sigma[unc], axis=1)
         self._layout_calibration()
         self.epoch_t, self.epoch_of = np.unique(st.t_s, return_inverse=True)
+        self._choose_timing()
         self.weights = np.ones(len(st))
         self.kernel = kernel_from_options(self.opt)
         self.frame = rec.frame
@@ -183,6 +185,10 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
             raise ConfigError(f"ranges: {self.kind.upper()} measurements (a clock term per epoch"
                               f"{'' if self.kind == 'toa' else ', differences to a reference beacon'}) have no Kalman update; "
                               "only two-way ranges ('range') do")
+        if self.interpolated:
+            raise ConfigError("ranges at their own time stamps (ranging.ranges.timing: interpolate, or auto with range "
+                              "epochs denser than ranging.ranges.keyframe_interval_s) have no Kalman update; set "
+                              "ranging.ranges.timing: keyframe for the Kalman baselines (docs/ranges.md#ranges-at-their-own-time-stamps)")
         unknown = self.ids[self.status == "unknown"]
         if len(unknown):
             raise ConfigError(f"ranges: beacon(s) {', '.join(str(int(i)) for i in unknown)} of unknown position (range-only "
@@ -219,15 +225,11 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
         return None
 
     # ------------------------------------------------------------------ setup
-    def required_epochs(self) -> np.ndarray:
-        return self.epoch_t
-
     def attach(self, ctx) -> None:
         super().attach(ctx)
-        self.kf_of_epoch = index_of(ctx.t_kf, self.epoch_t)
-        self.kf = self.kf_of_epoch[self.epoch_of]
-        self._epoch_at_kf = np.full(ctx.K, -1)
-        self._epoch_at_kf[self.kf_of_epoch] = np.arange(len(self.epoch_t))
+        self._assign_keyframes(np.asarray(ctx.t_kf, float))
+        if not self.interpolated:
+            index_of(ctx.t_kf, self.epoch_t)  # every epoch is a keyframe (raises otherwise)
         if self.kernel.gnc:
             need = self.kernel.max_steps() + 4
             if ctx.opt.solver.max_outer_iterations < need:
@@ -259,21 +261,20 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
         return ok
 
     def rows(self, i0: int, i1: int) -> np.ndarray:
-        """Usable measurements whose keyframe lies in ``[i0, i1]``."""
-        return np.flatnonzero(self.usable() & (self.kf >= i0) & (self.kf <= i1))
+        """Usable measurements whose keyframe (both keyframes, when interpolated) lies in ``[i0, i1]``."""
+        return np.flatnonzero(self.usable() & (self.kf >= i0) & (self.kf2 <= i1))
 
     def evaluate(self, values, rows: np.ndarray) -> dict:
         """Residuals [m] (predicted minus measured) and Jacobians at ``values`` for measurements ``rows``.
 
-        Returns a dict with ``r`` (N,), ``J_x`` (N,6) w.r.t. the pose ``[dtheta, dp]``, ``J_b1``,
+        Returns a dict with ``r`` (N,), ``J_x`` (N,6) w.r.t. the pose ``[dtheta, dp]`` at the stamp, ``J_b1``,
         ``J_b2`` (N,dims) w.r.t. the beacon and the reference beacon, ``J_cal`` (N,n_cal), ``J_clock``
-        (N,) and ``pred`` (N,) [m].
+        (N,) and ``pred`` (N,) [m]; ``mid`` (N,) marks the ranges between keyframes, for which
+        ``J_xi``, ``J_vi``, ``J_xj``, ``J_vj`` (rows of ``mid``) are the Jacobians w.r.t. the two
+        keyframes' poses and velocities.
         """
         st = self.stream
-        kf = self.kf[rows]
-        poses = [values.atPose3(X(int(i))) for i in kf]
-        R = np.array([q.rotation().matrix() for q in poses]).reshape(-1, 3, 3)
-        p = np.array([q.translation() for q in poses]).reshape(-1, 3)
+        R, p, mid, J_int = self._poses_at(values, rows)
         j1 = st.beacon[rows]
         b1 = self._beacon_w(values, j1)
         cal = self._calibration(values)
@@ -312,9 +313,13 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
             Jb1, Jb2, Jsc = J["beacon"], None, J["scale"]
             J_cal[oc1 >= 0, oc1[oc1 >= 0]] = 1.0
         J_cal[scol >= 0, scol[scol >= 0]] = Jsc[scol >= 0]
-        return {"r": r, "pred": r + z, "J_x": np.hstack([J["rot"], J["pos"]]), "J_b1": Jb1[:, : self.dims],
-                "J_b2": None if Jb2 is None else Jb2[:, : self.dims], "J_cal": J_cal,
-                "J_clock": np.ones(n) if self.kind == "toa" else None}
+        out = {"r": r, "pred": r + z, "J_x": np.hstack([J["rot"], J["pos"]]), "J_b1": Jb1[:, : self.dims],
+               "J_b2": None if Jb2 is None else Jb2[:, : self.dims], "J_cal": J_cal,
+               "J_clock": np.ones(n) if self.kind == "toa" else None, "mid": mid}
+        if J_int is not None:
+            ch = self._chain(out["J_x"][mid], R[mid], J_int)
+            out.update(J_xi=ch["x_i"], J_vi=ch["v_i"], J_xj=ch["x_j"], J_vj=ch["v_j"])
+        return out
 
     # ------------------------------------------------------------------ snapshot fixes
 
@@ -332,15 +337,9 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
         if self.kind == "toa":
             self._insert_clocks(values, i1)
 
-    def _antenna(self, values, kf: np.ndarray) -> np.ndarray:
-        poses = [values.atPose3(X(int(i))) for i in kf]
-        R = np.array([q.rotation().matrix() for q in poses]).reshape(-1, 3, 3)
-        p = np.array([q.translation() for q in poses]).reshape(-1, 3)
-        return self.model.antenna_w(R, p), R, p
-
     def _insert_clocks(self, values, i1: int) -> None:
         st = self.stream
-        rows = np.flatnonzero(self.usable() & (self.kf <= i1))
+        rows = np.flatnonzero(self.usable() & (self.kf2 <= i1))
         if not len(rows):
             return
         m_all = self.epoch_of[rows]
@@ -348,10 +347,10 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
         rows, m_all = rows[new], m_all[new]
         if not len(rows):
             return
-        have = np.array([values.exists(X(int(i))) for i in self.kf[rows]])
+        have = self._have_states(values, rows)
         est = np.zeros(len(rows))
         if have.any():
-            a, _, _ = self._antenna(values, self.kf[rows[have]])
+            a = self._antenna_rows(values, rows[have])
             rho, _ = self.model.geometry(np.broadcast_to(np.eye(3), (int(have.sum()), 3, 3)), a,
                                          self._beacon_w(values, st.beacon[rows[have]]))
             est[have] = st.range_m[rows[have]] - rho
@@ -393,36 +392,48 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
         if not len(rows):
             return []
         e = self.evaluate(values, rows)
-        st = self.stream
-        out = []
-        for n, k in enumerate(rows):
-            g = np.sqrt(self.weights[k]) / st.sigma_m[k]
+        mid = e["mid"]
+        out = self._interval_factors(values, rows, e) if mid.any() else []
+        for n in np.flatnonzero(~mid):
+            k = rows[n]
+            g = np.sqrt(self.weights[k]) / self.stream.sigma_m[k]
             keys = [X(int(self.kf[k]))]
             blocks = [e["J_x"][n][None, :] * g]
-            j1 = int(st.beacon[k])
-            if self.has_var[j1]:
-                keys.append(self.key_beacon(j1))
-                blocks.append(e["J_b1"][n][None, :] * g)
-            if self.kind == "tdoa":
-                j2 = int(st.ref[k])
-                if self.has_var[j2]:
-                    keys.append(self.key_beacon(j2))
-                    blocks.append(e["J_b2"][n][None, :] * g)
-            if self.n_cal and np.any(e["J_cal"][n] != 0):
-                keys.append(self.key_cal)
-                blocks.append(e["J_cal"][n][None, :] * g)
-            if self.kind == "toa":
-                keys.append(self.key_clock(int(self.epoch_of[k])))
-                blocks.append(np.array([[g]]))
+            pairs = self._other_blocks(e, rows, n, g)
+            keys += [p[0] for p in pairs]
+            blocks += [p[1] for p in pairs]
             out.append(linear_container(keys, blocks, np.array([e["r"][n] * g]), values))
         return out
+
+    def _other_blocks(self, e: dict, rows: np.ndarray, n: int, g: float) -> list:
+        """``(key, whitened 1 x d block)`` of row ``n`` of ``evaluate(rows)`` beyond the vehicle's states:
+        beacons with a variable, the calibration, the TOA clock."""
+        st = self.stream
+        k = rows[n]
+        keys, blocks = [], []
+        j1 = int(st.beacon[k])
+        if self.has_var[j1]:
+            keys.append(self.key_beacon(j1))
+            blocks.append(e["J_b1"][n][None, :] * g)
+        if self.kind == "tdoa":
+            j2 = int(st.ref[k])
+            if self.has_var[j2]:
+                keys.append(self.key_beacon(j2))
+                blocks.append(e["J_b2"][n][None, :] * g)
+        if self.n_cal and np.any(e["J_cal"][n] != 0):
+            keys.append(self.key_cal)
+            blocks.append(e["J_cal"][n][None, :] * g)
+        if self.kind == "toa":
+            keys.append(self.key_clock(int(self.epoch_of[k])))
+            blocks.append(np.array([[g]]))
+        return list(zip(keys, blocks, strict=True))
 
     # ------------------------------------------------------------------ robust weights and the outer loop
     def _all_rows(self, values) -> np.ndarray:
         rows = np.flatnonzero(self.usable())
         if not len(rows):
             return rows
-        return rows[[values.exists(X(int(i))) for i in self.kf[rows]]]
+        return rows[self._have_states(values, rows)]
 
     def update_weights(self, values) -> float:
         rows = self._all_rows(values)
@@ -452,8 +463,7 @@ class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
         rows = self._all_rows(values)
         if not len(rows):
             return None
-        kf = np.unique(self.kf[rows])
-        a, _, _ = self._antenna(values, kf)
+        a = self._antenna_rows(values, rows)
         js = [j for j in np.flatnonzero(self.has_var & self.ready) if values.exists(self.key_beacon(j))]
         b = self._beacon_w(values, np.array(js, dtype=int)) if js else np.zeros((0, 3))
         b = np.nan_to_num(b)

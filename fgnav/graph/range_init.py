@@ -6,7 +6,6 @@ from __future__ import annotations
 import logging
 
 import numpy as np
-from gtsam.symbol_shorthand import X
 
 from ..multilateration import fix_sigma, least_squares_fix, linear_fix, raim_fix, robust_fix
 
@@ -17,14 +16,15 @@ class BeaconInitialisation:
     """Snapshot fixes and the initialisation of unknown beacons (its attributes are the block's)."""
 
     def _snapshot_fixes(self) -> dict:
-        """Antenna positions from single epochs with enough ranges to positioned beacons (RAIM-checked)."""
+        """Antenna positions from single epochs (with ranges at their own stamps: the ranges nearest one
+        keyframe) with enough ranges to positioned beacons (RAIM-checked)."""
         st, out = self.stream, {}
         positioned = self.status != "unknown"
         clock = self.kind in ("toa", "tdoa")
         need = self.dims + (1 if clock else 0) + 1
-        order = np.argsort(self.epoch_of, kind="stable")
-        bounds = np.searchsorted(self.epoch_of[order], np.arange(len(self.epoch_t) + 1))
-        for m in range(len(self.epoch_t)):
+        order = np.argsort(self.fix_of, kind="stable")
+        bounds = np.searchsorted(self.fix_of[order], np.arange(len(self.fix_kf) + 1))
+        for m in range(len(self.fix_kf)):
             rows = order[bounds[m]:bounds[m + 1]]
             rows = rows[positioned[st.beacon[rows]]]
             if self.kind == "tdoa":
@@ -44,7 +44,7 @@ class BeaconInitialisation:
             if f.ok and np.all(np.isfinite(f.x)) and fix_sigma(f, self.dims) < 100.0 * float(np.median(s)):
                 a = np.zeros(3)
                 a[: self.dims] = f.x
-                out[int(self.kf_of_epoch[m])] = a
+                out[int(self.fix_kf[m])] = a
         return out
 
     def fix(self, i: int, R_wb: np.ndarray):
@@ -59,13 +59,13 @@ class BeaconInitialisation:
     def _init_beacon(self, values, j: int, i1: int, force: bool) -> None:
         """Initialise unknown beacon ``j`` by multilateration from the keyframes estimated so far."""
         st = self.stream
-        sel = np.flatnonzero(((st.beacon == j) | (st.ref == j)) & (self.kf <= i1))
-        sel = sel[[values.exists(X(int(i))) for i in self.kf[sel]]]
+        sel = np.flatnonzero(((st.beacon == j) | (st.ref == j)) & (self.kf2 <= i1))
+        sel = sel[self._have_states(values, sel)]
         if len(sel) < self.dims + 2:
             if force:
                 self._give_up(j, f"only {len(sel)} ranges to it")
             return
-        a, _, _ = self._antenna(values, self.kf[sel])
+        a = self._antenna_rows(values, sel)
         rng = st.range_m[sel].copy()
         good = np.ones(len(sel), bool)
         if self.kind == "toa":
