@@ -343,10 +343,13 @@ class RangeScaleConfig(_Strict):
     """Range scale factor (sound speed, clock rate, propagation speed) estimated as a state.
 
     The measured range is ``(1 + s) rho``; ``s`` has prior mean 0 and sigma ``sigma_ppm`` (1e-6).
+    By default one per sensor with a 10 % prior: real ranging reads several percent long or short
+    (GTSAM's Plaza sets 6-7 %), and a tight prior makes the offset and the beacons absorb it
+    (docs/ranges.md#range-calibration-defaults).
     """
 
-    per: Literal["none", "sensor", "beacon"] = "none"
-    sigma_ppm: float = Field(default=1000.0, gt=0)
+    per: Literal["none", "sensor", "beacon"] = "sensor"
+    sigma_ppm: float = Field(default=100000.0, gt=0)
 
 
 class BeaconEntry(_Strict):

@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .config import BeaconEntry, BeaconsFile, DatasetConfig, Origin, RangesConfig
+from .config import BeaconEntry, BeaconsFile, DatasetConfig, Origin, RangesConfig, RangeScaleConfig
 from .earth import LocalFrame
 from .io.ranges import Beacon, RangeStream
 from .recording import Recording
@@ -65,7 +65,8 @@ def dop_case(with_pseudolites: bool = True, sigma_m: float = 1.0, seed: int = 0,
     clock = np.repeat(rng.uniform(0.0, 3e5, epochs), n)
     z = np.linalg.norm(B[j] - rx, axis=1) + clock + rng.normal(0.0, sigma_m, len(j))
     entries = [BeaconEntry(id=k + 1, e_m=float(b[0]), n_m=float(b[1]), u_m=float(b[2])) for k, b in enumerate(B)]
-    rcfg = RangesConfig(measurement="toa", dimensions=3, beacons=BeaconsFile(beacons=entries))
+    # the textbook DOP has no calibration states: no range scale factor (the dataset default has one)
+    rcfg = RangesConfig(measurement="toa", dimensions=3, beacons=BeaconsFile(beacons=entries), scale=RangeScaleConfig(per="none"))
     cfg = DatasetConfig(name="pseudolite-s11", origin=Origin(lat_deg=45.0, lon_deg=10.0, h_m=100.0), ranges=rcfg)
     beacons = tuple(Beacon(k + 1, "known", b.copy(), None, None) for k, b in enumerate(B))
     stream = RangeStream(t, j.astype(np.int64), np.full(len(j), -1, np.int64), z, np.full(len(j), sigma_m), beacons,

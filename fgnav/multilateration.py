@@ -20,6 +20,10 @@ Estimators (all return a :class:`Fix`)
 - :func:`robust_fix`: iteratively reweighted least squares with a robust kernel of
   :mod:`fgnav.graph.robust`, optionally with graduated non-convexity (what fgnav's graph does per
   measurement, here for one epoch).
+- :func:`search_fixes`: every distinct local minimum of the robust (Huber) cost, found from the
+  intersections of range circles (2-D) or spheres (3-D) of well-spread measurements and refined by
+  IRLS: the initialisation of unknown beacons, which must see a mirror image as a second minimum
+  instead of walking into whichever is nearer to a closed-form start.
 - :func:`bayes_fix`: the Bayesian sum over outlier hypotheses (no outlier / measurement ``j`` is an
   outlier, uniform over ``outlier_span_m``), each solved by least squares, weighted by its posterior
   probability from the Laplace approximation of its marginal likelihood.  With the true outlier model
@@ -276,11 +280,12 @@ def raim_fix(points, z_m, sigma_m, dims: int = 3, clock: bool = False, alpha: fl
 
 
 def robust_fix(points, z_m, sigma_m, dims: int = 3, clock: bool = False, kernel: str = "tukey", threshold: float = 4.685,
-               gnc: bool = True, iterations: int = 50, side: str = "any") -> Fix:
-    """IRLS with a robust kernel (optionally GNC-annealed), started from least squares."""
+               gnc: bool = True, iterations: int = 50, side: str = "any", x0=None) -> Fix:
+    """IRLS with a robust kernel (optionally GNC-annealed), started from least squares (from the closed
+    form, or from ``x0``)."""
     z = np.asarray(z_m, float)
     s = np.asarray(sigma_m, float) * np.ones_like(z)
-    ls = least_squares_fix(points, z, s, dims, clock, side=side)
+    ls = least_squares_fix(points, z, s, dims, clock, x0=x0, side=side)
     if not ls.ok:
         return ls
     k = RobustKernel(kernel, threshold, gnc)
@@ -377,3 +382,158 @@ def fix_sigma(f: Fix, dims: int) -> float:
         return float("inf")
     ev = np.linalg.eigvalsh(f.P[:dims, :dims])
     return float(np.sqrt(max(ev.max(), 0.0)))
+
+
+# ---------------------------------------------------------------------------------------- global search
+
+def _spread(points: np.ndarray, n: int) -> np.ndarray:
+    """Indices of ``n`` well-spread points (farthest-point sampling from the first)."""
+    pick = [0]
+    d = np.linalg.norm(points - points[0], axis=1)
+    for _ in range(min(n, len(points)) - 1):
+        k = int(np.argmax(d))
+        if d[k] <= 0:
+            break
+        pick.append(k)
+        d = np.minimum(d, np.linalg.norm(points - points[k], axis=1))
+    return np.array(pick)
+
+
+def _circle_pairs(c: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Both intersections of every pair of circles (centres ``c`` (n,2), radii ``r``); circles that miss
+    each other (noise) give their points of closest approach."""
+    i, k = np.triu_indices(len(c), 1)
+    d = c[k] - c[i]
+    L = np.linalg.norm(d, axis=1)
+    ok = L > 1e-9
+    i, k, d, L = i[ok], k[ok], d[ok], L[ok]
+    e = d / L[:, None]
+    a = (r[i] ** 2 - r[k] ** 2 + L**2) / (2 * L)
+    h = np.sqrt(np.maximum(r[i] ** 2 - a**2, 0.0))
+    base = c[i] + a[:, None] * e
+    perp = np.column_stack([-e[:, 1], e[:, 0]])
+    return np.vstack([base + h[:, None] * perp, base - h[:, None] * perp])
+
+
+def _sphere_triplets(c: np.ndarray, r: np.ndarray) -> np.ndarray:
+    """Both intersections of every triplet of spheres (centres ``c`` (n,3), radii ``r``) (trilateration);
+    spheres that miss each other give the point in the centres' plane."""
+    out = []
+    n = len(c)
+    for a in range(n):
+        for b in range(a + 1, n):
+            for q in range(b + 1, n):
+                p1, p2, p3 = c[a], c[b], c[q]
+                dd = np.linalg.norm(p2 - p1)
+                if dd < 1e-9:
+                    continue
+                ex = (p2 - p1) / dd
+                i = float(ex @ (p3 - p1))
+                ey = p3 - p1 - i * ex
+                j = float(np.linalg.norm(ey))
+                if j < 1e-9:
+                    continue
+                ey /= j
+                ez = np.cross(ex, ey)
+                x = (r[a] ** 2 - r[b] ** 2 + dd**2) / (2 * dd)
+                y = (r[a] ** 2 - r[q] ** 2 + i * i + j * j) / (2 * j) - i * x / j
+                z = np.sqrt(max(r[a] ** 2 - x * x - y * y, 0.0))
+                out += [p1 + x * ex + y * ey + z * ez, p1 + x * ex + y * ey - z * ez]
+    return np.array(out).reshape(-1, 3)
+
+
+def _huber_cost(points, z, s, x: np.ndarray, k: float) -> np.ndarray:
+    """Huber cost (chi-square units: ``d^2`` inside ``k``, ``2 k d - k^2`` beyond) of points ``x`` (C, dims)."""
+    rho = np.linalg.norm(x[:, None, :] - points[None, :, :], axis=2)
+    d = np.abs(rho - z[None, :]) / s[None, :]
+    return np.sum(np.where(d <= k, d * d, 2 * k * d - k * k), axis=1)
+
+
+def search_fixes(points, z_m, sigma_m, dims: int = 3, threshold: float = 3.0, seeds: int | None = None,
+                 refine: int = 8) -> list[Fix]:
+    """Every distinct local minimum of the Huber cost of a point seen at ranges ``z_m`` from ``points``.
+
+    Candidates are the intersections of the range circles (2-D: every pair of ``seeds`` well-spread
+    measurements, 12 by default) or spheres (3-D: every triplet of 8); the ``refine`` cheapest
+    candidates at least 20 range sigmas apart are refined by Huber IRLS, and minima that end within
+    10 range sigmas of a better one are merged.  Returns the minima best first; ``chi2`` is the Huber
+    cost, ``dof`` the ranges less the unknowns, ``P`` the covariance at the minimum.
+
+    Why: started from a closed form (or any single point), a local solver walks into the nearer
+    minimum, and ranges from a nearly straight track have two of about equal cost, mirror images about
+    the track.  The caller compares the best two (:func:`ambiguity`).
+    """
+    b = _prep(points, dims)
+    z = np.asarray(z_m, float)
+    s = np.asarray(sigma_m, float) * np.ones_like(z)
+    if len(z) < dims + 1:
+        return []
+    n = seeds if seeds is not None else (12 if dims == 2 else 8)
+    pick = _spread(b, n)
+    cand = _circle_pairs(b[pick], z[pick]) if dims == 2 else _sphere_triplets(b[pick], z[pick])
+    if not len(cand):
+        return []
+    cost = np.concatenate([_huber_cost(b, z, s, cand[m:m + 256], threshold) for m in range(0, len(cand), 256)])
+    sig = float(np.median(s))
+    kern = RobustKernel("huber", threshold, False)
+    starts: list[np.ndarray] = []
+    for m in np.argsort(cost):
+        if all(np.linalg.norm(cand[m] - q) > 20.0 * sig for q in starts):
+            starts.append(cand[m])
+        if len(starts) >= refine:
+            break
+    minima: list[Fix] = []
+    for x0 in starts:
+        x, w, P = x0, np.ones_like(z), None
+        for _ in range(20):
+            w = kern.weights(np.abs(_chi2(b, z, s, dims, x, 0.0)))
+            x_new, _, P_new, _, ok = _gauss_newton(b, z, s, dims, False, x, 0.0, weights=w)
+            if not ok or P_new is None:
+                break
+            moved = float(np.max(np.abs(x_new - x)))
+            x, P = x_new, P_new
+            if moved < 1e-6 * (1.0 + float(np.max(np.abs(x)))):
+                break
+        if P is None:
+            continue
+        c = float(_huber_cost(b, z, s, x[None, :], threshold)[0])
+        minima.append(Fix(x, 0.0, P, c, len(z) - dims, w > 0.5, w, True, "", {"start": x0}))
+    minima.sort(key=lambda f: f.chi2)
+    out: list[Fix] = []
+    for f in minima:
+        if all(np.linalg.norm(f.x - g.x) > 10.0 * sig for g in out):
+            out.append(f)
+    return out
+
+
+def ambiguity(minima: list[Fix]) -> float:
+    """How much worse the second minimum of :func:`search_fixes` fits than the best, in chi-square
+    units after scaling by the best fit's cost per degree of freedom when that exceeds 1 (an
+    unmodelled range scale or offset inflates both costs alike); infinite with a single minimum.
+
+    ``2 ln 1000 = 13.8`` means the alternative is a thousand times less likely.
+    """
+    if len(minima) < 2:
+        return float("inf")
+    best = minima[0]
+    misfit = max(1.0, best.chi2 / max(best.dof, 1))
+    return (minima[1].chi2 - best.chi2) / misfit
+
+
+def track_bend(points, dims: int = 2) -> float:
+    """How far a track departs from a straight line: the RMS distance of ``points`` from their principal
+    axis over their extent along it (0 for a straight track; 2-D, or the horizontal part in 3-D).
+
+    Ranges from a straight track cannot tell a point from its mirror image about the track; a track
+    bent by less than the vehicle's own heading drift (wheel odometry: about a percent over tens of
+    metres) cannot either, whatever the range residuals say, because the track it is seen from is
+    uncertain by that much (measured on the mirror set of docs/ranges.md).
+    """
+    p = _prep(points, 2)
+    if len(p) < 3:
+        return 0.0
+    q = p - p.mean(axis=0)
+    _, sv, vt = np.linalg.svd(q, full_matrices=False)
+    along = q @ vt[0]
+    extent = float(np.ptp(along))
+    return float(sv[-1] / np.sqrt(len(p)) / extent) if extent > 0 else 0.0

@@ -153,6 +153,15 @@ class RangeOptions(_Strict):
     #: 3-D snapshot fixes from near-coplanar beacons have a mirror solution about their mean height:
     #: "any" takes the better fit, "above"/"below" the side the vehicle is on (aircraft over ground stations)
     fix_side: Literal["any", "above", "below"] = "any"
+    #: unknown beacons: "search" (every minimum of the robust range cost over the range circles, the best
+    #: taken once no other fits within init_ambiguity_chi2 of it, then GNC) or "closed_form" (closed-form
+    #: multilateration refined by Huber IRLS, which takes whichever mirror image is nearer)
+    beacon_init: Literal["search", "closed_form"] = "search"
+    #: "search": the second minimum must fit this much worse (chi-square; 2 ln 1000) before the best is taken
+    init_ambiguity_chi2: float = Field(default=13.8, gt=0)
+    #: "search": the track a beacon is seen from must bend by this much (RMS distance from its principal
+    #: axis over its extent) before the side of the track the beacon is on counts as known
+    init_min_bend: float = Field(default=0.02, ge=0)
     #: "interpolate": ranges at their own time stamps tied to the two neighbouring keyframes by the motion
     #: model, keyframes every keyframe_interval_s; "keyframe": a keyframe at every range epoch; "auto":
     #: interpolate when the range epochs come more often than keyframe_interval_s (docs/ranges.md)

@@ -72,7 +72,7 @@ def test_range_only_slam_is_initialised_without_guessing(tmp_path):
         assert h["rms_m"] < 0.05, seed
         be = beacon_errors(sol.tables["range_beacons"], {b[0]: b[1:] for b in BEACONS}, h["_align"])
         assert len(be) == 4 and max(be.values()) < 0.1, (seed, be)
-        assert any("initialised by multilateration" in d for d in summary["diagnostics"])
+        assert any("initialised by a global search over the range circles" in d for d in summary["diagnostics"])
 
 
 def test_range_offset_is_estimated_with_its_estimability(tmp_path):

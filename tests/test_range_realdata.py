@@ -53,5 +53,10 @@ def test_plaza_from_the_gtsam_package(tmp_path):
     # the converter measures the ranges' robust sigma against the reference (about 1.8 m for Plaza2):
     # the smoother with odometry must do better than one range
     assert h["rms_m"] < 1.8, h["rms_m"]
-    cal = sol.tables["range_calibration"].iloc[0]
-    assert 2.0 < cal["value"] < 3.6  # the +2.8 m common offset the converter finds against the reference
+    # the ranges read 7 % long against the reference (the converter's straight-line fit of range against
+    # reference distance): the default range scale (10 % prior) finds it, and the offset that took the
+    # +2.8 m median difference before (scale prior 1000 ppm) returns to the fit's
+    cal = sol.tables["range_calibration"].set_index("kind")
+    s_ref, o_ref = rep.figures["range_scale_vs_reference"], rep.figures["range_offset_vs_reference_m"]
+    assert abs(cal.loc["scale", "value"] * 1e-6 - s_ref) < 3 * cal.loc["scale", "sigma"] * 1e-6
+    assert abs(cal.loc["offset", "value"] - o_ref) < 3 * cal.loc["offset", "sigma"]

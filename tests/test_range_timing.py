@@ -65,6 +65,8 @@ def test_interval_factors_match_the_exact_residual(stamped):
     rb = prob.block("ranges")
     vals = _truth_values(prob)
     vals.insert(gtsam.symbol("n", 0), gtsam.imuBias.ConstantBias())
+    if rb.n_cal:  # the range scale (the dataset default) at 1 %: its Jacobian block is checked too
+        vals.insert(rb.key_cal, np.full(rb.n_cal, 0.01))
     i0, i1 = 100, 110
     rows = rb.rows(i0, i1)
     assert (rb.kf2[rows] != rb.kf[rows]).sum() >= 30
@@ -75,6 +77,8 @@ def test_interval_factors_match_the_exact_residual(stamped):
     for i in range(i0, i1 + 1):
         moved.update(X(i), vals.atPose3(X(i)).retract(rng.normal(0, scale, 6)))
         moved.update(V(i), vals.atVector(V(i)) + rng.normal(0, scale, 3))
+    if rb.n_cal:
+        moved.update(rb.key_cal, vals.atVector(rb.key_cal) + rng.normal(0, scale * 1e-2, rb.n_cal))
     lin = sum(f.error(moved) for f in factors)
     r = rb.evaluate(moved, rows)["r"] / rb.stream.sigma_m[rows]
     exact = 0.5 * float(np.sum(r**2))

@@ -493,8 +493,10 @@ class KinematicInitializer(GrowingWindows):
                            for i in range(i0, i1 + 1))
                 values.update(result)
                 dw = p.init_weights(values, i0, i1)
+                n_vars = values.size()
                 p.insert_block_initial(values, i0, i1)
-                if move < tol and dw < 1e-3:
+                # a variable added (a beacon initialised) is solved with the window before it ends
+                if move < tol and dw < 1e-3 and values.size() == n_vars:
                     break
             done = i1
             if self.progress is not None:

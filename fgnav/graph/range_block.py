@@ -332,8 +332,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
             if not values.exists(self.key_beacon(j)):
                 values.insert(self.key_beacon(j), self.b_w[j, : self.dims].copy())
         last = i1 >= self.ctx.K - 1
-        for j in np.flatnonzero(~self.ready):
-            self._init_beacon(values, int(j), i1, force=last)
+        self._init_beacons(values, i1, force=last)
         if self.kind == "toa":
             self._insert_clocks(values, i1)
 

@@ -201,8 +201,14 @@ def convert_plaza(which_or_path, out_dir, name: str | None = None, track_width_m
     mad = float(1.4826 * np.median(np.abs(res - med)))
     rep.findings.append(f"range minus reference distance: median {med:+.2f} m (a common offset), robust sigma {mad:.2f} m, "
                         f"{100 * np.mean(np.abs(res - med) > 5 * mad):.1f} % beyond 5 robust sigmas")
-    rep.assumptions.append(f"range sigma {sigma_range_m:g} m; a per-sensor range offset is estimated (prior sigma "
-                           f"{offset_sigma_m:g} m, mean 0)")
+    inl = np.abs(res - med) <= 5 * mad
+    sc, off = np.polyfit(rho[inl], res[inl], 1)
+    rep.findings.append(f"range = (1 + s) x reference distance + o over the ranges within 5 robust sigmas: scale "
+                        f"s = {sc:+.4f}, offset o = {off:+.2f} m")
+    rep.figures["range_scale_vs_reference"] = float(sc)
+    rep.figures["range_offset_vs_reference_m"] = float(off)
+    rep.assumptions.append(f"range sigma {sigma_range_m:g} m; a per-sensor range offset (prior sigma {offset_sigma_m:g} m, "
+                           "mean 0) and the dataset default range scale (per sensor, 10 %) are estimated")
     frame = LocalFrame(*PLAZA_ORIGIN)
     truth = _truth(frame, GT[:, 0], GT[:, 1], GT[:, 2], PLAZA_ORIGIN[2])
     rep.assumptions.append("GT positions are GPS (RTK) positions of the robot; its heading column is not used")
