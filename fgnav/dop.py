@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from .config import BeaconEntry, BeaconsFile, DatasetConfig, Origin, RangesConfig, RangeScaleConfig
+from .config import BeaconEntry, BeaconsFile, DatasetConfig, Origin, RangeScaleConfig, RangesConfig
 from .earth import LocalFrame
 from .io.ranges import Beacon, RangeStream
 from .recording import Recording
