@@ -147,8 +147,8 @@ class RangeOptions(_Strict):
     gnc: bool = False
     #: "as_given": beacons as beacons.yaml says; "unknown": estimate every beacon (range-only SLAM)
     beacons: Literal["as_given", "unknown"] = "as_given"
-    #: an unknown beacon is initialised (multilateration from the trajectory estimated so far) once the
-    #: predicted 1-sigma of that fix is below this many range sigmas and the geometry has no mirror ambiguity
+    #: an unknown beacon is initialised (from the trajectory estimated so far, see beacon_init) once the
+    #: predicted 1-sigma of its position is below this many range sigmas and the geometry has no mirror ambiguity
     init_max_sigma: float = Field(default=5.0, gt=0)
     #: 3-D snapshot fixes from near-coplanar beacons have a mirror solution about their mean height:
     #: "any" takes the better fit, "above"/"below" the side the vehicle is on (aircraft over ground stations)
