@@ -145,3 +145,26 @@ class RangeTiming:
                     blocks[key][r] += blk[0]
             out.append(linear_container(keys, [blocks[k] for k in keys], resid, values))
         return out
+
+    def _other_blocks(self, e: dict, rows: np.ndarray, n: int, g: float) -> list:
+        """``(key, whitened 1 x d block)`` of row ``n`` of ``evaluate(rows)`` beyond the vehicle's states:
+        beacons with a variable, the calibration, the TOA clock."""
+        st = self.stream
+        k = rows[n]
+        keys, blocks = [], []
+        j1 = int(st.beacon[k])
+        if self.has_var[j1]:
+            keys.append(self.key_beacon(j1))
+            blocks.append(e["J_b1"][n][None, :] * g)
+        if self.kind == "tdoa":
+            j2 = int(st.ref[k])
+            if self.has_var[j2]:
+                keys.append(self.key_beacon(j2))
+                blocks.append(e["J_b2"][n][None, :] * g)
+        if self.n_cal and np.any(e["J_cal"][n] != 0):
+            keys.append(self.key_cal)
+            blocks.append(e["J_cal"][n][None, :] * g)
+        if self.kind == "toa":
+            keys.append(self.key_clock(int(self.epoch_of[k])))
+            blocks.append(np.array([[g]]))
+        return list(zip(keys, blocks, strict=True))
