@@ -343,12 +343,13 @@ class RangeScaleConfig(_Strict):
     """Range scale factor (sound speed, clock rate, propagation speed) estimated as a state.
 
     The measured range is ``(1 + s) rho``; ``s`` has prior mean 0 and sigma ``sigma_ppm`` (1e-6).
-    By default one per sensor with a 10 % prior: real ranging reads several percent long or short
-    (GTSAM's Plaza sets 6-7 %), and a tight prior makes the offset and the beacons absorb it
-    (docs/ranges.md#range-calibration-defaults).
+    The prior is 10 % by default: real ranging reads several percent long or short (GTSAM's Plaza sets
+    6-7 %), and a tight prior makes the offset and the beacons absorb it; the converters of real
+    recordings turn the state on (docs/ranges.md#range-calibration-defaults).  Not on by default: on a
+    keyframe per range it slowed LM down 20-fold (same page).
     """
 
-    per: Literal["none", "sensor", "beacon"] = "sensor"
+    per: Literal["none", "sensor", "beacon"] = "none"
     sigma_ppm: float = Field(default=100000.0, gt=0)
 
 

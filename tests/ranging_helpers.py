@@ -104,7 +104,7 @@ def mirror_dataset(folder, duration_s: float = 90.0, seed: int = 0, scale: float
                    sigma_wheel_mps: float = 0.01, scale_cfg: dict | None = None, **path) -> Path:
     """Range-only SLAM with a mirror ambiguity: :func:`mirror_truth`, beacons unknown, ranges read
     ``(1 + scale)`` times long, cycling through the four beacons at 10 Hz; ``scale_cfg`` the dataset's
-    ``ranges.scale`` section (None: the default)."""
+    ``ranges.scale`` section (None: a per-sensor scale with the default prior)."""
     folder = Path(folder)
     folder.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
@@ -124,8 +124,7 @@ def mirror_dataset(folder, duration_s: float = 90.0, seed: int = 0, scale: float
         {"lever_arm_b_m": [0.0, 0.0, 0.0], "beacons": [{"id": bid, "unknown": True} for bid, _, _ in MIRROR_BEACONS]},
         sort_keys=False))
     ranges = {"file": "ranges.csv", "beacons_file": "beacons.yaml", "dimensions": 2}
-    if scale_cfg is not None:
-        ranges["scale"] = scale_cfg
+    ranges["scale"] = {"per": "sensor"} if scale_cfg is None else scale_cfg
     cfg = {"name": "mirror", "origin": dict(zip(("lat_deg", "lon_deg", "h_m"), ORIGIN, strict=False)), "ranges": ranges,
            "wheels": {"file": "odometer.csv", "track_width_m": b, "sigma_wheel_mps": sigma_wheel_mps},
            "truth": {"file": "truth.csv"}}

@@ -17,7 +17,15 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ...config import DatasetConfig, Origin, RangeOffsetConfig, RangesConfig, TruthConfig, WheelOdometryConfig
+from ...config import (
+    DatasetConfig,
+    Origin,
+    RangeOffsetConfig,
+    RangeScaleConfig,
+    RangesConfig,
+    TruthConfig,
+    WheelOdometryConfig,
+)
 from ...earth import LocalFrame
 from ...errors import DataError
 from ...recording import Truth
@@ -112,7 +120,7 @@ def convert_librsf_uwb(src_dir, out_dir, name: str = "librsf-indoor-uwb") -> Con
         rep.warnings.append("odometry has a non-zero lateral velocity (v_y); a differential drive ignores it")
     rep.assumptions.append("an odometry sample is the mean wheel speed since the previous sample (fgnav's convention)")
     rep.assumptions.append("range variance column as given (sigma = sqrt(var)); UWB module SNR column (always 0) dropped")
-    rep.assumptions.append("a per-sensor range offset (UWB antenna delay) is estimated: prior mean 0, sigma 0.5 m")
+    rep.assumptions.append("a per-sensor range offset (UWB antenna delay) and a per-sensor range scale (prior sigma 10 %) are estimated: prior mean 0, offset sigma 0.5 m")
     rng = pd.DataFrame({"t_s": R[:, 0], "beacon_id": ids, "range_m": R[:, 1], "sigma_m": np.sqrt(R[:, 2])})
     frame = LocalFrame(*LIBRSF_ORIGIN)
     truth = _truth(frame, G[:, 0], G[:, 1], G[:, 2], LIBRSF_ORIGIN[2])
@@ -121,7 +129,7 @@ def convert_librsf_uwb(src_dir, out_dir, name: str = "librsf-indoor-uwb") -> Con
         name=name, description="libRSF indoor UWB (Labyrinth): UWB ranges to 4 anchors, differential-drive odometry",
         origin=Origin(lat_deg=LIBRSF_ORIGIN[0], lon_deg=LIBRSF_ORIGIN[1], h_m=LIBRSF_ORIGIN[2]),
         ranges=RangesConfig(file="ranges.csv", beacons_file="beacons.yaml", measurement="range", dimensions=2,
-                            offset=RangeOffsetConfig(per="sensor", sigma_m=0.5)),
+                            offset=RangeOffsetConfig(per="sensor", sigma_m=0.5), scale=RangeScaleConfig(per="sensor")),
         wheels=WheelOdometryConfig(file="odometer.csv", track_width_m=2.0 * float(tw[0])),
         truth=TruthConfig(file="truth.csv", description="libRSF ground truth (2-D positions)"),
     )
@@ -208,7 +216,7 @@ def convert_plaza(which_or_path, out_dir, name: str | None = None, track_width_m
     rep.figures["range_scale_vs_reference"] = float(sc)
     rep.figures["range_offset_vs_reference_m"] = float(off)
     rep.assumptions.append(f"range sigma {sigma_range_m:g} m; a per-sensor range offset (prior sigma {offset_sigma_m:g} m, "
-                           "mean 0) and the dataset default range scale (per sensor, 10 %) are estimated")
+                           "mean 0) and a per-sensor range scale (prior sigma 10 %, the default) are estimated")
     frame = LocalFrame(*PLAZA_ORIGIN)
     truth = _truth(frame, GT[:, 0], GT[:, 1], GT[:, 2], PLAZA_ORIGIN[2])
     rep.assumptions.append("GT positions are GPS (RTK) positions of the robot; its heading column is not used")
@@ -216,7 +224,7 @@ def convert_plaza(which_or_path, out_dir, name: str | None = None, track_width_m
         name=name, description=f"GTSAM {path.name}: range-only Plaza data (odometry, ranges to 4 beacons, GPS truth)",
         origin=Origin(lat_deg=PLAZA_ORIGIN[0], lon_deg=PLAZA_ORIGIN[1], h_m=PLAZA_ORIGIN[2]),
         ranges=RangesConfig(file="ranges.csv", beacons_file="beacons.yaml", measurement="range", dimensions=2,
-                            offset=RangeOffsetConfig(per="sensor", sigma_m=offset_sigma_m)),
+                            offset=RangeOffsetConfig(per="sensor", sigma_m=offset_sigma_m), scale=RangeScaleConfig(per="sensor")),
         wheels=WheelOdometryConfig(file="odometer.csv", track_width_m=b, sigma_wheel_mps=sigma_wheel_mps),
         truth=TruthConfig(file="truth.csv", description="GPS ground truth of the Plaza data"),
     )
