@@ -56,7 +56,7 @@ def test_auto_timing_puts_keyframes_on_the_grid(stamped):
     t = rb.stream.t_s
     assert np.all(prob.t_kf[rb.kf[mid]] < t[mid]) and np.all(t[mid] < prob.t_kf[rb.kf2[mid]])
     assert np.allclose(prob.t_kf[rb.kf[~mid]], t[~mid])
-    # 10 Hz ranges cycling through the beacons (one per 0.1 s) stay a keyframe each
+    # a grid finer than the range epochs (0.02 s against 0.025 s): a keyframe per range, as before
     assert not KinematicProblem(stamped, _opt(keyframe_interval_s=0.02)).block("ranges").interpolated
 
 
