@@ -12,7 +12,9 @@ Factors
 - one linearised factor per range (:mod:`fgnav.sensors.ranges`: residual and Jacobians), a
   ``JacobianFactor`` in a ``LinearContainerFactor`` rebuilt by the outer loop with IRLS weights of the
   sensor's robust kernel (Huber, Cauchy, Tukey, Geman-McClure, optionally GNC-annealed:
-  :mod:`fgnav.graph.robust`); it converges to the exact non-linear cost like Gauss-Newton;
+  :mod:`fgnav.graph.robust`); it converges to the exact non-linear cost like Gauss-Newton.  Ranges
+  stamped between keyframes (``timing: interpolate``) tie to both neighbours' poses and velocities,
+  one factor per interval (:mod:`fgnav.graph.range_timing`);
 - priors on uncertain beacons and on the calibration states (exactly linear, C++ ``PriorFactorVector``).
 
 Initialisation (no random guessing)
