@@ -427,6 +427,21 @@ def _add_aiding_flags(r) -> None:
                    help="distance-travelled factor over windows of M metres (distance/pulse odometers; default off)")
 
 
+#: fgnav evaluate's description (the DTW's definition: fgnav/evaluate_dtw.py)
+EVALUATE_HELP = """\
+Errors of a run's trajectory.csv against a reference (truth.csv format): RMS and max, ANEES per state
+group, outage drift, relative error per distance, and the DTW distance of the horizontal path:
+
+  dtw_m       sqrt(sum |a_i - b_j|^2) over the optimal warping path between the two tracks, both
+              resampled to 10 Hz over their own time spans [m] (the classical DTW; dtaidistance)
+  dtw_mean_m  the mean |a_i - b_j| along the same path [m]: per sample, comparable across walks
+
+in metrics.json as "dtw" (estimate against the reference over the trajectory's span; for a walk's
+run, or any run with --dtw) and, for a two-foot walk's folder (two trajectory_<foot>.csv), "dtw_feet"
+(left against right; never 0: the feet walk apart).  Tracks over 700 s (7000 samples) are not
+compared (a full cost matrix, 8 N M bytes).  See docs/pedestrian.md#dtw-distance."""
+
+
 def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="fgnav",
@@ -489,8 +504,6 @@ def build_parser() -> argparse.ArgumentParser:
     o.add_argument("--propagated-every", type=int, metavar="N", help="online: write the IMU-rate state every N IMU "
                    "samples to propagated.csv")
     r.set_defaults(func=cmd_run)
-
-    from .evaluate_dtw import EVALUATE_HELP  # numpy only
 
     e = sub.add_parser("evaluate", help="errors, consistency (NEES) and outage drift against a reference",
                        description=EVALUATE_HELP, formatter_class=argparse.RawDescriptionHelpFormatter)

@@ -22,20 +22,6 @@ from pathlib import Path
 
 import numpy as np
 
-#: ``fgnav evaluate --help``: what it computes, the DTW's definition stated
-EVALUATE_HELP = """\
-Errors of a run's trajectory.csv against a reference (truth.csv format): RMS and max, ANEES per state
-group, outage drift, relative error per distance, and the DTW distance of the horizontal path:
-
-  dtw_m       sqrt(sum |a_i - b_j|^2) over the optimal warping path between the two tracks, both
-              resampled to 10 Hz over their own time spans [m] (the classical DTW; dtaidistance)
-  dtw_mean_m  the mean |a_i - b_j| along the same path [m]: per sample, comparable across walks
-
-in metrics.json as "dtw" (estimate against the reference over the trajectory's span; for a walk's
-run, or any run with --dtw) and, for a two-foot walk's folder (two trajectory_<foot>.csv), "dtw_feet"
-(left against right; never 0: the feet walk apart).  Tracks over 700 s (7000 samples) are not
-compared (a full cost matrix, 8 N M bytes).  See docs/pedestrian.md#dtw-distance."""
-
 #: longest trajectory compared, in resampled samples (the cost matrix is 8 N M bytes)
 MAX_SAMPLES = 7000
 
