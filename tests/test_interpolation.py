@@ -7,7 +7,8 @@ import gtsam
 import numpy as np
 import pytest
 
-from fgnav.graph.interpolation import interpolate, so3_exp, so3_log, so3_right_jacobian
+from fgnav.graph.interpolation import interpolate, so3_right_jacobian
+from fgnav.transform import exp_so3, log_so3
 
 RNG = np.random.default_rng(11)
 
@@ -78,6 +79,6 @@ def test_attitude_is_gtsams_geodesic():
 
 def test_so3_helpers_against_gtsam():
     for w in (RNG.normal(0, 1, 3), np.array([1e-7, -2e-7, 3e-8])):
-        assert np.allclose(so3_exp(w[None])[0], gtsam.Rot3.Expmap(w).matrix(), atol=1e-12)
-        assert np.allclose(so3_log(so3_exp(w[None]))[0], w, atol=1e-10)
+        assert np.allclose(exp_so3(w[None])[0], gtsam.Rot3.Expmap(w).matrix(), atol=1e-12)
+        assert np.allclose(log_so3(exp_so3(w[None]))[0], w, atol=1e-10)
         assert np.allclose(so3_right_jacobian(w[None])[0], gtsam.Rot3.ExpmapDerivative(w), atol=1e-10)

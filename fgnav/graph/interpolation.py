@@ -34,46 +34,17 @@ from __future__ import annotations
 
 import numpy as np
 
+from ..transform import exp_so3, log_so3, skew
+
 #: below this rotation angle the SO(3) Jacobians use their Taylor series [rad]
 _SMALL = 1e-5
-
-
-def _skew_n(w: np.ndarray) -> np.ndarray:
-    """``(N, 3, 3)`` cross-product matrices of ``(N, 3)`` vectors (:func:`fgnav.transform.skew`, vectorised)."""
-    w = np.asarray(w, float).reshape(-1, 3)
-    W = np.zeros((len(w), 3, 3))
-    W[:, 0, 1], W[:, 0, 2], W[:, 1, 2] = -w[:, 2], w[:, 1], -w[:, 0]
-    W[:, 1, 0], W[:, 2, 0], W[:, 2, 1] = w[:, 2], -w[:, 1], w[:, 0]
-    return W
-
-
-def so3_exp(w: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``Exp(w)`` ``(N, 3, 3)`` (Rodrigues)."""
-    w = np.asarray(w, float).reshape(-1, 3)
-    th = np.linalg.norm(w, axis=1)
-    W = _skew_n(w)
-    small = th < _SMALL
-    a = np.where(small, 1.0 - th**2 / 6.0, np.sin(th) / np.where(small, 1.0, th))
-    b = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th) ** 2)
-    return np.eye(3) + a[:, None, None] * W + b[:, None, None] * (W @ W)
-
-
-def so3_log(R: np.ndarray) -> np.ndarray:
-    """Rotation vectors ``Log(R)`` ``(N, 3)`` for rotations of less than pi."""
-    R = np.asarray(R, float).reshape(-1, 3, 3)
-    c = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    th = np.arccos(c)
-    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    small = th < _SMALL
-    f = np.where(small, 0.5 + th**2 / 12.0, th / (2.0 * np.sin(np.where(small, 1.0, th))))
-    return f[:, None] * v
 
 
 def so3_right_jacobian(w: np.ndarray) -> np.ndarray:
     """``Jr(w)``: ``Exp(w + dw) = Exp(w) Exp(Jr(w) dw)``, ``(N, 3, 3)``."""
     w = np.asarray(w, float).reshape(-1, 3)
     th = np.linalg.norm(w, axis=1)
-    W = _skew_n(w)
+    W = skew(w)
     small = th < _SMALL
     t = np.where(small, 1.0, th)
     a = np.where(small, 0.5 - th**2 / 24.0, (1.0 - np.cos(th)) / t**2)
@@ -85,7 +56,7 @@ def so3_right_jacobian_inv(w: np.ndarray) -> np.ndarray:
     """``Jr(w)^-1``: ``Log(Exp(w) Exp(d)) = w + Jr(w)^-1 d``, ``(N, 3, 3)``."""
     w = np.asarray(w, float).reshape(-1, 3)
     th = np.linalg.norm(w, axis=1)
-    W = _skew_n(w)
+    W = skew(w)
     small = th < _SMALL
     t = np.where(small, 1.0, th)
     c = np.where(small, 1.0 / 12.0 + th**2 / 720.0, 1.0 / t**2 - (1.0 + np.cos(th)) / (2.0 * t * np.sin(t)))
@@ -121,9 +92,9 @@ def interpolate(R_i, p_i, v_i, R_j, p_j, v_j, s, dt_s) -> tuple[np.ndarray, np.n
     dt = np.asarray(dt_s, float)
     h00, h10, h01, h11 = hermite_weights(s)
     p_t = h00[:, None] * p_i + (h10 * dt)[:, None] * v_i + h01[:, None] * p_j + (h11 * dt)[:, None] * v_j
-    phi = so3_log(np.einsum("nji,njk->nik", R_i, R_j))
+    phi = log_so3(np.einsum("nji,njk->nik", R_i, R_j))
     sphi = s[:, None] * phi
-    E = so3_exp(sphi)
+    E = exp_so3(sphi)
     R_t = R_i @ E
     Jr_s = so3_right_jacobian(sphi)
     D_j = s[:, None, None] * Jr_s @ so3_right_jacobian_inv(phi)
