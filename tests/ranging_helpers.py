@@ -8,9 +8,19 @@ import pandas as pd
 import yaml
 
 from fgnav.earth import LocalFrame
+from fgnav.options import RunOptions
 
 ORIGIN = (50.0, 10.0, 200.0)
 BEACONS = ((1, 0.0, 0.0), (2, 12.0, 0.0), (3, 12.0, 10.0), (4, 0.0, 10.0))
+
+
+def range_options(**ranges) -> RunOptions:
+    """Run options without progress bars, with ``ranging.ranges`` fields set from ``ranges``."""
+    o = RunOptions()
+    o.progress = False
+    for k, v in ranges.items():
+        setattr(o.ranging.ranges, k, v)
+    return o
 
 
 def robot_truth(duration_s: float = 60.0, rate_hz: float = 10.0):

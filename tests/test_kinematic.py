@@ -6,19 +6,10 @@ import gtsam
 import numpy as np
 import pandas as pd
 import pytest
-from ranging_helpers import horizontal_rms, robot_dataset
+from ranging_helpers import horizontal_rms, range_options, robot_dataset
 
 from fgnav.io.dataset import read_dataset
-from fgnav.options import RunOptions
 from fgnav.pipeline import run
-
-
-def _opt(**ranges):
-    o = RunOptions()
-    o.progress = False
-    for k, v in ranges.items():
-        setattr(o.ranging.ranges, k, v)
-    return o
 
 
 @pytest.fixture(scope="module")
@@ -26,7 +17,7 @@ def known(tmp_path_factory):
     d = robot_dataset(tmp_path_factory.mktemp("known") / "ds", duration_s=40.0)
     rec = read_dataset(d)
     out = tmp_path_factory.mktemp("known_out")
-    sol, summary = run(rec, out, _opt())
+    sol, summary = run(rec, out, range_options())
     return rec, sol, summary, out
 
 
@@ -67,7 +58,7 @@ def test_range_only_slam_is_initialised_without_guessing(tmp_path):
 
     for seed in (0, 1, 2):
         rec = read_dataset(robot_dataset(tmp_path / f"s{seed}", duration_s=30.0, seed=seed, beacons="unknown"))
-        sol, summary = run(rec, None, _opt())
+        sol, summary = run(rec, None, range_options())
         h = horizontal_errors(sol.navigation_table(), rec.truth, rec.frame, align=True)
         assert h["rms_m"] < 0.05, seed
         be = beacon_errors(sol.tables["range_beacons"], {b[0]: b[1:] for b in BEACONS}, h["_align"])
@@ -77,7 +68,7 @@ def test_range_only_slam_is_initialised_without_guessing(tmp_path):
 
 def test_range_offset_is_estimated_with_its_estimability(tmp_path):
     rec = read_dataset(robot_dataset(tmp_path / "o", duration_s=30.0, offset_m=0.3, offset_per="sensor"))
-    sol, _ = run(rec, None, _opt())
+    sol, _ = run(rec, None, range_options())
     cal = sol.tables["range_calibration"].iloc[0]
     assert cal["state"] == "offset (sensor)"
     # within 4 sigma of the true 0.3 m, and the data determine it far better than its 0.5 m prior
@@ -90,8 +81,8 @@ def test_range_offset_is_estimated_with_its_estimability(tmp_path):
 def test_gnc_rejects_outliers(tmp_path):
     """15 % of the ranges carry +2 m (40 sigma): least squares is pulled, Tukey with GNC is not."""
     rec = read_dataset(robot_dataset(tmp_path / "g", duration_s=30.0, outlier_fraction=0.15))
-    ls, _ = run(rec, None, _opt(robust="none"))
-    gnc, s = run(rec, None, _opt(robust="tukey", robust_threshold=4.685, gnc=True))
+    ls, _ = run(rec, None, range_options(robust="none"))
+    gnc, s = run(rec, None, range_options(robust="tukey", robust_threshold=4.685, gnc=True))
     e_ls, e_gnc = horizontal_rms(ls, rec), horizontal_rms(gnc, rec)
     assert e_gnc < 0.05 < e_ls
     w = gnc.tables["range_residuals"]

@@ -3,11 +3,11 @@ from __future__ import annotations
 
 import pytest
 from helpers import SHARED
+from ranging_helpers import range_options
 
 from fgnav.evaluate_ranging import horizontal_errors
 from fgnav.io.converters.ranging import convert_librsf_uwb, convert_plaza
 from fgnav.io.dataset import read_dataset
-from fgnav.options import RunOptions
 from fgnav.pipeline import run
 
 LIBRSF = SHARED / "librsf-indoor-uwb"
@@ -18,11 +18,8 @@ needs_librsf = pytest.mark.skipif(
 
 
 def _opt(**kw):
-    o = RunOptions()
-    o.progress = False
+    o = range_options(**kw)
     o.solver.max_outer_iterations = 20
-    for k, v in kw.items():
-        setattr(o.ranging.ranges, k, v)
     return o
 
 

@@ -7,23 +7,14 @@ import gtsam
 import numpy as np
 import pytest
 from gtsam.symbol_shorthand import V, X
-from ranging_helpers import horizontal_rms, robot_dataset, robot_truth
+from ranging_helpers import horizontal_rms, range_options, robot_dataset, robot_truth
 
 from fgnav.errors import ConfigError
 from fgnav.graph.kinematic import KinematicProblem
 from fgnav.io.dataset import read_dataset
-from fgnav.options import RunOptions
 from fgnav.pipeline import run
 
 DURATION_S = 30.0
-
-
-def _opt(**ranges):
-    o = RunOptions()
-    o.progress = False
-    for k, v in ranges.items():
-        setattr(o.ranging.ranges, k, v)
-    return o
 
 
 @pytest.fixture(scope="module")
@@ -45,7 +36,7 @@ def _truth_values(prob) -> gtsam.Values:
 
 
 def test_auto_timing_puts_keyframes_on_the_grid(stamped):
-    prob = KinematicProblem(stamped, _opt())
+    prob = KinematicProblem(stamped, range_options())
     rb = prob.block("ranges")
     assert rb.interpolated
     # 30 s on a 0.1 s grid: 301 keyframes instead of one per range (1201)
@@ -57,11 +48,11 @@ def test_auto_timing_puts_keyframes_on_the_grid(stamped):
     assert np.all(prob.t_kf[rb.kf[mid]] < t[mid]) and np.all(t[mid] < prob.t_kf[rb.kf2[mid]])
     assert np.allclose(prob.t_kf[rb.kf[~mid]], t[~mid])
     # a grid finer than the range epochs (0.02 s against 0.025 s): a keyframe per range, as before
-    assert not KinematicProblem(stamped, _opt(keyframe_interval_s=0.02)).block("ranges").interpolated
+    assert not KinematicProblem(stamped, range_options(keyframe_interval_s=0.02)).block("ranges").interpolated
 
 
 def test_interval_factors_match_the_exact_residual(stamped):
-    prob = KinematicProblem(stamped, _opt())
+    prob = KinematicProblem(stamped, range_options())
     rb = prob.block("ranges")
     vals = _truth_values(prob)
     vals.insert(gtsam.symbol("n", 0), gtsam.imuBias.ConstantBias())
@@ -90,8 +81,8 @@ def test_interval_factors_match_the_exact_residual(stamped):
 
 
 def test_accuracy_as_with_a_keyframe_per_range(stamped):
-    sol_i, sum_i = run(stamped, None, _opt())
-    sol_k, sum_k = run(stamped, None, _opt(timing="keyframe"))
+    sol_i, sum_i = run(stamped, None, range_options())
+    sol_k, sum_k = run(stamped, None, range_options(timing="keyframe"))
     assert sum_i["solver"]["keyframes"] < sum_k["solver"]["keyframes"] / 3
     rms_i, rms_k = horizontal_rms(sol_i, stamped), horizontal_rms(sol_k, stamped)
     # the interpolation error of a 0.6 m/s robot over 0.1 s is micrometres: the two solutions agree to
@@ -100,6 +91,6 @@ def test_accuracy_as_with_a_keyframe_per_range(stamped):
 
 
 def test_kalman_view_refuses_interpolated_ranges(stamped):
-    rb = KinematicProblem(stamped, _opt(timing="interpolate")).block("ranges")
+    rb = KinematicProblem(stamped, range_options(timing="interpolate")).block("ranges")
     with pytest.raises(ConfigError, match="timing: keyframe"):
         rb.kalman_view()
