@@ -53,6 +53,29 @@ MAX_RECENT_EXCEED = 2
 MIN_STRETCH_WINDOWS = 3.0
 
 
+def solve_keyframe_window(p, values: gtsam.Values, i0: int, i1: int, bias_for, loose: bool, solve_window,
+                          node_bias: dict) -> None:
+    """Solve keyframes ``i0..i1`` of problem ``p`` in place: the step of the initialisation windows and of
+    the dead-reckoning pass's bias re-estimation.
+
+    Bias nodes used up to ``i1`` and not yet in ``values`` start at ``bias_for(j)``; the blocks' initial
+    values are inserted; a window after the first is held to what comes before it by the window
+    priors (``loose``: as loose priors); ``solve_window(graph, values) -> values`` optimises it.  The
+    result goes into ``values``, and the bias nodes it holds into ``node_bias``.
+    """
+    for j in range(p.J):  # nodes used by the window's intervals or starting at its end
+        if p.node_kf[j] <= i1 and not values.exists(B(j)):
+            values.insert(B(j), bias_for(j))
+    p.insert_block_initial(values, i0, i1)
+    extra = p.window_priors(values, i0, i1, loose=loose) if i0 > 0 else []
+    graph = p.graph(values, i0, i1, extra=extra)
+    result = solve_window(graph, p.subset(values, graph.keyVector()))
+    values.update(result)
+    for j in range(p.J):
+        if result.exists(B(j)):
+            node_bias[j] = result.atConstantBias(B(j))
+
+
 @dataclass
 class InitChoice:
     """Which initial guess was used and why (``summary.json``: ``solver.initialisation``)."""
@@ -219,17 +242,8 @@ class DeadReckoningStart:
         """Solve the window of ``window_s`` ending at keyframe ``i1``; update ``values``; the bias at ``i1``."""
         p = self.p
         i0 = max(int(np.searchsorted(p.t_kf, p.t_kf[i1] - self.window_s, side="left")), 0)
-        for j in range(p.J):
-            if p.node_kf[j] <= i1 and not values.exists(B(j)):
-                values.insert(B(j), node_bias.get(j, node_bias[max(node_bias)]))
-        p.insert_block_initial(values, i0, i1)
-        extra = p.window_priors(values, i0, i1, loose=True) if i0 > 0 else []
-        graph = p.graph(values, i0, i1, extra=extra)
-        result = solve_window(graph, p.subset(values, graph.keyVector()))
-        values.update(result)
-        for j in range(p.J):
-            if result.exists(B(j)):
-                node_bias[j] = result.atConstantBias(B(j))
+        solve_keyframe_window(p, values, i0, i1, lambda j: node_bias.get(j, node_bias[max(node_bias)]), True,
+                              solve_window, node_bias)
         log.debug("dead reckoning: biases re-estimated over t = %.1f..%.1f s", p.t_kf[i0], p.t_kf[i1])
         return node_bias[max(k for k in node_bias if p.node_kf[k] <= i1)]
 

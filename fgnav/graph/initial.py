@@ -19,10 +19,10 @@ import logging
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import B, M, V, X
+from gtsam.symbol_shorthand import M, V, X
 
 from ..alignment import Alignment, align, nav_state
-from .dead_reckoning import DeadReckoningStart, InitChoice
+from .dead_reckoning import DeadReckoningStart, InitChoice, solve_keyframe_window
 
 log = logging.getLogger("fgnav")
 
@@ -191,17 +191,7 @@ class WindowedInitializer(GrowingWindows):
                 i1 = min(i0 + 3, p.K - 1)
             i1 = window_end_with_fixes(p, i0, i1, MAX_FIX_WINDOW * self.window_s)
             self._dead_reckon(values, done, i1, bias_of_node)
-            for j in range(p.J):  # nodes used by the window's intervals or starting at its end
-                if p.node_kf[j] <= i1 and not values.exists(B(j)):
-                    values.insert(B(j), bias_of_node(j))
-            p.insert_block_initial(values, i0, i1)
-            extra = p.window_priors(values, i0, i1, loose=not determined) if i0 > 0 else []
-            graph = p.graph(values, i0, i1, extra=extra)
-            result = solve_window(graph, p.subset(values, graph.keyVector()))
-            values.update(result)
-            for j in range(p.J):
-                if result.exists(B(j)):
-                    node_bias[j] = result.atConstantBias(B(j))
+            solve_keyframe_window(p, values, i0, i1, bias_of_node, not determined, solve_window, node_bias)
             determined = determined or fixes_in(p, i0, i1) >= MIN_WINDOW_FIXES
             done = i1
             if self.progress is not None:
