@@ -31,6 +31,7 @@ import pandas as pd
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
+from ...config import IMU_ACCEL_UNITS, IMU_GYRO_UNITS, IMU_TIME_UNITS
 from ...errors import ConfigError, DataError
 from ...transform import axes_to_R_bs
 from ..converters.report import ConversionReport
@@ -40,9 +41,11 @@ from .common import ASSUMED_MEMS_NOISE, finish
 G0_MPS2 = 9.80665
 #: the report's name of the clock shift (t_s = table time + offset, offset = -T0)
 TABLE_CLOCK = "table clock [s] -> t_s (minus T0, the first stamp floored)"
-_TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9, "gps_tow_s": 1.0}
-_GYRO = {"rad/s": (1.0, "rate"), "deg/s": (np.pi / 180.0, "rate"), "rad": (1.0, "increment"), "deg": (np.pi / 180.0, "increment")}
-_ACCEL = {"m/s^2": (1.0, "rate"), "g": (None, "rate"), "m/s": (1.0, "increment")}
+#: the units a table may declare (those of dataset.yaml's ``imu.columns``, :mod:`fgnav.config`), plus GPS
+#: seconds of week; ``g`` is scaled by the mapping's own ``g_mps2``
+_TIME_SCALE = {**IMU_TIME_UNITS, "gps_tow_s": 1.0}
+_GYRO = IMU_GYRO_UNITS
+_ACCEL = IMU_ACCEL_UNITS
 
 
 class _Strict(BaseModel):
@@ -168,7 +171,7 @@ def read_imu_table(path, mapping: ImuTableMapping, rep: ConversionReport) -> tup
     gs, form = _GYRO[mapping.gyro.unit]
     as_, _ = _ACCEL[mapping.accel.unit]
     g = g * gs
-    a = a * (mapping.g_mps2 if as_ is None else as_)
+    a = a * (mapping.g_mps2 if mapping.accel.unit == "g" else as_)
     rep.findings.append(f"units: gyro {mapping.gyro.unit}, accel {mapping.accel.unit}, time {tm.unit} "
                         f"(converted to {'rad/s, m/s^2' if form == 'rate' else 'rad, m/s increments'}, s)")
     # repeated rows and stamps, then order
