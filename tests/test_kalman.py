@@ -543,7 +543,7 @@ def test_ranges_and_depth_H_are_the_derivatives_of_the_shared_models(s5_short):
     p = Problem(rec, _opts(rec))
     ek = ErrorStateEkf(p)
     fw = ek.run(for_smoother=False)
-    kfs = np.unique(p.block("ranges").kf)
+    kfs = np.unique(p.block("ranges").timeline.kf)
     kfs = kfs[p.t_kf[kfs] > 200.0][::20]
     _check_aiding_jacobians(ek, fw, "ranges", kfs, min_rows=2)
     # the geodetic height is computed to ~1e-9 m: steps of 1 m and 1 mrad keep its rounding below 1e-6

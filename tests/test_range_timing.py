@@ -38,17 +38,17 @@ def _truth_values(prob) -> gtsam.Values:
 def test_auto_timing_puts_keyframes_on_the_grid(stamped):
     prob = KinematicProblem(stamped, range_options())
     rb = prob.block("ranges")
-    assert rb.interpolated
+    assert rb.timeline.interpolated
     # 30 s on a 0.1 s grid: 301 keyframes instead of one per range (1201)
     assert prob.K == int(round(DURATION_S / 0.1)) + 1 and len(rb.stream) == int(round(DURATION_S * 40)) + 1
     assert np.allclose(np.diff(prob.t_kf), 0.1)
     # every range lies inside its interval; stamps on the grid tie to one keyframe
-    mid = rb.kf2 != rb.kf
+    mid = rb.timeline.kf2 != rb.timeline.kf
     t = rb.stream.t_s
-    assert np.all(prob.t_kf[rb.kf[mid]] < t[mid]) and np.all(t[mid] < prob.t_kf[rb.kf2[mid]])
-    assert np.allclose(prob.t_kf[rb.kf[~mid]], t[~mid])
+    assert np.all(prob.t_kf[rb.timeline.kf[mid]] < t[mid]) and np.all(t[mid] < prob.t_kf[rb.timeline.kf2[mid]])
+    assert np.allclose(prob.t_kf[rb.timeline.kf[~mid]], t[~mid])
     # a grid finer than the range epochs (0.02 s against 0.025 s): a keyframe per range, as before
-    assert not KinematicProblem(stamped, range_options(keyframe_interval_s=0.02)).block("ranges").interpolated
+    assert not KinematicProblem(stamped, range_options(keyframe_interval_s=0.02)).block("ranges").timeline.interpolated
 
 
 def test_interval_factors_match_the_exact_residual(stamped):
@@ -60,7 +60,7 @@ def test_interval_factors_match_the_exact_residual(stamped):
         vals.insert(rb.key_cal, np.full(rb.n_cal, 0.01))
     i0, i1 = 100, 110
     rows = rb.rows(i0, i1)
-    assert (rb.kf2[rows] != rb.kf[rows]).sum() >= 30
+    assert (rb.timeline.kf2[rows] != rb.timeline.kf[rows]).sum() >= 30
     factors = rb.linearized_factors(vals, i0, i1)
     rng = np.random.default_rng(3)
     moved = gtsam.Values(vals)

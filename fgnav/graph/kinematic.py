@@ -347,7 +347,7 @@ class KinematicInitializer(GrowingWindows):
 
     def _window_rows(self, rb, i_end: int) -> np.ndarray:
         st = rb.stream
-        ok = (rb.kf_near <= i_end) & (rb.status[st.beacon] != "unknown")
+        ok = (rb.timeline.kf_near <= i_end) & (rb.status[st.beacon] != "unknown")
         if rb.kind == "tdoa":
             ok &= rb.status[st.ref] != "unknown"
         return np.flatnonzero(ok)
@@ -376,7 +376,7 @@ class KinematicInitializer(GrowingWindows):
         if len(rows) < rb.dims + 2:
             return None
         st = rb.stream
-        kf = rb.kf_near[rows]
+        kf = rb.timeline.kf_near[rows]
         q = np.array([poses[int(i)].translation() + poses[int(i)].rotation().matrix() @ rb.model.lever_b for i in kf])
         b = rb.b_w[st.beacon[rows]]
         z, s = st.range_m[rows], st.sigma_m[rows]

@@ -33,7 +33,7 @@ from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import X
+from gtsam.symbol_shorthand import V, X
 
 from ..errors import ConfigError, InitialisationError
 from ..sensors.ranges import RangeModel, TdoaModel
@@ -42,7 +42,7 @@ from .keyframes import index_of
 from .linear import linear_container, robust_weight
 from .range_init import BeaconInitialisation
 from .range_outputs import RangeOutputs
-from .range_timing import RangeTiming
+from .range_timing import RangeTimeline
 from .robust import kernel_from_options
 
 log = logging.getLogger("fgnav")
@@ -77,7 +77,49 @@ class RangeKalmanView:
         return len(self.cal_sigma)
 
 
-class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
+@dataclass(frozen=True)
+class CalibrationLayout:
+    """Columns of the range calibration vector ``q(0)``: offsets first, then scale factors.
+
+    ``off_col`` / ``scale_col`` (per beacon): the column of its offset / scale, -1 for none; ``names``,
+    ``kinds`` (``offset`` or ``scale``) and prior ``sigma`` (m, or relative for a scale) per column."""
+
+    off_col: np.ndarray
+    scale_col: np.ndarray
+    names: list
+    kinds: list
+    sigma: np.ndarray
+    notes: list
+
+
+def calibration_layout(cfg, kind: str, ids: np.ndarray) -> CalibrationLayout:
+    """The calibration states the ranges' ``offset`` and ``scale`` sections declare (per sensor or beacon)."""
+    nb = len(ids)
+    off_per, sc_per = cfg.offset.per, cfg.scale.per
+    notes = []
+    if kind == "tdoa" and off_per == "sensor":
+        notes.append("a per-sensor range offset cancels in range differences (TDOA): not modelled")
+        off_per = "none"
+    off_col, scale_col = np.full(nb, -1), np.full(nb, -1)
+    names, kinds, sig = [], [], []
+    if off_per == "sensor":
+        off_col[:] = 0
+        names, kinds, sig = ["offset (sensor)"], ["offset"], [cfg.offset.sigma_m]
+    elif off_per == "beacon":
+        off_col = np.arange(nb)
+        names, kinds, sig = [f"offset beacon {i}" for i in ids], ["offset"] * nb, [cfg.offset.sigma_m] * nb
+    base = len(names)
+    if sc_per == "sensor":
+        scale_col[:] = base
+        names, kinds, sig = names + ["scale (sensor)"], kinds + ["scale"], sig + [cfg.scale.sigma_ppm * 1e-6]
+    elif sc_per == "beacon":
+        scale_col = base + np.arange(nb)
+        names = names + [f"scale beacon {i}" for i in ids]
+        kinds, sig = kinds + ["scale"] * nb, sig + [cfg.scale.sigma_ppm * 1e-6] * nb
+    return CalibrationLayout(off_col, scale_col, names, kinds, np.array(sig, float), notes)
+
+
+class RangeBlock(BeaconInitialisation, RangeOutputs, SensorBlock):
     """Range, TOA or TDOA measurements to beacons.
 
     Parameters
@@ -131,49 +173,20 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
         self.init_sigma = np.full(nb, np.nan)
         unc = self.status == "uncertain"
         self.init_sigma[unc] = np.max(self.prior_sigma[unc], axis=1)
-        self._layout_calibration()
+        lay = calibration_layout(self.cfg, self.kind, self.ids)
+        self.notes += lay.notes
+        self.off_col, self.scale_col, self.cal_names, self.cal_kinds = lay.off_col, lay.scale_col, lay.names, lay.kinds
+        self.cal_sigma, self.n_cal = lay.sigma, len(lay.names)
         self.epoch_t, self.epoch_of = np.unique(st.t_s, return_inverse=True)
-        self._choose_timing()
+        self.timeline = RangeTimeline(st.t_s, self.epoch_t, self.epoch_of, self.opt.timing, self.opt.keyframe_interval_s)
+        if self.timeline.note:
+            self.notes.append(self.timeline.note)
         self.weights = np.ones(len(st))
         self.kernel = kernel_from_options(self.opt)
         self.frame = rec.frame
         self._i1_seen = -1
 
     # ------------------------------------------------------------------ layout
-    def _layout_calibration(self):
-        cfg, nb = self.cfg, len(self.beacons)
-        off_per, sc_per = cfg.offset.per, cfg.scale.per
-        if self.kind == "tdoa" and off_per == "sensor":
-            self.notes.append("a per-sensor range offset cancels in range differences (TDOA): not modelled")
-            off_per = "none"
-        self.off_col = np.full(nb, -1)
-        self.scale_col = np.full(nb, -1)
-        names, kinds, sig = [], [], []
-        if off_per == "sensor":
-            self.off_col[:] = 0
-            names.append("offset (sensor)")
-            kinds.append("offset")
-            sig.append(cfg.offset.sigma_m)
-        elif off_per == "beacon":
-            self.off_col = np.arange(nb)
-            names += [f"offset beacon {i}" for i in self.ids]
-            kinds += ["offset"] * nb
-            sig += [cfg.offset.sigma_m] * nb
-        base = len(names)
-        if sc_per == "sensor":
-            self.scale_col[:] = base
-            names.append("scale (sensor)")
-            kinds.append("scale")
-            sig.append(cfg.scale.sigma_ppm * 1e-6)
-        elif sc_per == "beacon":
-            self.scale_col = base + np.arange(nb)
-            names += [f"scale beacon {i}" for i in self.ids]
-            kinds += ["scale"] * nb
-            sig += [cfg.scale.sigma_ppm * 1e-6] * nb
-        self.cal_names, self.cal_kinds = names, kinds
-        self.cal_sigma = np.array(sig, float)
-        self.n_cal = len(names)
-
     def kalman_view(self) -> RangeKalmanView:
         """The ranges for the Kalman baselines (:mod:`fgnav.kalman.aiding`).
 
@@ -187,7 +200,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
             raise ConfigError(f"ranges: {self.kind.upper()} measurements (a clock term per epoch"
                               f"{'' if self.kind == 'toa' else ', differences to a reference beacon'}) have no Kalman update; "
                               "only two-way ranges ('range') do")
-        if self.interpolated:
+        if self.timeline.interpolated:
             raise ConfigError("ranges at their own time stamps (ranging.ranges.timing: interpolate, or auto with range "
                               "epochs denser than ranging.ranges.keyframe_interval_s) have no Kalman update; set "
                               "ranging.ranges.timing: keyframe for the Kalman baselines (docs/ranges.md#ranges-at-their-own-time-stamps)")
@@ -197,7 +210,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
                               "SLAM, initialised by multilateration in the graph) have no Kalman update; give their positions "
                               "(known or uncertain) in the ranges file")
         st = self.stream
-        return RangeKalmanView(self.model, st.beacon, st.range_m, st.sigma_m**2, self.kf, self.dims, self.b_w,
+        return RangeKalmanView(self.model, st.beacon, st.range_m, st.sigma_m**2, self.timeline.kf, self.dims, self.b_w,
                                self.prior_sigma, self.status, self.off_col, self.scale_col, self.cal_sigma,
                                self.key_cal, self.key_beacon, self.kernel.kind)
 
@@ -229,8 +242,8 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
     # ------------------------------------------------------------------ setup
     def attach(self, ctx) -> None:
         super().attach(ctx)
-        self._assign_keyframes(np.asarray(ctx.t_kf, float))
-        if not self.interpolated:
+        self.timeline.assign(np.asarray(ctx.t_kf, float))
+        if not self.timeline.interpolated:
             index_of(ctx.t_kf, self.epoch_t)  # every epoch is a keyframe (raises otherwise)
         if self.kernel.gnc:
             need = self.kernel.max_steps() + 4
@@ -241,6 +254,54 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
         self._fixes = self._snapshot_fixes()
 
     # ------------------------------------------------------------------ geometry helpers
+    def _antenna_rows(self, values, rows: np.ndarray) -> np.ndarray:
+        R, p, _, _ = self.timeline.poses_at(values, rows)
+        return self.model.antenna_w(R, p)
+
+    def required_epochs(self) -> np.ndarray:
+        return self.timeline.required_epochs()
+
+    def _interval_factors(self, values, rows: np.ndarray, e: dict) -> list:
+        """One factor per keyframe interval holding its interpolated ranges (rows stacked).
+
+        ``e`` is :meth:`evaluate` of ``rows``; its ``mid`` rows are the interpolated ones, ``J_xi`` ...
+        ``J_vj`` their backbone Jacobians; :meth:`_other_blocks` adds beacons, calibration and clock.
+        """
+        st = self.stream
+        sub = np.flatnonzero(e["mid"])
+        out = []
+        for i, grp in self.timeline.intervals(rows[sub]):
+            keys = [X(i), V(i), X(i + 1), V(i + 1)]
+            n_all = sub[grp]
+            g = np.sqrt(self.weights[rows[n_all]]) / st.sigma_m[rows[n_all]]
+            blocks = {key: e[name][grp] * g[:, None]
+                      for key, name in ((X(i), "J_xi"), (V(i), "J_vi"), (X(i + 1), "J_xj"), (V(i + 1), "J_vj"))}
+            for r, n in enumerate(n_all):
+                for key, blk in self._other_blocks(e, rows, n, g[r]):
+                    if key not in blocks:
+                        keys.append(key)
+                        blocks[key] = np.zeros((len(grp), blk.shape[1]))
+                    blocks[key][r] += blk[0]
+            out.append(linear_container(keys, [blocks[k] for k in keys], e["r"][n_all] * g, values))
+        return out
+
+    def _other_blocks(self, e: dict, rows: np.ndarray, n: int, g: float) -> list:
+        """``(key, whitened 1 x d block)`` of row ``n`` of ``evaluate(rows)`` beyond the vehicle's states:
+        beacons with a variable, the calibration, the TOA clock."""
+        st = self.stream
+        k = rows[n]
+        pairs = []
+        j1 = int(st.beacon[k])
+        if self.has_var[j1]:
+            pairs.append((self.key_beacon(j1), e["J_b1"][n][None, :] * g))
+        if self.kind == "tdoa" and self.has_var[int(st.ref[k])]:
+            pairs.append((self.key_beacon(int(st.ref[k])), e["J_b2"][n][None, :] * g))
+        if self.n_cal and np.any(e["J_cal"][n] != 0):
+            pairs.append((self.key_cal, e["J_cal"][n][None, :] * g))
+        if self.kind == "toa":
+            pairs.append((self.key_clock(int(self.epoch_of[k])), np.array([[g]])))
+        return pairs
+
     def _beacon_w(self, values, j: np.ndarray) -> np.ndarray:
         """Current beacon positions (working frame, 3-D) for beacon indices ``j``."""
         out = self.b_w[j].copy()
@@ -264,7 +325,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
 
     def rows(self, i0: int, i1: int) -> np.ndarray:
         """Usable measurements whose keyframe (both keyframes, when interpolated) lies in ``[i0, i1]``."""
-        return np.flatnonzero(self.usable() & (self.kf >= i0) & (self.kf2 <= i1))
+        return np.flatnonzero(self.usable() & (self.timeline.kf >= i0) & (self.timeline.kf2 <= i1))
 
     def evaluate(self, values, rows: np.ndarray) -> dict:
         """Residuals [m] (predicted minus measured) and Jacobians at ``values`` for measurements ``rows``.
@@ -276,7 +337,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
         keyframes' poses and velocities.
         """
         st = self.stream
-        R, p, mid, J_int = self._poses_at(values, rows)
+        R, p, mid, J_int = self.timeline.poses_at(values, rows)
         j1 = st.beacon[rows]
         b1 = self._beacon_w(values, j1)
         cal = self._calibration(values)
@@ -319,7 +380,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
                "J_b2": None if Jb2 is None else Jb2[:, : self.dims], "J_cal": J_cal,
                "J_clock": np.ones(n) if self.kind == "toa" else None, "mid": mid}
         if J_int is not None:
-            ch = self._chain(out["J_x"][mid], R[mid], J_int)
+            ch = RangeTimeline.chain(out["J_x"][mid], R[mid], J_int)
             out.update(J_xi=ch["x_i"], J_vi=ch["v_i"], J_xj=ch["x_j"], J_vj=ch["v_j"])
         return out
 
@@ -340,7 +401,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
 
     def _insert_clocks(self, values, i1: int) -> None:
         st = self.stream
-        rows = np.flatnonzero(self.usable() & (self.kf2 <= i1))
+        rows = np.flatnonzero(self.usable() & (self.timeline.kf2 <= i1))
         if not len(rows):
             return
         m_all = self.epoch_of[rows]
@@ -348,7 +409,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
         rows, m_all = rows[new], m_all[new]
         if not len(rows):
             return
-        have = self._have_states(values, rows)
+        have = self.timeline.have_states(values, rows)
         est = np.zeros(len(rows))
         if have.any():
             a = self._antenna_rows(values, rows[have])
@@ -398,7 +459,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
         for n in np.flatnonzero(~mid):
             k = rows[n]
             g = np.sqrt(self.weights[k]) / self.stream.sigma_m[k]
-            keys = [X(int(self.kf[k]))]
+            keys = [X(int(self.timeline.kf[k]))]
             blocks = [e["J_x"][n][None, :] * g]
             pairs = self._other_blocks(e, rows, n, g)
             keys += [p[0] for p in pairs]
@@ -411,7 +472,7 @@ class RangeBlock(RangeTiming, BeaconInitialisation, RangeOutputs, SensorBlock):
         rows = np.flatnonzero(self.usable())
         if not len(rows):
             return rows
-        return rows[self._have_states(values, rows)]
+        return rows[self.timeline.have_states(values, rows)]
 
     def update_weights(self, values) -> float:
         rows = self._all_rows(values)

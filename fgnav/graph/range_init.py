@@ -22,9 +22,9 @@ class BeaconInitialisation:
         positioned = self.status != "unknown"
         clock = self.kind in ("toa", "tdoa")
         need = self.dims + (1 if clock else 0) + 1
-        order = np.argsort(self.fix_of, kind="stable")
-        bounds = np.searchsorted(self.fix_of[order], np.arange(len(self.fix_kf) + 1))
-        for m in range(len(self.fix_kf)):
+        order = np.argsort(self.timeline.fix_of, kind="stable")
+        bounds = np.searchsorted(self.timeline.fix_of[order], np.arange(len(self.timeline.fix_kf) + 1))
+        for m in range(len(self.timeline.fix_kf)):
             rows = order[bounds[m]:bounds[m + 1]]
             rows = rows[positioned[st.beacon[rows]]]
             if self.kind == "tdoa":
@@ -44,7 +44,7 @@ class BeaconInitialisation:
             if f.ok and np.all(np.isfinite(f.x)) and fix_sigma(f, self.dims) < 100.0 * float(np.median(s)):
                 a = np.zeros(3)
                 a[: self.dims] = f.x
-                out[int(self.fix_kf[m])] = a
+                out[int(self.timeline.fix_kf[m])] = a
         return out
 
     def fix(self, i: int, R_wb: np.ndarray):
@@ -80,8 +80,8 @@ class BeaconInitialisation:
         """Initialise unknown beacon ``j`` from the keyframes estimated so far (``certain_only``: only
         when its ranges leave no second minimum within ten times ``init_ambiguity_chi2``)."""
         st = self.stream
-        sel = np.flatnonzero(((st.beacon == j) | (st.ref == j)) & (self.kf2 <= i1))
-        sel = sel[self._have_states(values, sel)]
+        sel = np.flatnonzero(((st.beacon == j) | (st.ref == j)) & (self.timeline.kf2 <= i1))
+        sel = sel[self.timeline.have_states(values, sel)]
         if len(sel) < self.dims + 2:
             if force:
                 self._give_up(j, f"only {len(sel)} ranges to it")

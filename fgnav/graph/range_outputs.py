@@ -91,7 +91,7 @@ class RangeOutputs:
             rows = []
             st = self.stream
             for m, s_c in zip(ms, sc, strict=False):
-                i = int(self.kf_of_epoch[m])
+                i = int(self.timeline.kf_of_epoch[m])
                 pose = values.atPose3(X(i))
                 R = pose.rotation().matrix()
                 C_nw = self.frame.R_wn_at(pose.translation()).T

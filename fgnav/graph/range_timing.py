@@ -1,5 +1,4 @@
-"""Ranges at their own time stamps: the range block's keyframe policy and its interpolated factors (a
-part of :class:`fgnav.graph.range_block.RangeBlock`).
+"""Ranges at their own time stamps: which keyframe states each range ties to, and the pose at its stamp.
 
 Two timings (``ranging.ranges.timing``, docs/ranges.md#ranges-at-their-own-time-stamps):
 
@@ -15,6 +14,10 @@ Two timings (``ranging.ranges.timing``, docs/ranges.md#ranges-at-their-own-time-
 
 Why: libRSF-style recordings (each anchor at its own stamp) made one keyframe per range; the cost grew
 with the number of ranges instead of the duration (docs/ranges.md has the measured figures).
+
+:class:`RangeTimeline` is a collaborator of :class:`fgnav.graph.range_block.RangeBlock` with its own
+state (the timing chosen and, once the keyframes are known, the per-measurement keyframe indices); the
+block asks it and builds the factors.
 """
 from __future__ import annotations
 
@@ -22,28 +25,51 @@ import numpy as np
 from gtsam.symbol_shorthand import V, X
 
 from .interpolation import interpolate
-from .linear import linear_container
 
 #: a stamp closer than this to a keyframe (as a fraction of the interval) is taken at the keyframe
 _AT_KEYFRAME = 1e-9
 
 
-class RangeTiming:
-    """Keyframe policy, per-measurement poses and interpolated factors (its attributes are the block's)."""
+class RangeTimeline:
+    """Keyframe policy and per-measurement keyframes of one range stream.
 
-    def _choose_timing(self) -> None:
-        t = self.epoch_t
-        self.grid_s = float(self.opt.keyframe_interval_s)
-        timing = self.opt.timing
+    Parameters
+    ----------
+    t_s : (N,) float
+        Measurement stamps [s].
+    epoch_t, epoch_of : (M,) float, (N,) int
+        The distinct stamps and each measurement's index into them.
+    timing : {"auto", "interpolate", "keyframe"}
+    grid_s : float
+        Keyframe interval when interpolating [s].
+
+    Attributes
+    ----------
+    interpolated : bool
+        The timing chosen.
+    note : str or None
+        Why ``auto`` chose to interpolate (for the block's notes).
+    kf, kf2, s, dt : (N,) arrays, after :meth:`assign`
+        Earlier and later keyframe of each measurement (equal at a keyframe), the fraction of the
+        interval and its length [s].
+    kf_near, kf_of_epoch : nearest keyframe of each measurement and of each epoch.
+    fix_kf, fix_of : the keyframes of the snapshot-fix groups and each measurement's group.
+    """
+
+    def __init__(self, t_s: np.ndarray, epoch_t: np.ndarray, epoch_of: np.ndarray, timing: str, grid_s: float):
+        self.t_s, self.epoch_t, self.epoch_of = t_s, epoch_t, epoch_of
+        self.grid_s = float(grid_s)
+        self.note = None
         if timing == "auto":
-            spacing = float(np.median(np.diff(t))) if len(t) > 1 else np.inf
+            spacing = float(np.median(np.diff(epoch_t))) if len(epoch_t) > 1 else np.inf
             timing = "interpolate" if spacing < self.grid_s * (1.0 - 1e-6) else "keyframe"
             if timing == "interpolate":
-                self.notes.append(f"ranges at their own time stamps (median epoch spacing {spacing:.3g} s), "
-                                  f"tied by the motion model to keyframes every {self.grid_s:g} s")
+                self.note = (f"ranges at their own time stamps (median epoch spacing {spacing:.3g} s), "
+                             f"tied by the motion model to keyframes every {self.grid_s:g} s")
         self.interpolated = timing == "interpolate"
 
     def required_epochs(self) -> np.ndarray:
+        """The keyframe times the ranges need: their epochs, or the grid over their span."""
         if not self.interpolated:
             return self.epoch_t
         t0, t1 = float(self.epoch_t[0]), float(self.epoch_t[-1])
@@ -51,11 +77,11 @@ class RangeTiming:
         grid = t0 + self.grid_s * np.arange(n + 1)
         return grid if grid[-1] >= t1 - 1e-9 else np.append(grid, t1)
 
-    def _assign_keyframes(self, t_kf: np.ndarray) -> None:
+    def assign(self, t_kf: np.ndarray) -> None:
         """Per measurement: earlier keyframe ``kf``, later ``kf2`` (equal at a keyframe), fraction ``s``
         and interval ``dt``; ``kf_near`` the nearest keyframe (snapshot fixes, initial guesses)."""
         K = len(t_kf)
-        t = self.stream.t_s
+        t = self.t_s
         i = np.clip(np.searchsorted(t_kf, t, side="right") - 1, 0, K - 2)
         dt = t_kf[i + 1] - t_kf[i]
         s = (t - t_kf[i]) / dt
@@ -74,7 +100,7 @@ class RangeTiming:
         else:
             self.fix_kf, self.fix_of = self.kf_of_epoch, self.epoch_of
 
-    def _have_states(self, values, rows: np.ndarray) -> np.ndarray:
+    def have_states(self, values, rows: np.ndarray) -> np.ndarray:
         """Measurements ``rows`` whose keyframe states are in ``values``."""
         ok = np.array([values.exists(X(int(i))) for i in self.kf[rows]], bool)
         mid = self.kf2[rows] != self.kf[rows]
@@ -83,7 +109,7 @@ class RangeTiming:
             ok[n] = values.exists(X(j)) and values.exists(V(i)) and values.exists(V(j))
         return ok
 
-    def _poses_at(self, values, rows: np.ndarray):
+    def poses_at(self, values, rows: np.ndarray):
         """Attitudes ``(N,3,3)`` and positions ``(N,3)`` at the measurements' stamps, the mask of the
         interpolated ones and their interpolation Jacobians (:func:`~fgnav.graph.interpolation.interpolate`)."""
         i, j = self.kf[rows], self.kf2[rows]
@@ -105,66 +131,17 @@ class RangeTiming:
             R[mid], p[mid] = Rt, pt
         return R, p, mid, J
 
-    def _antenna_rows(self, values, rows: np.ndarray) -> np.ndarray:
-        R, p, _, _ = self._poses_at(values, rows)
-        return self.model.antenna_w(R, p)
-
     @staticmethod
-    def _chain(J_x: np.ndarray, R_t: np.ndarray, J: dict) -> dict:
+    def chain(J_x: np.ndarray, R_t: np.ndarray, J: dict) -> dict:
         """Range Jacobians w.r.t. the pose at the stamp (``[dtheta, dp_body]``) chained to the two
-        keyframes' poses and velocities."""
+        keyframes' poses and velocities (``x_i``, ``v_i``, ``x_j``, ``v_j``)."""
         J_w = np.hstack([J_x[:, :3], np.einsum("ni,nji->nj", J_x[:, 3:], R_t)])  # position in the working frame
         return {k: np.einsum("ni,nij->nj", J_w, v) for k, v in J.items()}
 
-    def _interval_factors(self, values, rows: np.ndarray, e: dict) -> list:
-        """One factor per keyframe interval holding its interpolated ranges (rows stacked).
-
-        ``e`` is :meth:`evaluate` of ``rows``; its ``mid`` rows are the interpolated ones, ``J_xi`` ...
-        ``J_vj`` their backbone Jacobians; :meth:`_other_blocks` adds beacons, calibration and clock.
-        """
-        st = self.stream
-        sub = np.flatnonzero(e["mid"])
-        interval = self.kf[rows[sub]]
+    def intervals(self, rows: np.ndarray) -> list[tuple[int, np.ndarray]]:
+        """The interpolated measurements ``rows`` grouped by keyframe interval: ``(i, positions in rows)``
+        for the interval from keyframe ``i`` to ``i + 1``, in the order of ``rows`` within each group."""
+        interval = self.kf[rows]
         order = np.argsort(interval, kind="stable")
         cuts = np.flatnonzero(np.diff(interval[order])) + 1
-        out = []
-        for grp in np.split(order, cuts):
-            i = int(interval[grp[0]])
-            keys = [X(i), V(i), X(i + 1), V(i + 1)]
-            blocks = {}
-            n_all = sub[grp]
-            g = np.sqrt(self.weights[rows[n_all]]) / st.sigma_m[rows[n_all]]
-            resid = e["r"][n_all] * g
-            for key, name in ((X(i), "J_xi"), (V(i), "J_vi"), (X(i + 1), "J_xj"), (V(i + 1), "J_vj")):
-                blocks[key] = e[name][grp] * g[:, None]
-            for r, n in enumerate(n_all):
-                for key, blk in self._other_blocks(e, rows, n, g[r]):
-                    if key not in blocks:
-                        keys.append(key)
-                        blocks[key] = np.zeros((len(grp), blk.shape[1]))
-                    blocks[key][r] += blk[0]
-            out.append(linear_container(keys, [blocks[k] for k in keys], resid, values))
-        return out
-
-    def _other_blocks(self, e: dict, rows: np.ndarray, n: int, g: float) -> list:
-        """``(key, whitened 1 x d block)`` of row ``n`` of ``evaluate(rows)`` beyond the vehicle's states:
-        beacons with a variable, the calibration, the TOA clock."""
-        st = self.stream
-        k = rows[n]
-        keys, blocks = [], []
-        j1 = int(st.beacon[k])
-        if self.has_var[j1]:
-            keys.append(self.key_beacon(j1))
-            blocks.append(e["J_b1"][n][None, :] * g)
-        if self.kind == "tdoa":
-            j2 = int(st.ref[k])
-            if self.has_var[j2]:
-                keys.append(self.key_beacon(j2))
-                blocks.append(e["J_b2"][n][None, :] * g)
-        if self.n_cal and np.any(e["J_cal"][n] != 0):
-            keys.append(self.key_cal)
-            blocks.append(e["J_cal"][n][None, :] * g)
-        if self.kind == "toa":
-            keys.append(self.key_clock(int(self.epoch_of[k])))
-            blocks.append(np.array([[g]]))
-        return list(zip(keys, blocks, strict=True))
+        return [(int(interval[grp[0]]), grp) for grp in np.split(order, cuts)]
