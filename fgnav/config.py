@@ -405,12 +405,12 @@ class RangeScaleConfig(_Strict):
 
     The measured range is ``(1 + s) rho``; ``s`` has prior mean 0 and sigma ``sigma_ppm`` (1e-6).
     The prior is 10 % by default: real ranging reads several percent long or short (GTSAM's Plaza sets
-    6-7 %), and a tight prior makes the offset and the beacons absorb it; the converters of real
-    recordings turn the state on (docs/ranges.md#range-calibration-defaults).  Not on by default: on a
-    keyframe per range it slowed LM down 20-fold (same page).
+    6-7 %), and a tight prior makes the offset and the beacons absorb it.  On by default (one scale for
+    the sensor): a dataset that does not mention it still finds a several-percent error
+    (docs/ranges.md#range-calibration-defaults); ``per: none`` turns it off.
     """
 
-    per: Literal["none", "sensor", "beacon"] = "none"
+    per: Literal["none", "sensor", "beacon"] = "sensor"
     sigma_ppm: float = Field(default=100000.0, gt=0)
 
 

@@ -54,15 +54,19 @@ class RangeTimeline:
         interval and its length [s].
     kf_near, kf_of_epoch : nearest keyframe of each measurement and of each epoch.
     fix_kf, fix_of : the keyframes of the snapshot-fix groups and each measurement's group.
+    denser_than_grid : bool
+        The median epoch spacing is below ``grid_s``.
     """
 
     def __init__(self, t_s: np.ndarray, epoch_t: np.ndarray, epoch_of: np.ndarray, timing: str, grid_s: float):
         self.t_s, self.epoch_t, self.epoch_of = t_s, epoch_t, epoch_of
         self.grid_s = float(grid_s)
         self.note = None
+        spacing = float(np.median(np.diff(epoch_t))) if len(epoch_t) > 1 else np.inf
+        #: the range epochs come more often than the grid
+        self.denser_than_grid = spacing < self.grid_s * (1.0 - 1e-6)
         if timing == "auto":
-            spacing = float(np.median(np.diff(epoch_t))) if len(epoch_t) > 1 else np.inf
-            timing = "interpolate" if spacing < self.grid_s * (1.0 - 1e-6) else "keyframe"
+            timing = "interpolate" if self.denser_than_grid else "keyframe"
             if timing == "interpolate":
                 self.note = (f"ranges at their own time stamps (median epoch spacing {spacing:.3g} s), "
                              f"tied by the motion model to keyframes every {self.grid_s:g} s")
@@ -94,9 +98,18 @@ class RangeTimeline:
         near_epoch = np.clip(np.searchsorted(t_kf, self.epoch_t), 1, K - 1)
         left = np.abs(self.epoch_t - t_kf[near_epoch - 1]) <= np.abs(t_kf[near_epoch] - self.epoch_t)
         self.kf_of_epoch = np.where(left, near_epoch - 1, near_epoch)
-        # groups of simultaneous-enough ranges for snapshot fixes: the epoch, or the nearest keyframe
+        # groups of simultaneous-enough ranges for snapshot fixes: the ranges nearest one keyframe of the
+        # grid; a keyframe per range with epochs denser than the grid: the ranges of one grid interval, at
+        # the keyframe nearest its centre (one range per epoch fixes nothing; the windows' initial guesses
+        # then came from extrapolation alone, and a free range scale took them: docs/ranges.md)
         if self.interpolated:
             self.fix_kf, self.fix_of = np.unique(self.kf_near, return_inverse=True)
+        elif self.denser_than_grid:
+            cell = np.floor((t - self.epoch_t[0]) / self.grid_s + 1e-9).astype(np.int64)
+            cells, self.fix_of = np.unique(cell, return_inverse=True)
+            centre = self.epoch_t[0] + (cells + 0.5) * self.grid_s
+            c = np.clip(np.searchsorted(t_kf, centre), 1, K - 1)
+            self.fix_kf = np.where(np.abs(centre - t_kf[c - 1]) <= np.abs(t_kf[c] - centre), c - 1, c)
         else:
             self.fix_kf, self.fix_of = self.kf_of_epoch, self.epoch_of
 
