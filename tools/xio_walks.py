@@ -6,7 +6,7 @@ Each walk is one foot-mounted x-io NGIMU (``Time (s)``, gyroscope in deg/s, acce
 points at the shared CSV by its absolute path and declares its columns and units (``imu.columns``,
 ``gyro_unit: deg/s``, ``accel_unit: g``; docs/dataset-format.md): the file is read as it is, nothing is
 converted or copied.  It then runs ``fgnav run`` twice per walk and stance model (fgnav's defaults, and
-:data:`ROLLING_FOOT` declared as ``pedestrian.stance``):
+:data:`ROLLING_FOOT`, :data:`STANDSTILL_BIAS`, :data:`ROLLING_STANDSTILL` declared as ``pedestrian.stance``):
 
 - **without closure** (``--without closure``): the walk is closed, so the distance between the first
   and the last keyframe (both in a standstill) IS the end-point error; given as a share of the walked
@@ -17,8 +17,8 @@ converted or copied.  It then runs ``fgnav run`` twice per walk and stance model
 The IMU noise is ``walk-s7``'s MPU-9250 model (not the NGIMU's own data sheet).  The default stance
 model is fgnav's, not chosen on these walks (the SHOE sigmas of
 :class:`fgnav.pedestrian.stance.ShoeOptions` were set in an earlier session so that these walks give one
-stance per step: stance counts, not end errors, were looked at).  :data:`ROLLING_FOOT` was chosen on
-``short_walk`` only: ``long_walk`` is its test.
+stance per step: stance counts, not end errors, were looked at).  :data:`ROLLING_FOOT`,
+:data:`STANDSTILL_BIAS` and :data:`ROLLING_STANDSTILL` were chosen on ``short_walk`` only: ``long_walk`` is their test.
 
 ``--upstream`` also runs a reimplementation of the upstream script's method (x-io's Fusion AHRS from
 the ``imufusion`` PyPI package, a zero-velocity mask from |earth acceleration| > 3 m/s^2 widened by
@@ -77,11 +77,11 @@ def end_point(traj: pd.DataFrame) -> dict:
             "p_end_m": p[-1].tolist()}
 
 
-def run_fgnav(csv: Path, out: Path, stance: dict | None = None) -> dict:
+def run_fgnav(csv: Path, out: Path, stance: dict | None = None, tag: str = "") -> dict:
     """``fgnav run`` on one walk without and with the closure (``stance``: declared in its dataset.yaml)."""
     from fgnav.cli import main as fgnav
 
-    ds = out / (csv.stem + ("-rolling" if stance else ""))
+    ds = out / (csv.stem + (f"-{tag}" if tag else ""))
     ds.mkdir(parents=True, exist_ok=True)
     (ds / "dataset.yaml").write_text(yaml.safe_dump(dataset_yaml(csv, stance), sort_keys=False))
     row = {}
@@ -102,6 +102,15 @@ def run_fgnav(csv: Path, out: Path, stance: dict | None = None) -> dict:
 #: (0.05 deg/sqrt(s), a flat still foot as walk-s7's) cannot take; the ends of each stance trimmed by
 #: 0.1 s and the rotation hold loosened to 0.5 deg/sqrt(s)
 ROLLING_FOOT = {"trim_s": 0.1, "hold_deg_per_sqrt_s": 0.5}
+#: ROLLING_FOOT with the gyro bias from the quiet part of the starting standstill (fgnav.pedestrian.foot_model),
+#: the one change the controlled experiment (tools/xio_experiment.py, short_walk) pointed at
+STANDSTILL_BIAS = {**ROLLING_FOOT, "standstill_gyro_bias": True}
+#: STANDSTILL_BIAS's best on short_walk of a grid of trim 0.1 / 0.15 s, zero-velocity sigma 0.01 / 0.03 m/s,
+#: position hold 0.002 / 0.02 m/sqrt(s) (8 runs, 0.084-0.210 m); chosen there, long_walk is its test
+ROLLING_STANDSTILL = {"trim_s": 0.15, "speed_sigma_mps": 0.03, "hold_deg_per_sqrt_s": 0.5, "standstill_gyro_bias": True}
+#: the stance models the tool runs: name -> (declared stance, folder tag)
+MODELS = {"default": (None, ""), "rolling_foot": (ROLLING_FOOT, "rolling"),
+          "standstill_bias": (STANDSTILL_BIAS, "standstill"), "rolling_standstill": (ROLLING_STANDSTILL, "rolling-standstill")}
 
 
 def upstream_method(csv: Path, rate_hz: float = 400.0) -> dict:
@@ -162,20 +171,20 @@ def main() -> int:
     rows = {}
     for walk in ("short_walk", "long_walk"):
         csv = SHARED / f"{walk}.csv"
-        rows[walk] = {"default": run_fgnav(csv, out), "rolling_foot": run_fgnav(csv, out, ROLLING_FOOT)}
+        rows[walk] = {name: run_fgnav(csv, out, stance, tag) for name, (stance, tag) in MODELS.items()}
         if a.upstream:
             rows[walk]["upstream_reimplemented"] = upstream_method(csv)
         rows[walk]["upstream_readme"] = dict(zip(("end_m", "walked_m"), UPSTREAM_README[walk], strict=True))
     (out / "xio_walks.json").write_text(json.dumps(rows, indent=1))
-    print("| walk | stance model | walked m | `--without closure`: end 3-D m (% of walked) | with closure: end 3-D m, "
-          "integrity | upstream README end m (~walked m) | upstream reimplemented end 3-D m (walked m) |")
+    print("| walk | stance model | walked m | `--without closure`: end 3-D m (% of walked), horizontal m | with closure: "
+          "end 3-D m, integrity | upstream README end m (~walked m) | upstream reimplemented end 3-D m (%), horizontal m |")
     print("|---|---|---|---|---|---|---|")
     for walk, r in rows.items():
         u, up = r["upstream_readme"], r.get("upstream_reimplemented")
-        ups = f"{up['end_3d_m']:.3f} ({up['walked_m']:.1f})" if up else "-"
-        for model in ("default", "rolling_foot"):
+        ups = f"{up['end_3d_m']:.3f} ({100 * up['end_3d_m'] / up['walked_m']:.2f} %), {up['end_h_m']:.3f}" if up else "-"
+        for model in MODELS:
             n, c = r[model]["no_closure"], r[model]["closure"]
-            print(f"| {walk} | {model} | {n['walked_m']:.1f} | {n['end_3d_m']:.3f} ({n['end_3d_pct']:.2f} %) | "
+            print(f"| {walk} | {model} | {n['walked_m']:.1f} | {n['end_3d_m']:.3f} ({n['end_3d_pct']:.2f} %), {n['end_h_m']:.3f} | "
                   f"{c['end_3d_m']:.3f}, {c['integrity']} | {u['end_m']:.3f} (~{u['walked_m']:.0f}) | {ups} |")
     return 0
 

@@ -35,6 +35,7 @@ from ..masks import true_runs
 from ..recording import ImuStream
 from ..sensors.imu import ImuModel
 from ..transform import euler_to_R_nb
+from .foot_model import standstill_gyro_bias
 from .stance import ShoeOptions, detect_stance
 
 
@@ -66,6 +67,9 @@ class WalkOptions:
     max_swing_interval_s: float = 0.1
     #: a walk must start with a standstill at least this long [s]
     min_standstill_s: float = 1.0
+    #: the first bias node's gyro prior from the quiet part of the starting standstill instead of zero
+    #: with the turn-on sigma (fgnav.pedestrian.foot_model; docs/pedestrian.md, Real walks)
+    standstill_gyro_bias: bool = False
     #: LM settings
     max_iterations: int = 50
     relative_error_tol: float = 1e-6
@@ -181,6 +185,14 @@ class FootBackbone:
         R_nb = level_attitude(imu.accel_mps2[m], self.heading_deg)
         R_wb = self.frame.R_wn_at(self.start_w) @ R_nb
         bg = imu.gyro_radps[m].mean(axis=0) - R_wb.T @ self.frame.omega_ie_w
+        self.gyro_prior = None  #: (mean, sigma) of the first bias node's gyro part [rad/s], None: zero, turn-on sigma
+        if self.opt.standstill_gyro_bias:
+            proc = self.model.bias
+            floor = np.where(proc.is_gauss_markov, proc.sigma, proc.sigma * np.sqrt(b - a))[3:]
+            quiet = standstill_gyro_bias(imu.t_s[m], imu.gyro_radps[m], floor)
+            if quiet is not None:
+                bg = quiet[0] - R_wb.T @ self.frame.omega_ie_w
+                self.gyro_prior = (bg, quiet[1])
         self.bias0 = gtsam.imuBias.ConstantBias(np.zeros(3), bg)
         g_w = np.tile(self.frame.gravity_w(self.start_w), (len(t) - 1, 1))
         pims, params = self.model.preintegrate(imu, t, g_w, [self.bias0] * (len(t) - 1))
@@ -205,8 +217,10 @@ class FootBackbone:
         for i, pim in enumerate(self.pims):
             g.add(gtsam.ImuFactor(self.X(i), self.V(i), self.X(i + 1), self.V(i + 1), self.B(self.bias_of_kf[i]), pim))
         bias = self.model.bias
-        g.add(gtsam.PriorFactorConstantBias(self.B(0), gtsam.imuBias.ConstantBias(),
-                                            gtsam.noiseModel.Diagonal.Sigmas(bias.initial_sigma())))
+        mean, sig0 = gtsam.imuBias.ConstantBias(), bias.initial_sigma()
+        if self.gyro_prior is not None:
+            mean, sig0 = gtsam.imuBias.ConstantBias(np.zeros(3), self.gyro_prior[0]), np.r_[sig0[:3], self.gyro_prior[1]]
+        g.add(gtsam.PriorFactorConstantBias(self.B(0), mean, gtsam.noiseModel.Diagonal.Sigmas(sig0)))
         for j in range(1, self.n_bias):
             _, sig = bias.transition(opt.bias_interval_s)
             g.add(gtsam.BetweenFactorConstantBias(self.B(j - 1), self.B(j), gtsam.imuBias.ConstantBias(),

@@ -66,13 +66,16 @@ class StanceModel(_Strict):
 
     ``speed_sigma_mps``: the foot's velocity at a stance keyframe; ``hold_deg_per_sqrt_s`` and
     ``hold_m_per_sqrt_s``: its turning and sliding over a stance, random walks; ``trim_s``: each stance
-    shortened at both ends (a foot that rolls heel to toe, or a heel strike still ringing).
+    shortened at both ends (a foot that rolls heel to toe, or a heel strike still ringing);
+    ``standstill_gyro_bias``: the gyro bias taken from the quiet part of the starting standstill (a prior
+    as tight as that standstill says) instead of learnt from the walk's stances.
     """
 
     speed_sigma_mps: float | None = Field(default=None, gt=0)
     hold_deg_per_sqrt_s: float | None = Field(default=None, gt=0)
     hold_m_per_sqrt_s: float | None = Field(default=None, gt=0)
     trim_s: float | None = Field(default=None, ge=0)
+    standstill_gyro_bias: bool | None = None
 
 
 class PedestrianConfig(_Strict):

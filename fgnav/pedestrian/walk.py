@@ -65,6 +65,8 @@ def walk_options(rec: Recording) -> WalkOptions:
                               ("sigma_hold_m_per_sqrt_s", st.hold_m_per_sqrt_s)) if v is not None}
     if st.trim_s is not None:
         over["shoe"] = replace(opt.shoe, trim_s=st.trim_s)
+    if st.standstill_gyro_bias is not None:
+        over["standstill_gyro_bias"] = st.standstill_gyro_bias
     return replace(opt, **over)
 
 
