@@ -113,50 +113,76 @@ MODELS = {"default": (None, ""), "rolling_foot": (ROLLING_FOOT, "rolling"),
           "standstill_bias": (STANDSTILL_BIAS, "standstill"), "rolling_standstill": (ROLLING_STANDSTILL, "rolling-standstill")}
 
 
-def upstream_method(csv: Path, rate_hz: float = 400.0) -> dict:
-    """The upstream script's method, reimplemented (see the module docstring); positions NWU [m]."""
+def fusion_attitude(t_s, gyro_dps, accel_g, rate_hz: float = 400.0, bias_dps=None):
+    """x-io's Fusion AHRS over the samples, as the upstream script sets it (NWU, gain 0.5, gyro range 2000
+    deg/s, acceleration rejection 10 deg, no magnetometer, rejection timeout 5 s; imufusion >= 1.3 takes
+    the timeout in seconds).  ``dt`` from the stamps (0 for a repeated one, as upstream).  The gyro offset
+    is Fusion's ``Bias`` (the script's ``Offset``) unless ``bias_dps`` (per sample) is given.
+    Returns ``R_nwu_s`` (N, 3, 3) and the Earth-frame acceleration (N, 3) [g]."""
     import imufusion
+    from scipy.spatial.transform import Rotation
 
-    raw = pd.read_csv(csv).to_numpy(float)
-    t, gyro_dps, accel_g = raw[:, 0], raw[:, 1:4].copy(), raw[:, 4:7]
-    dt = np.diff(t, prepend=t[0])
+    dt = np.diff(t_s, prepend=t_s[0])
     bias = imufusion.Bias()
     bias.set_settings(imufusion.BiasSettings(sample_rate=rate_hz))
     ahrs = imufusion.Ahrs()
-    # upstream's settings: NWU, gain 0.5, gyro range 2000 deg/s, acceleration rejection 10 deg, no
-    # magnetometer, rejection timeout 5 s (imufusion >= 1.3 takes the timeout in seconds)
     ahrs.set_settings(imufusion.AhrsSettings(sample_rate=rate_hz, convention=imufusion.CONVENTION_NWU, gain=0.5,
                                              gyroscope_range=2000.0, acceleration_rejection=10.0,
                                              magnetic_rejection=0.0, rejection_timeout=5.0))
-    acc = np.empty_like(accel_g)
-    for k in range(len(t)):
-        g = bias.update(gyro_dps[k])
+    q = np.empty((len(t_s), 4))
+    acc = np.empty((len(t_s), 3))
+    for k in range(len(t_s)):
+        g = bias.update(gyro_dps[k]) if bias_dps is None else gyro_dps[k] - bias_dps[k]
         ahrs.set_sample_period(float(dt[k]))
         ahrs.update_no_magnetometer(g, accel_g[k])
-        acc[k] = 9.81 * ahrs.get_earth_acceleration()  # upstream's g
-    moving = np.linalg.norm(acc, axis=1) > 3.0
-    # widened by 0.1 s as the upstream script's two passes do: first each sample takes the motion of the
-    # m samples from it on, then (on that result) of the m samples before it
+        q[k] = ahrs.get_quaternion()  # w, x, y, z
+        acc[k] = ahrs.get_earth_acceleration()
+    return Rotation.from_quat(q[:, [1, 2, 3, 0]]).as_matrix(), acc
+
+
+def upstream_moving(acc_mps2: np.ndarray, rate_hz: float = 400.0) -> np.ndarray:
+    """The upstream motion mask: |Earth acceleration| > 3 m/s^2, widened by 0.1 s as the script's two
+    passes do (first each sample takes the motion of the m samples from it on, then, on that result, of
+    the m samples before it)."""
     from numpy.lib.stride_tricks import sliding_window_view as windows
 
-    m, n = int(0.1 * rate_hz), len(t)
+    moving = np.linalg.norm(acc_mps2, axis=1) > 3.0
+    m, n = int(0.1 * rate_hz), len(moving)
     lead = moving.copy()
     lead[:n - m] = windows(moving, m).any(axis=1)[:n - m]
     moving = lead.copy()
     moving[m + 1:] = windows(lead, m).any(axis=1)[1:n - m]
-    v = np.zeros_like(acc)
-    for k in range(1, n):  # integrated in motion only
-        v[k] = v[k - 1] + dt[k] * acc[k] if moving[k] else 0.0
+    return moving
+
+
+def integrate_detrended(t_s: np.ndarray, acc_mps2: np.ndarray, moving: np.ndarray) -> dict:
+    """Velocity integrated in motion only (zero where still), each motion's drift removed linearly from
+    the last still sample to its end, position integrated; the end error as upstream prints it (3-D
+    distance between the first and last position) and horizontally, and the walked distance."""
     from fgnav.masks import true_runs
 
-    for a, b in true_runs(moving):  # each motion's drift removed linearly, from the last still sample to its end
+    dt = np.diff(t_s, prepend=t_s[0])
+    v = np.zeros_like(acc_mps2)
+    for k in range(1, len(t_s)):
+        v[k] = v[k - 1] + dt[k] * acc_mps2[k] if moving[k] else 0.0
+    for a, b in true_runs(moving):
         lo, hi = max(a - 1, 0), b - 1
-        w = (t[lo:hi + 1] - t[lo]) / max(t[hi] - t[lo], 1e-12)
+        w = (t_s[lo:hi + 1] - t_s[lo]) / max(t_s[hi] - t_s[lo], 1e-12)
         v[lo:hi + 1] -= v[lo] + w[:, None] * (v[hi] - v[lo])
     p = np.cumsum(dt[:, None] * v, axis=0)
     walked = float(np.sum(np.linalg.norm(np.diff(p[:, :2], axis=0), axis=1)))
     return {"end_3d_m": float(np.linalg.norm(p[-1] - p[0])), "end_h_m": float(np.hypot(*(p[-1, :2] - p[0, :2]))),
             "walked_m": walked}
+
+
+def upstream_method(csv: Path, rate_hz: float = 400.0) -> dict:
+    """The upstream script's method, reimplemented (see the module docstring) on the file's rows as they
+    are; positions NWU [m]."""
+    raw = pd.read_csv(csv).to_numpy(float)
+    t = raw[:, 0]
+    _, acc_g = fusion_attitude(t, raw[:, 1:4], raw[:, 4:7], rate_hz)
+    acc = 9.81 * acc_g  # upstream's g
+    return integrate_detrended(t, acc, upstream_moving(acc, rate_hz))
 
 
 def main() -> int:
