@@ -5,6 +5,7 @@ one thing changed at a time (docs/pedestrian.md, Real walks).
 Starting from the upstream method as its script runs it (tools/xio_walks.py ``upstream_method``), each
 row changes one thing toward fgnav and prints the end error (3-D and horizontal; the walk is closed):
 
+- (a reading fgnav does not do, for scale) every line taken as one sample at the nominal 400 Hz;
 - U1 the file's repeated lines dropped (they repeat stamp and values: a sample logged twice);
 - U2 fgnav's samples: repeated lines dropped and the lost samples bridged by interpolation, as
   ``fgnav run`` reads the file (``imu.columns``, deg/s and g declared);
@@ -78,6 +79,10 @@ def main() -> int:
     rows = ["| step | end 3-D m (% of walked) | end horizontal m |", "|---|---|---|"]
     rows.append(line("U0 upstream method, the file's rows as they are", xw.upstream_method(csv)))
     raw = pd.read_csv(csv).to_numpy(float)
+    t_uniform = np.arange(len(raw)) / 400.0  # what a reader that trusts the nominal rate would take
+    _, acc = xw.fusion_attitude(t_uniform, raw[:, 1:4], raw[:, 4:7])
+    rows.append(line("(not fgnav's) every line as one sample 1/400 s after the last, stamps ignored",
+                     xw.integrate_detrended(t_uniform, 9.81 * acc, xw.upstream_moving(9.81 * acc))))
     keep = np.concatenate([[True], np.diff(raw[:, 0]) > 0])
     r1 = raw[keep]
     _, acc = xw.fusion_attitude(r1[:, 0], r1[:, 1:4], r1[:, 4:7])
