@@ -163,6 +163,9 @@ class FootBackbone:
         t = kf.t_s
         self.bias_of_kf = np.floor((t - t[0]) / opt.bias_interval_s).astype(int)
         self.n_bias = int(self.bias_of_kf.max()) + 1
+        #: (mean, sigma) of the first bias node's gyro part [rad/s] from the standstill (initial_guess);
+        #: None: zero with the turn-on sigma
+        self.gyro_prior = None
 
     def X(self, i):
         return gtsam.symbol(self._c[0], int(i))
@@ -185,11 +188,10 @@ class FootBackbone:
         R_nb = level_attitude(imu.accel_mps2[m], self.heading_deg)
         R_wb = self.frame.R_wn_at(self.start_w) @ R_nb
         bg = imu.gyro_radps[m].mean(axis=0) - R_wb.T @ self.frame.omega_ie_w
-        self.gyro_prior = None  #: (mean, sigma) of the first bias node's gyro part [rad/s], None: zero, turn-on sigma
         if self.opt.standstill_gyro_bias:
             proc = self.model.bias
-            floor = np.where(proc.is_gauss_markov, proc.sigma, proc.sigma * np.sqrt(b - a))[3:]
-            quiet = standstill_gyro_bias(imu.t_s[m], imu.gyro_radps[m], floor)
+            instability = np.where(proc.is_gauss_markov, proc.sigma, proc.sigma * np.sqrt(b - a))[3:]
+            quiet = standstill_gyro_bias(imu.t_s[m], imu.gyro_radps[m], instability)
             if quiet is not None:
                 bg = quiet[0] - R_wb.T @ self.frame.omega_ie_w
                 self.gyro_prior = (bg, quiet[1])
