@@ -2,7 +2,7 @@
 """The two real closed walks of x-io's Gait-Tracking (``../shared/data/gait-tracking-walks``) through ``fgnav run``.
 
 Each walk is one foot-mounted x-io NGIMU (``Time (s)``, gyroscope in deg/s, accelerometer in g, about
-400 Hz) that ends where it started.  The tool writes a ``dataset.yaml`` into ``OUT/<walk>/`` that
+400 Hz) that ends where it started.  The tool writes a ``dataset.yaml`` into ``OUT/<walk>[-<model>]/`` that
 points at the shared CSV by its absolute path and declares its columns and units (``imu.columns``,
 ``gyro_unit: deg/s``, ``accel_unit: g``; docs/dataset-format.md): the file is read as it is, nothing is
 converted or copied.  It then runs ``fgnav run`` twice per walk and stance model (fgnav's defaults, and
