@@ -53,9 +53,10 @@ COLUMNS = {"t_s": "Time (s)", "gyro_x": "Gyroscope X (deg/s)", "gyro_y": "Gyrosc
 ORIGIN = {"lat_deg": 51.45, "lon_deg": -2.59, "h_m": 50.0}
 
 
-def dataset_yaml(csv: Path, stance: dict | None = None) -> dict:
+def dataset_yaml(csv: Path, stance: dict | None = None, flat_floor: bool = False) -> dict:
     """``dataset.yaml`` of one walk: the shared CSV by absolute path, its columns and units declared;
-    ``stance``: the walker's stance model (``pedestrian.stance``), None for fgnav's defaults."""
+    ``stance``: the walker's stance model (``pedestrian.stance``), None for fgnav's defaults;
+    ``flat_floor``: the floor declared flat (``pedestrian.flat_floor``)."""
     from fgnav.sim.walk_s7 import MPU9250
 
     noise = {k: v for k, v in MPU9250.items() if k != "rate_hz"}
@@ -64,7 +65,7 @@ def dataset_yaml(csv: Path, stance: dict | None = None) -> dict:
             "imu": {"file": str(csv), "rate_hz": 400.0, "axes": "FLU", "noise": noise, "columns": COLUMNS,
                     "time_unit": "s", "gyro_unit": "deg/s", "accel_unit": "g"},
             "pedestrian": {"feet": [{"name": "foot", "imu_file": str(csv)}], "closed_loop": True,
-                           **({"stance": stance} if stance else {})}}
+                           **({"stance": stance} if stance else {}), **({"flat_floor": True} if flat_floor else {})}}
 
 
 def end_point(traj: pd.DataFrame) -> dict:
@@ -77,13 +78,13 @@ def end_point(traj: pd.DataFrame) -> dict:
             "p_end_m": p[-1].tolist()}
 
 
-def run_fgnav(csv: Path, out: Path, stance: dict | None = None, tag: str = "") -> dict:
+def run_fgnav(csv: Path, out: Path, stance: dict | None = None, tag: str = "", flat_floor: bool = False) -> dict:
     """``fgnav run`` on one walk without and with the closure (``stance``: declared in its dataset.yaml)."""
     from fgnav.cli import main as fgnav
 
     ds = out / (csv.stem + (f"-{tag}" if tag else ""))
     ds.mkdir(parents=True, exist_ok=True)
-    (ds / "dataset.yaml").write_text(yaml.safe_dump(dataset_yaml(csv, stance), sort_keys=False))
+    (ds / "dataset.yaml").write_text(yaml.safe_dump(dataset_yaml(csv, stance, flat_floor), sort_keys=False))
     row = {}
     for case, extra in (("no_closure", ["--without", "closure"]), ("closure", [])):
         o = out / f"{ds.name}-{case}"
@@ -109,8 +110,13 @@ STANDSTILL_BIAS = {**ROLLING_FOOT, "standstill_gyro_bias": True}
 #: position hold 0.002 / 0.02 m/sqrt(s) (8 runs, 0.084-0.210 m); chosen there, long_walk is its test
 ROLLING_STANDSTILL = {"trim_s": 0.15, "speed_sigma_mps": 0.03, "hold_deg_per_sqrt_s": 0.5, "standstill_gyro_bias": True}
 #: the stance models the tool runs: name -> (declared stance, folder tag)
-MODELS = {"default": (None, ""), "rolling_foot": (ROLLING_FOOT, "rolling"),
-          "standstill_bias": (STANDSTILL_BIAS, "standstill"), "rolling_standstill": (ROLLING_STANDSTILL, "rolling-standstill")}
+#: name -> (stance model, folder tag, floor declared flat); the last row adds ``pedestrian.flat_floor`` to
+#: ROLLING_STANDSTILL: an assumption a walker would declare (one level, no stairs) which SOURCE.md does
+#: not state for these walks, so it is reported as its own row, not as the result
+MODELS = {"default": (None, "", False), "rolling_foot": (ROLLING_FOOT, "rolling", False),
+          "standstill_bias": (STANDSTILL_BIAS, "standstill", False),
+          "rolling_standstill": (ROLLING_STANDSTILL, "rolling-standstill", False),
+          "rolling_standstill_flat_floor": (ROLLING_STANDSTILL, "rolling-standstill-flat", True)}
 
 
 def fusion_attitude(t_s, gyro_dps, accel_g, rate_hz: float = 400.0, bias_dps=None):
@@ -197,7 +203,7 @@ def main() -> int:
     rows = {}
     for walk in ("short_walk", "long_walk"):
         csv = SHARED / f"{walk}.csv"
-        rows[walk] = {name: run_fgnav(csv, out, stance, tag) for name, (stance, tag) in MODELS.items()}
+        rows[walk] = {name: run_fgnav(csv, out, stance, tag, flat) for name, (stance, tag, flat) in MODELS.items()}
         if a.upstream:
             rows[walk]["upstream_reimplemented"] = upstream_method(csv)
         rows[walk]["upstream_readme"] = dict(zip(("end_m", "walked_m"), UPSTREAM_README[walk], strict=True))
