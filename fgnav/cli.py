@@ -232,7 +232,7 @@ def cmd_run(args) -> int:
         if args.outage_every is not None:
             opt.gnss.outages += periodic_outages(rec.t_start_s, rec.t_end_s, args.outage_every, args.outage_duration,
                                                  args.outage_first)
-        if opt.mode == "online":
+        if opt.mode == "online" and rec.config.pedestrian is None:  # a walk's online mode: docs/pedestrian.md#online
             summary = _run_online(args, rec, opt, stage)
         else:
             sol, summary = run(rec, stage, opt)

@@ -26,17 +26,16 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
     """
     options = options or RunOptions()
     progress = options.progress if progress is None else progress
+    t_start = time.perf_counter()
+    rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
+    if rec.config.pedestrian is not None:  # foot-mounted IMUs: the walk smoother, offline or online (docs/pedestrian.md)
+        from .pedestrian.walk import run_walk
+        return run_walk(rec, out_dir, options)
     if options.mode == "online":  # replay as a stream through the fixed-lag smoother (docs/online.md)
         from .integrity.batch import check_conventions
         from .online import run_online
-        rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
         check_conventions(rec, options)
         return run_online(rec, out_dir, options, progress)
-    t_start = time.perf_counter()
-    rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
-    if rec.config.pedestrian is not None:  # foot-mounted IMUs: the walk smoother (docs/pedestrian.md)
-        from .pedestrian.walk import run_walk
-        return run_walk(rec, out_dir, options)
     t_read = time.perf_counter()
     rec_used, screening = screen_recording(rec, options)  # GNSS slips and gross errors, before the solve
     t_build = 0.0

@@ -42,8 +42,9 @@ def print_run(summary, sol, out: Path, written: Path | None = None) -> None:
     if al:
         print(f"  alignment: roll {al['roll_deg']:.2f}, pitch {al['pitch_deg']:.2f}, heading {al['heading_deg']:.2f} deg ({al['method']})")
     s = summary["solver"]
-    print(f"  graph: {s['keyframes']} keyframes, {s['bias_nodes']} bias nodes, {s['variables']} variables; "
-          f"LM {s['lm_iterations']} iterations in {s['outer_iterations']} outer passes")
+    how = (f"LM {s['lm_iterations']} iterations in {s['outer_iterations']} outer passes" if "lm_iterations" in s else
+           f"online, lag {s['lag_s']:g} s: {s['updates']} fixed-lag updates, p99 {s['work_ms'].get('p99', float('nan')):.1f} ms")
+    print(f"  graph: {s['keyframes']} keyframes, {s['bias_nodes']} bias nodes, {s['variables']} variables; {how}")
     init = s.get("initialisation")
     if init:  # which initial guess and why (docs/initialisation.md)
         print(f"  initial guess: {init['method'].replace('_', ' ')} ({init['reason']})")

@@ -332,12 +332,9 @@ def test_fgnav_run_on_a_walk_writes_every_foot(walk40, tmp_path):
     one = tmp_path / "one"
     assert main(["run", rec.source, "--out", str(one), "--no-plots", "--without", "right,closure"]) == 0
     assert not (one / "trajectory_right.csv").exists()
-    from fgnav.options import RunOptions
-    from fgnav.pipeline import run
-
-    with pytest.raises(ConfigError, match="offline only"):
-        run(rec, None, RunOptions(mode="online"))
-    assert main(["run", rec.source, "--out", str(tmp_path / "online"), "--no-plots", "--mode", "online"]) == 2
+    # --mode online: the causal solution (tests/test_pedestrian_online.py); no closure online
+    assert main(["run", rec.source, "--out", str(tmp_path / "online"), "--no-plots", "--mode", "online"]) == 0
+    assert json.loads((tmp_path / "online" / "summary.json").read_text())["pedestrian"]["closure"] is False
 
 
 @pytest.mark.slow

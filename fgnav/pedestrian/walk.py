@@ -109,20 +109,25 @@ def _bound_pairs(a: FootBackbone, b: FootBackbone) -> list[tuple[int, int]]:
     return out
 
 
-def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSettings | None = None,
-               imus: dict[str, ImuStream] | None = None) -> WalkResult:
-    """Smooth a walk: build every foot's backbone, the bounds between feet, solve with LM, marginals."""
-    opt = opt or walk_options(rec)
-    settings = settings or WalkSettings()
+@dataclass
+class WalkGraph:
+    """The walk's factors, initial values and foot backbones (what :func:`solve_walk` optimises and the
+    online walk feeds its smoother with); ``bounds`` / ``sides``: inter-foot bound and mid-swing factors."""
+
+    graph: gtsam.NonlinearFactorGraph
+    values: gtsam.Values
+    feet: dict[str, FootBackbone]
+    bounds: int
+    sides: int
+
+
+def build_walk(rec: Recording, opt: WalkOptions, settings: WalkSettings, names: list[str],
+               imus: dict[str, ImuStream]) -> WalkGraph:
+    """Every foot's backbone (keyframes, initial guess, factors), the magnetometer and floor factors and
+    the bounds between the feet."""
     ped = rec.config.pedestrian
-    imus = imus if imus is not None else foot_imus(rec)
-    names = [f.name for f in ped.feet] if settings.feet is None else list(settings.feet)
-    unknown = sorted(set(names) - {f.name for f in ped.feet})
-    if unknown or not names:
-        raise ConfigError(f"feet {unknown or names} not in the dataset's pedestrian.feet {[f.name for f in ped.feet]}")
     cfg = {f.name: f for f in ped.feet}
     model = ImuModel(rec.config.imu.noise, rec.frame)
-    t0 = time.perf_counter()
     graph, values, feet = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
     for n, name in enumerate(names):
         f = cfg[name]
@@ -166,6 +171,23 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
                     graph.add(gtsam.RangeFactorPose3(x.X(i), y.X(j), d, side))
                     sides += 1
                 bounds += 1
+    return WalkGraph(graph, values, feet, bounds, sides)
+
+
+def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSettings | None = None,
+               imus: dict[str, ImuStream] | None = None) -> WalkResult:
+    """Smooth a walk: build every foot's backbone, the bounds between feet, solve with LM, marginals."""
+    opt = opt or walk_options(rec)
+    settings = settings or WalkSettings()
+    ped = rec.config.pedestrian
+    imus = imus if imus is not None else foot_imus(rec)
+    names = [f.name for f in ped.feet] if settings.feet is None else list(settings.feet)
+    unknown = sorted(set(names) - {f.name for f in ped.feet})
+    if unknown or not names:
+        raise ConfigError(f"feet {unknown or names} not in the dataset's pedestrian.feet {[f.name for f in ped.feet]}")
+    t0 = time.perf_counter()
+    wg = build_walk(rec, opt, settings, names, imus)
+    graph, values, feet, bounds, sides = wg.graph, wg.values, wg.feet, wg.bounds, wg.sides
     t_build = time.perf_counter() - t0
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(opt.max_iterations)
@@ -234,16 +256,22 @@ def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
     from ..io.outputs import write_solution
     from ..summary import run_summary
 
-    if options.mode != "offline":
-        raise ConfigError(f"--mode {options.mode}: a walk (pedestrian section, docs/pedestrian.md) is smoothed offline only")
     t0 = time.perf_counter()
     without = set(options.without)
     names = [f.name for f in rec.config.pedestrian.feet if f.name not in without]
     if not names:
         raise ConfigError("--without leaves no foot to smooth")
-    settings = WalkSettings(feet=tuple(names), closure="closure" not in without, foot_bound="foot_bound" not in without,
-                            magnetometer="magnetometer" not in without, flat_floor="flat_floor" not in without)
-    res = solve_walk(rec, walk_options(rec), settings)
+    online = options.mode == "online"
+    # online: no closure (it ties the last standstill to the first, marginalised by then)
+    settings = WalkSettings(feet=tuple(names), closure="closure" not in without and not online,
+                            foot_bound="foot_bound" not in without, magnetometer="magnetometer" not in without,
+                            flat_floor="flat_floor" not in without)
+    if online:
+        from .online import run_walk_online
+
+        res = run_walk_online(rec, walk_options(rec), settings, names, options.online)
+    else:
+        res = solve_walk(rec, walk_options(rec), settings)
     first = names[0]
     sol = res.solutions[first]
     for name, s in res.solutions.items():
