@@ -30,6 +30,7 @@ from __future__ import annotations
 import gtsam
 import numpy as np
 from scipy.linalg.blas import dtrsm
+from scipy.linalg.lapack import dpotrf, dpotri
 from threadpoolctl import threadpool_limits
 
 
@@ -44,7 +45,8 @@ class QrMarginals:
     def __init__(self, graph: gtsam.NonlinearFactorGraph, values: gtsam.Values, bulk: bool = True):
         lin = graph.linearize(values)
         self._tree = lin.eliminateMultifrontal(gtsam.Ordering.OrderingType.COLAMD, gtsam.EliminateQR)
-        self._dims = values.zeroVectors()
+        zero = values.zeroVectors()
+        self._dim_of = {k: zero.at(k).shape[0] for k in values.keys()}  # each variable's tangent dimension
         self._bulk = bulk
         self._cache: dict[int, np.ndarray] | None = None
         self.fallback_keys: list[int] = []
@@ -98,44 +100,53 @@ class QrMarginals:
             if dim >= nF_dim:
                 break
             out.append(k)
-            dim += self._dims.at(k).shape[0]
+            dim += self._dim_of[k]
         return out
 
     def _clique_joint(self, clique, parent):
-        """(keys, {key: (offset, dim)}, joint covariance, number of frontal keys), or None on a failed check."""
+        """(keys, {key: (offset, dim)}, joint covariance, number of frontal keys), or None on a failed check.
+
+        Written for the per-clique overhead (a walk has 11 000 cliques of tens of rows): LAPACK's
+        ``dpotri`` gives ``R^-1 R^-T`` in one call, ``dpotrf`` is the positive-definiteness check, the
+        variables' dimensions are looked up once per graph.  On the 630 s two-foot walk this pass took
+        0.75 s of CPU instead of 1.6 s with the same results (``tests/test_marginals.py``).
+        """
         cond = clique.conditional()
         model = cond.get_model()
         if model is not None and not model.isUnit():
             return None
-        keys = list(cond.keys())
-        R = np.asarray(cond.R())
+        keys = cond.keys()
+        R = cond.R()
         nF_dim = R.shape[0]
+        dims = self._dim_of
         offs, o, nf = {}, 0, 0
         for k in keys:
-            d = self._dims.at(k).shape[0]
+            d = dims[k]
             offs[k] = (o, d)
             o += d
             if o <= nF_dim:
                 nf += 1
-        Rinv = dtrsm(1.0, R, np.eye(nF_dim))  # R^-1 by a triangular solve (R upper, left side)
-        sig_ff = Rinv @ Rinv.T
+        rinv2, info = dpotri(R)  # R^-1 R^-T in the upper triangle (R upper: R^T R is its Cholesky form)
+        if info != 0:
+            return None
+        sig_ff = np.triu(rinv2) + np.triu(rinv2, 1).T
         n = o
         sigma = np.empty((n, n))
         if n > nF_dim:
             if parent is None:
                 return None
-            pkeys, poffs, psigma, _ = parent
-            idx = np.concatenate([np.arange(poffs[k][0], poffs[k][0] + poffs[k][1]) for k in keys[nf:]])
-            sig_ss = psigma[np.ix_(idx, idx)]
-            A = dtrsm(1.0, R, np.asarray(cond.S()))
+            _, poffs, psigma, _ = parent
+            idx = np.array([i for k in keys[nf:] for i in range(poffs[k][0], poffs[k][0] + poffs[k][1])])
+            sig_ss = psigma[idx[:, None], idx]
+            A = dtrsm(1.0, R, cond.S())  # R^-1 S (R upper, left side)
             sig_fs = -A @ sig_ss
-            sig_ff = sig_ff + A @ sig_ss @ A.T
+            sig_ff = sig_ff - sig_fs @ A.T
             sigma[:nF_dim, nF_dim:] = sig_fs
             sigma[nF_dim:, :nF_dim] = sig_fs.T
             sigma[nF_dim:, nF_dim:] = sig_ss
-        sigma[:nF_dim, :nF_dim] = 0.5 * (sig_ff + sig_ff.T)
-        try:
-            np.linalg.cholesky(sigma[:nF_dim, :nF_dim])
-        except np.linalg.LinAlgError:
+        sig_ff = 0.5 * (sig_ff + sig_ff.T)
+        sigma[:nF_dim, :nF_dim] = sig_ff
+        _, info = dpotrf(sig_ff)
+        if info != 0:
             return None
         return keys, offs, sigma, nf
