@@ -297,10 +297,14 @@ def _heading_off(rec, foot, deg):
 
 def test_foot_bound_is_one_sided(walk40):
     """Inside the bound the factor costs nothing (the same answer to round-off); a foot whose declared
-    heading is 15 deg off drifts away from the other, and the bound pulls it back within ~0.9 m."""
+    heading is 15 deg off drifts away from the other, and the bound pulls it back within ~0.9 m.  The bound
+    alone: without the preset's declared mid-swing distance (a second factor on the same pairs) and without
+    the magnetometer (which would correct the heading itself)."""
     rec, _ = walk40
-    on = solve_walk(rec, settings=WalkSettings(closure=False, foot_bound=True))
-    off = solve_walk(rec, settings=WalkSettings(closure=False, foot_bound=False))
+    ped = rec.config.pedestrian.model_copy(update={"mid_swing_distance_m": None})
+    rec = replace(rec, config=rec.config.model_copy(update={"pedestrian": ped}))
+    on = solve_walk(rec, settings=WalkSettings(closure=False, foot_bound=True, magnetometer=False))
+    off = solve_walk(rec, settings=WalkSettings(closure=False, foot_bound=False, magnetometer=False))
     assert on.stats["factors"]["foot_bound"] > 30
     for name in ("left", "right"):
         assert np.abs(on.solutions[name].p_w - off.solutions[name].p_w).max() < 1e-4
@@ -308,7 +312,7 @@ def test_foot_bound_is_one_sided(walk40):
     D = rec.config.pedestrian.max_foot_separation_m
     sep = {}
     for bound in (False, True):
-        res = solve_walk(bad, settings=WalkSettings(closure=False, foot_bound=bound))
+        res = solve_walk(bad, settings=WalkSettings(closure=False, foot_bound=bound, magnetometer=False))
         L, R = res.solutions["left"], res.solutions["right"]
         sep[bound] = np.max(np.linalg.norm(L.p_w[:, None, :2] - R.p_w[None, :, :2], axis=2).min(axis=1))
     assert sep[False] > 1.5 * D  # 15 deg over a 13 m leg: the feet metres apart

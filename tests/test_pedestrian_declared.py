@@ -20,10 +20,11 @@ from fgnav.pedestrian.walk import WalkSettings, solve_walk, walk_options
 
 @pytest.fixture(scope="module")
 def walk40(tmp_path_factory):
-    """A 40 s there-and-back of two feet with MPU-9250 errors (19 strides)."""
+    """A 40 s there-and-back of two feet with MPU-9250 errors (19 strides), the feet not declared."""
     from fgnav.sim import simulate
 
-    return read_dataset(simulate("walk-s7", tmp_path_factory.mktemp("walk") / "w", seed=1, duration_s=40.0))
+    return read_dataset(simulate("walk-s7", tmp_path_factory.mktemp("walk") / "w", seed=1, duration_s=40.0,
+                                 declare_feet=False))
 
 
 def _declare(rec, **extra):

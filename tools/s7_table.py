@@ -14,10 +14,11 @@ both feet's keyframes, and the worst end point).  S7's published figures (its no
 stand beside them.  The magnetometer that ``walk-s7`` writes is left out in every column (S7's system did
 not use it; with it see docs/pedestrian.md, Magnetometer heading).  CPU time per smoother is ``time.process_time`` of the solve (no marginals).
 
-    .venv/bin/python tools/s7_table.py --out /tmp/s7 [--walks straight-93,room-x2] [--seed 0] [--declare-feet]
+    .venv/bin/python tools/s7_table.py --out /tmp/s7 [--walks straight-93,room-x2] [--seed 0] [--undeclared]
 
-``--declare-feet`` adds what the simulated feet do to each walk's pedestrian section (``WALK_S7_FEET``:
-the stance model and the feet's distance at mid-swing; docs/pedestrian.md#declared-by-the-walker).
+Each walk's ``dataset.yaml`` declares what the simulated feet do (the preset's ``WALKER_STANCE`` and
+stance model and the feet's distance at mid-swing; docs/pedestrian.md#declared-by-the-walker);
+``--undeclared`` simulates the walks without it (fgnav's defaults), into ``DIR/<walk>-undeclared``.
 """
 from __future__ import annotations
 
@@ -50,34 +51,13 @@ COLUMNS = {
 }
 
 
-#: ``--declare-feet`` (here and in tools/walk_consistency.py): what walk-s7's simulated feet do, declared as a walker would in dataset.yaml's
-#: pedestrian section (docs/pedestrian.md#consistency): a stance still but for the heel strike's ringing
-#: (5-6 mm/s vertically at the first stance keyframe, 0 horizontally: 0.003 m/s RMS over the stance
-#: keyframes, measured on the truth), trimmed by 0.05 s; no sliding; the feet 0.28-0.30 m apart at the
-#: moving foot's mid-swing keyframe (the truth; 0.15 m sigma, a walker's spread)
-WALK_S7_FEET = {"stance": {"speed_sigma_mps": 0.003, "hold_m_per_sqrt_s": 0.0005, "trim_s": 0.05},
-                "mid_swing_distance_m": 0.3}
-
-
-def declared(rec, extra: dict):
-    """The recording with ``extra`` added to its pedestrian section (as if dataset.yaml said so)."""
-    from dataclasses import replace
-
-    from fgnav.pedestrian.config import PedestrianConfig
-
-    ped = PedestrianConfig.model_validate({**rec.config.pedestrian.model_dump(), **extra})
-    return replace(rec, config=rec.config.model_copy(update={"pedestrian": ped}))
-
-
 def _truth_w(rec, name):
     tr = read_truth(Path(rec.source) / f"truth_{name}.csv")
     return tr.t_s, rec.frame.geodetic_to_w(tr.lat_deg, tr.lon_deg, tr.h_m)
 
 
-def one_walk(folder: Path, extra: dict | None = None) -> dict:
+def one_walk(folder: Path) -> dict:
     rec = read_dataset(folder)
-    if extra:
-        rec = declared(rec, extra)
     imus = foot_imus(rec)
     truth = {f.name: _truth_w(rec, f.name) for f in rec.config.pedestrian.feet}
     (tl, pl), (tr_, pr) = truth["left"], truth["right"]
@@ -121,19 +101,19 @@ def main():
     ap.add_argument("--out", required=True, help="folder for the simulated walks and s7_table.json / .md")
     ap.add_argument("--walks", default=",".join(WALKS))
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--declare-feet", action="store_true", help="declare what walk-s7's feet do (WALK_S7_FEET)")
+    ap.add_argument("--undeclared", action="store_true", help="simulate without the preset's declarations of its feet")
     a = ap.parse_args()
     out = Path(a.out)
     rows = {}
     for walk in a.walks.split(","):
-        folder = out / walk
+        folder = out / (walk + ("-undeclared" if a.undeclared else ""))
         if not (folder / "dataset.yaml").is_file():
-            simulate("walk-s7", folder, seed=a.seed, walk=walk)
-        rows[walk] = one_walk(folder, WALK_S7_FEET if a.declare_feet else None)
+            simulate("walk-s7", folder, seed=a.seed, walk=walk, declare_feet=not a.undeclared)
+        rows[walk] = one_walk(folder)
         print(walk, json.dumps({k: v for k, v in rows[walk].items()}, default=float), flush=True)
     md = table(rows)
     print(md)
-    tag = "_declared" if a.declare_feet else ""
+    tag = "_undeclared" if a.undeclared else ""
     (out / f"s7_table{tag}.json").write_text(json.dumps(rows, indent=1, default=float))
     (out / f"s7_table{tag}.md").write_text(md + "\n")
 

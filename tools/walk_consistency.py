@@ -10,11 +10,12 @@ compared with the two-sided 95 % bounds ``chi2.ppf([0.025, 0.975], 3 N) / (3 N)`
 sample per seed, not per foot.  Each group is also split along its covariance's principal axes (the
 mean squared error there in units of its sigma), which says which direction is too loose or too tight.
 
-``--declare-feet`` adds to each walk's pedestrian section what the simulated feet do
-(``WALK_S7_FEET`` in tools/s7_table.py: their stance model and the feet's distance at mid-swing), as a
-walker would declare it (docs/pedestrian.md#consistency).
+Each walk is smoothed as ``fgnav run`` would smooth its dataset: the preset declares what its feet do
+(``WALKER_STANCE`` and ``WalkS7.mid_swing_distance_m`` in fgnav/sim/walk_s7.py, the magnetometer's noise; docs/pedestrian.md#consistency).
+``--undeclared`` simulates without those declarations (``declare_feet=False``: fgnav's defaults), in
+folders of their own.
 
-    PYTHONPATH=. .venv/bin/python tools/walk_consistency.py --walk straight-93 --seeds 20 --out /tmp/cons [--declare-feet]
+    PYTHONPATH=. .venv/bin/python tools/walk_consistency.py --walk straight-93 --seeds 20 --out /tmp/cons [--undeclared]
 """
 from __future__ import annotations
 
@@ -24,12 +25,11 @@ import time
 from pathlib import Path
 
 import numpy as np
-from s7_table import WALK_S7_FEET, declared  # tools/ is the script's folder
 
 GROUPS = ("position", "velocity", "attitude")
 
 
-def one_seed(folder: Path, walk: str, seed: int, extra: dict | None = None) -> dict:
+def one_seed(folder: Path, walk: str, seed: int, declare_feet: bool = True) -> dict:
     """Simulate (unless present) and smooth one seed; per-foot NEES and errors against the truth."""
     from fgnav.evaluate import error_table
     from fgnav.io.dataset import read_dataset, read_truth
@@ -37,10 +37,8 @@ def one_seed(folder: Path, walk: str, seed: int, extra: dict | None = None) -> d
     from fgnav.sim import simulate
 
     if not (folder / "dataset.yaml").is_file():
-        simulate("walk-s7", folder, seed=seed, walk=walk)
+        simulate("walk-s7", folder, seed=seed, walk=walk, declare_feet=declare_feet)
     rec = read_dataset(folder)
-    if extra:
-        rec = declared(rec, extra)
     t0 = time.process_time()
     res = solve_walk(rec)
     cpu = time.process_time() - t0
@@ -99,12 +97,13 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, default=20)
     ap.add_argument("--first-seed", type=int, default=0)
     ap.add_argument("--out", required=True, help="folder for the simulated walks and walk_consistency.json")
-    ap.add_argument("--declare-feet", action="store_true", help="declare what walk-s7's feet do (WALK_S7_FEET)")
+    ap.add_argument("--undeclared", action="store_true", help="simulate without the preset's declarations of its feet")
     a = ap.parse_args()
     out = Path(a.out)
     runs = []
     for seed in range(a.first_seed, a.first_seed + a.seeds):
-        r = one_seed(out / f"{a.walk}-s{seed}", a.walk, seed, WALK_S7_FEET if a.declare_feet else None)
+        tag = "-undeclared" if a.undeclared else ""
+        r = one_seed(out / f"{a.walk}-s{seed}{tag}", a.walk, seed, not a.undeclared)
         runs.append(r)
         print(seed, {n: {k: (round(float(np.nanmean(v)) / 3, 3) if k.startswith("nees") else v) for k, v in f.items()
                          if k != "t_s" and not k.startswith("axes")} for n, f in r["feet"].items()},
@@ -114,8 +113,8 @@ def main() -> int:
     for g in GROUPS:
         print(f"  {g:9s} {s[g]['anees']:.3f}  inside: {s[g]['inside']}; along the covariance's principal axes "
               f"(small to large) {s[g]['principal_axes_small_to_large']}")
-    s["declared"] = WALK_S7_FEET if a.declare_feet else None
-    (out / f"walk_consistency_{a.walk}{'_declared' if a.declare_feet else ''}.json").write_text(json.dumps(s, indent=1))
+    s["declared"] = not a.undeclared
+    (out / f"walk_consistency_{a.walk}{'_undeclared' if a.undeclared else ''}.json").write_text(json.dumps(s, indent=1))
     return 0
 
 

@@ -45,15 +45,31 @@ class MagnetometerConfig(_Strict):
 
     ``declination_deg``: magnetic north east of true north; ``inclination_deg``: the field's dip below
     the horizontal (positive down, northern hemisphere); ``intensity_uT``: its magnitude.
-    ``sigma_uT``: error of one stance's mean reading, per axis (sensor noise and the unmodelled indoor
-    field); ``robust_k``: the Cauchy kernel's threshold in sigmas (indoor disturbances are rejected).
+    ``sigma_uT``: error of one stance's mean reading, per axis, beyond the sensor's white noise (the
+    unmodelled indoor field, the calibration); ``noise_uT``: the sensor's white noise per reading and axis,
+    which a stance's mean of ``n`` readings has divided by ``sqrt(n)``: each stance's factor has the sigma
+    ``sqrt(sigma_uT^2 + noise_uT^2 / n)``; ``robust_k``: the Cauchy kernel's threshold in sigmas (indoor
+    disturbances are rejected).
     """
 
     declination_deg: float = Field(ge=-180, le=180)
     inclination_deg: float = Field(ge=-90, le=90)
     intensity_uT: float = Field(gt=0)
-    sigma_uT: float = Field(default=1.0, gt=0)
+    sigma_uT: float = Field(default=1.0, ge=0)
+    noise_uT: float = Field(default=0.0, ge=0)
     robust_k: float = Field(default=2.0, gt=0)
+
+    @model_validator(mode="after")
+    def _some_error(self):
+        if self.sigma_uT == 0.0 and self.noise_uT == 0.0:
+            raise ValueError("pedestrian.magnetometer: sigma_uT and noise_uT are both 0 (a stance's mean reading "
+                             "would be exact); state at least one")
+        return self
+
+    def stance_sigma_uT(self, counts: np.ndarray) -> np.ndarray:
+        """Sigma of each stance's mean reading, per axis [uT], from its number of readings ``counts``."""
+        n = np.maximum(np.asarray(counts, float), 1.0)
+        return np.sqrt(self.sigma_uT ** 2 + self.noise_uT ** 2 / n)
 
     def field_w_uT(self) -> np.ndarray:
         """The field in the working frame (ENU) [uT] (the walk's extent ignored: indoor walks)."""

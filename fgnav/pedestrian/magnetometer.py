@@ -73,16 +73,20 @@ def stance_middle_keyframes(stance_of_kf: np.ndarray) -> np.ndarray:
     return out
 
 
-def mag_factors(X, stance_of_kf, means, counts, field_w_uT, hard_iron_b_uT, sigma_uT: float, robust_k: float):
-    """``MagPoseFactorPose3`` at every stance's middle keyframe with a reading (``X``: index -> pose key)."""
+def mag_factors(X, stance_of_kf, means, counts, field_w_uT, hard_iron_b_uT, sigma_uT, robust_k: float):
+    """``MagPoseFactorPose3`` at every stance's middle keyframe with a reading (``X``: index -> pose key).
+
+    ``sigma_uT``: one sigma for every stance, or one per stance (``MagnetometerConfig.stance_sigma_uT``).
+    """
     g = gtsam.NonlinearFactorGraph()
     F = float(np.linalg.norm(field_w_uT))
     direction = np.asarray(field_w_uT, float) / F
-    noise = gtsam.noiseModel.Robust.Create(gtsam.noiseModel.mEstimator.Cauchy(robust_k),
-                                           gtsam.noiseModel.Isotropic.Sigma(3, sigma_uT))
+    sig = np.broadcast_to(np.asarray(sigma_uT, float), (len(counts),))
+    kernel = gtsam.noiseModel.mEstimator.Cauchy(robust_k)
     bias = np.asarray(hard_iron_b_uT, float)
     for s, i in enumerate(stance_middle_keyframes(stance_of_kf)):
         if counts[s] > 0:
+            noise = gtsam.noiseModel.Robust.Create(kernel, gtsam.noiseModel.Isotropic.Sigma(3, float(sig[s])))
             g.add(gtsam.MagPoseFactorPose3(X(i), means[s], F, direction, bias, noise))
     return g
 

@@ -140,8 +140,8 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
             t_m, m_b = read_mag(Path(rec.source) / f.mag_file)
             means, counts = stance_means(t_m, m_b, kf.stances)
             mag = ped.magnetometer
-            fm = mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT, mag.sigma_uT,
-                             mag.robust_k)
+            fm = mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT,
+                             mag.stance_sigma_uT(counts), mag.robust_k)
             graph.push_back(fm)
             fb.n_mag = fm.size()
         feet[name] = fb

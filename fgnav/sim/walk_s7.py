@@ -37,7 +37,7 @@ from ..config import DatasetConfig, ImuConfig, Origin, TruthConfig
 from ..earth import LocalFrame, radii_of_curvature
 from ..errors import ConfigError
 from ..io.dataset import imu_frame, truth_frame, write_dataset
-from ..pedestrian.config import FootConfig, MagnetometerConfig, PedestrianConfig
+from ..pedestrian.config import FootConfig, MagnetometerConfig, PedestrianConfig, StanceModel
 from ..recording import Truth
 from .imu import ideal_imu
 from .imu_errors import ImuSpec, measure, realise_errors
@@ -301,6 +301,16 @@ class FootTrajectory:
         return float(np.linalg.norm(np.diff(self.fp, axis=0)[m], axis=1).sum())
 
 
+#: What ``walk-s7``'s simulated feet do in stance, written into its ``dataset.yaml`` as a walker would
+#: declare it (``declare_feet``; docs/pedestrian.md#the-walk-s7-preset), read off the simulator's truth:
+#: the foot is still in stance horizontally and in rotation, and moves vertically only in the heel
+#: strike's ringing (5-6 mm/s at the first stance keyframe: 0.003 m/s RMS over the stance keyframes),
+#: which a trim of 0.05 s at both ends of each stance leaves out; it does not slide (0.0005 m/sqrt(s),
+#: a floor for a foot exactly still).  The feet's distance at mid-swing comes from the gait
+#: (:meth:`WalkS7.mid_swing_distance_m`)
+WALKER_STANCE = {"speed_sigma_mps": 0.003, "hold_m_per_sqrt_s": 0.0005, "trim_s": 0.05}
+
+
 @dataclass(frozen=True)
 class WalkS7(Scenario):
     """S7: a pedestrian's closed indoor walk, an MPU-9250-class IMU on each instep, no GNSS.
@@ -335,6 +345,9 @@ class WalkS7(Scenario):
     magnetometer: bool = True
     #: declare the (simulated, flat) floor: ``pedestrian.flat_floor``
     flat_floor: bool = False
+    #: declare what the simulated feet do (:data:`WALKER_STANCE`, the feet's distance at mid-swing, the magnetometer's noise) as a walker
+    #: would; False: the pedestrian section without them (fgnav's defaults, docs/pedestrian.md#consistency)
+    declare_feet: bool = True
     mag: MagSpec = field(default_factory=MagSpec)
 
     @property
@@ -451,15 +464,40 @@ class WalkS7(Scenario):
             origin=Origin(lat_deg=self.origin_lat_deg, lon_deg=self.origin_lon_deg, h_m=self.origin_h_m),
             imu=ImuConfig(file=f"imu_{first}.csv", format="rate", rate_hz=spec.rate_hz, axes=spec.yaml_axes, noise=spec.noise),
             truth=TruthConfig(file=f"truth_{first}.csv", description=f"exact simulated trajectory of the {first} foot's IMU"),
-            pedestrian=ped.model_copy(update={"feet": feet_cfg, "flat_floor": bool(self.flat_floor), "magnetometer": MagnetometerConfig(
-                declination_deg=self.mag.declination_deg, inclination_deg=self.mag.inclination_deg,
-                intensity_uT=self.mag.intensity_uT) if self.magnetometer else None}),
+            pedestrian=ped.model_copy(update={"feet": feet_cfg, "flat_floor": bool(self.flat_floor),
+                                              "magnetometer": self._mag_declared(), **self._feet_declared()}),
         )
         imu_table = tables.pop(f"imu_{first}.csv")
         tables.pop(f"truth_{first}.csv")
         truth_first = self.foot_trajectories()[first].truth(t_truth)
         return write_dataset(out_dir, cfg, imu_table, truth=truth_first, extra_tables=tables,
                              readme=self._readme(seed, D))
+
+    @property
+    def mid_swing_distance_m(self) -> float:
+        """The feet's 3-D distance when the swinging foot passes the standing one [m]: at the middle of a
+        swing it is beside it (``lateral_separation_m`` across) at its full lift (``lift_m``).  On l-corridor-x2
+        (seed 0) the truth at the smoother's mid-swing keyframes has this as its median (0.224 m; 0.13-0.42 m
+        at the 1st and 99th percentile: the turns)."""
+        return float(np.hypot(self.gait.lateral_separation_m, self.gait.lift_m))
+
+    def _feet_declared(self) -> dict:
+        """The pedestrian section's stance model and mid-swing distance (:data:`WALKER_STANCE`), or none."""
+        if not self.declare_feet:
+            return {}
+        return {"stance": StanceModel(**WALKER_STANCE), "mid_swing_distance_m": self.mid_swing_distance_m}
+
+    def _mag_declared(self) -> MagnetometerConfig | None:
+        """The field the simulator used; declared, also the magnetometer's white noise (the simulator's
+        ``MagSpec.noise_uT``, stated as the sensor's figure also when errors are off, as ``imu.noise`` is)
+        and no further error of a stance's mean: the simulated field is the declared one (indoor
+        disturbances, when simulated, are not declared: the kernel has them to reject)."""
+        if not self.magnetometer:
+            return None
+        m = self.mag
+        noise = {"sigma_uT": 0.0, "noise_uT": m.noise_uT} if self.declare_feet else {}
+        return MagnetometerConfig(declination_deg=m.declination_deg, inclination_deg=m.inclination_deg,
+                                  intensity_uT=m.intensity_uT, **noise)
 
     def _readme(self, seed: int, D: float) -> str:
         path, _ = self.plan()
