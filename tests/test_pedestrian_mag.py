@@ -183,3 +183,38 @@ def test_fgnav_run_without_magnetometer(walks, tmp_path):
         assert main(["run", rec.source, "--out", str(out), "--no-plots", "--without", without]) == 0
         factors = json.loads((out / "summary.json").read_text())["factors"]
         assert (factors["magnetometer"] > 0) == expected
+
+
+def test_a_stance_sigma_is_the_field_error_and_the_noise_of_its_mean():
+    m = MagnetometerConfig(declination_deg=0.0, inclination_deg=60.0, intensity_uT=50.0, sigma_uT=0.3, noise_uT=0.5)
+    np.testing.assert_allclose(m.stance_sigma_uT([25, 100]), np.sqrt(0.3 ** 2 + 0.5 ** 2 / np.array([25, 100])))
+    with pytest.raises(ValueError, match="both 0"):
+        MagnetometerConfig(declination_deg=0.0, inclination_deg=60.0, intensity_uT=50.0, sigma_uT=0.0)
+
+
+def test_the_sigmas_count_the_readings_that_fit_and_drop_the_others():
+    """inlier_factors keeps a stance whose reading fits the pose and drops one bent by 10 sigma."""
+    from fgnav.pedestrian.magnetometer import inlier_factors, mag_factors
+
+    field = MagnetometerConfig(declination_deg=0.0, inclination_deg=60.0, intensity_uT=50.0).field_w_uT()
+    R_wb = gtsam.Rot3.Yaw(0.3)
+    fit = R_wb.matrix().T @ field
+    means = np.array([fit, fit + np.array([1.0, 0.0, 0.0])])  # the second 10 sigma off along x
+    stance = np.array([0, 0, 0, -1, 1, 1, 1])  # two stances of three keyframes, their middles 1 and 5
+    g = mag_factors(lambda i: i, stance, means, np.array([50, 50]), field, np.zeros(3), 0.1, None)
+    v = gtsam.Values()
+    for i in range(len(stance)):
+        v.insert(i, gtsam.Pose3(R_wb, np.zeros(3)))
+    kept = inlier_factors(g, v)
+    assert g.size() == 2 and kept.size() == 1 and list(kept.at(0).keys()) == [1]
+
+
+def test_the_preset_declares_the_feets_distance_at_mid_swing():
+    """Beside each other at full lift: hypot(lateral separation, lift), other on the turns only."""
+    from fgnav.sim.walk_s7 import WalkS7
+
+    w = WalkS7(walk="l-corridor-x2")
+    d, sd = w.mid_swing_distance_m()
+    assert d == pytest.approx(np.hypot(w.gait.lateral_separation_m, w.gait.lift_m), abs=0.005) and 0 < sd < 0.05
+    assert w._feet_declared()["mid_swing_distance_m"] == d
+    assert WalkS7(walk="l-corridor-x2", declare_feet=False)._feet_declared() == {}

@@ -73,22 +73,48 @@ def stance_middle_keyframes(stance_of_kf: np.ndarray) -> np.ndarray:
     return out
 
 
-def mag_factors(X, stance_of_kf, means, counts, field_w_uT, hard_iron_b_uT, sigma_uT, robust_k: float):
+#: a stance's reading counts as an inlier for the sigmas when its whitened residual (3 axes) is within
+#: the chi-square 99 % point of 3 degrees of freedom
+INLIER_NORM = 3.368
+
+
+def mag_factors(X, stance_of_kf, means, counts, field_w_uT, hard_iron_b_uT, sigma_uT, robust_k: float | None):
     """``MagPoseFactorPose3`` at every stance's middle keyframe with a reading (``X``: index -> pose key).
 
-    ``sigma_uT``: one sigma for every stance, or one per stance (``MagnetometerConfig.stance_sigma_uT``).
+    ``sigma_uT``: one sigma for every stance, or one per stance (``MagnetometerConfig.stance_sigma_uT``);
+    ``robust_k`` None: Gaussian factors (:func:`inlier_factors`).
     """
     g = gtsam.NonlinearFactorGraph()
     F = float(np.linalg.norm(field_w_uT))
     direction = np.asarray(field_w_uT, float) / F
     sig = np.broadcast_to(np.asarray(sigma_uT, float), (len(counts),))
-    kernel = gtsam.noiseModel.mEstimator.Cauchy(robust_k)
+    kernel = None if robust_k is None else gtsam.noiseModel.mEstimator.Cauchy(robust_k)
     bias = np.asarray(hard_iron_b_uT, float)
     for s, i in enumerate(stance_middle_keyframes(stance_of_kf)):
         if counts[s] > 0:
-            noise = gtsam.noiseModel.Robust.Create(kernel, gtsam.noiseModel.Isotropic.Sigma(3, float(sig[s])))
+            noise = gtsam.noiseModel.Isotropic.Sigma(3, float(sig[s]))
+            if kernel is not None:
+                noise = gtsam.noiseModel.Robust.Create(kernel, noise)
             g.add(gtsam.MagPoseFactorPose3(X(i), means[s], F, direction, bias, noise))
     return g
+
+
+def inlier_factors(gaussian: gtsam.NonlinearFactorGraph, values: gtsam.Values) -> gtsam.NonlinearFactorGraph:
+    """The Gaussian magnetometer factors whose stance reads the declared field at the solution (whitened
+    residual within :data:`INLIER_NORM`), for the marginals.
+
+    Why: the solve uses the Cauchy kernel, and GTSAM's marginals take its IRLS weight at the solution,
+    ``1 / (1 + |e|^2 / k^2)`` of the whitened 3-axis residual: for a reading that fits (``|e|^2`` about 3)
+    that is 0.57 at k = 2, so the sigmas counted each good stance as half of one.  On straight-93 (20
+    seeds) the attitude's largest principal axis (heading) came out at 0.6 of its sigma, position and
+    velocity conservative with it.  The inliers count in full here; a disturbed stance (outside) not at all.
+    """
+    out = gtsam.NonlinearFactorGraph()
+    for n in range(gaussian.size()):
+        f = gaussian.at(n)
+        if 2.0 * f.error(values) <= INLIER_NORM ** 2:
+            out.add(f)
+    return out
 
 
 def flat_floor_factors(X, stance_of_kf, height_m: float, sigma_m: float):

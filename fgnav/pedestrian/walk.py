@@ -19,6 +19,7 @@ switch the pieces off, which is how ``tools/s7_table.py`` makes the S7 table's c
 """
 from __future__ import annotations
 
+import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -34,7 +35,7 @@ from ..sensors.imu import ImuModel
 from ..solution import Solution
 from ..solvers.marginals import QrMarginals
 from .backbone import FootBackbone, FootKeyframes, WalkOptions, foot_keyframes
-from .magnetometer import flat_floor_factors, mag_factors, read_mag, stance_means
+from .magnetometer import flat_floor_factors, inlier_factors, mag_factors, read_mag, stance_means
 
 _KEYS = ("xvb", "ywc", "zud")
 
@@ -122,6 +123,7 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
     model = ImuModel(rec.config.imu.noise, rec.frame)
     t0 = time.perf_counter()
     graph, values, feet = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
+    mag_robust, mag_gauss = gtsam.NonlinearFactorGraph(), gtsam.NonlinearFactorGraph()
     for n, name in enumerate(names):
         f = cfg[name]
         path = Path(rec.source) / f.imu_file
@@ -142,8 +144,10 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
             mag = ped.magnetometer
             fm = mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT,
                              mag.stance_sigma_uT(counts), mag.robust_k)
-            graph.push_back(fm)
             fb.n_mag = fm.size()
+            mag_robust.push_back(fm)  # into the graph after the bounds (the marginals' graph has its own)
+            mag_gauss.push_back(mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT,
+                                            mag.stance_sigma_uT(counts), None))
         feet[name] = fb
     bounds = sides = 0
     if settings.foot_bound and len(feet) == 2:
@@ -164,6 +168,9 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
                     graph.add(gtsam.RangeFactorPose3(x.X(i), y.X(j), d, side))
                     sides += 1
                 bounds += 1
+    core = gtsam.NonlinearFactorGraph()
+    core.push_back(graph)  # every factor but the magnetometer's (shared, not copied)
+    graph.push_back(mag_robust)
     t_build = time.perf_counter() - t0
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(opt.max_iterations)
@@ -175,7 +182,13 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
     t_solve = time.perf_counter() - t0 - t_build
     if not np.isfinite(err1):
         raise SolveError(f"the walk's smoother diverged (graph error {err1})")
-    marg = QrMarginals(graph, result) if settings.marginals else None
+    marg = None
+    if settings.marginals:  # the magnetometer's inliers in full weight (magnetometer.inlier_factors)
+        marg_graph = graph
+        if mag_robust.size():
+            marg_graph = core
+            marg_graph.push_back(inlier_factors(mag_gauss, result))
+        marg = QrMarginals(marg_graph, result)
     sols = {name: _solution(fb, result, marg, rec) for name, fb in feet.items()}
     t_marg = time.perf_counter() - t0 - t_build - t_solve
     zupt_scale = {name: _zupt_scale(fb, result) for name, fb in feet.items()}
@@ -229,6 +242,7 @@ def _solution(fb: FootBackbone, values: gtsam.Values, marg: QrMarginals | None, 
 def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
     """``fgnav run`` on a walk: smooth, write ``trajectory.csv`` (the first foot), ``trajectory_<foot>.csv``
     and ``stances_<foot>.csv`` per foot, ``summary.json``; returns the first foot's solution and the summary."""
+    from ..io.atomic import atomic_path
     from ..io.outputs import write_solution
     from ..summary import run_summary
 
@@ -245,7 +259,8 @@ def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
     first = names[0]
     sol = res.solutions[first]
     for name, s in res.solutions.items():
-        sol.tables[f"trajectory_{name}"] = s.navigation_table()
+        if name != first:  # the first foot's is trajectory.csv, copied below (its table formatted once)
+            sol.tables[f"trajectory_{name}"] = s.navigation_table()
         iv = np.array(res.keyframes[name].stances, float).reshape(-1, 2)
         sol.tables[f"stances_{name}"] = pd.DataFrame({"t_start_s": iv[:, 0], "t_end_s": iv[:, 1], "duration_s": iv[:, 1] - iv[:, 0]})
     processing = time.perf_counter() - t0
@@ -259,4 +274,7 @@ def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
         timings_s=timings, processing_s=processing, diagnostics=[], integrity=res.integrity)
     if out_dir is not None:
         write_solution(sol, out_dir, summary)
+        out = Path(out_dir)
+        with atomic_path(out / f"trajectory_{first}.csv") as tmp:
+            shutil.copyfile(out / "trajectory.csv", tmp)
     return sol, summary

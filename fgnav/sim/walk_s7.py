@@ -304,11 +304,13 @@ class FootTrajectory:
 #: What ``walk-s7``'s simulated feet do in stance, written into its ``dataset.yaml`` as a walker would
 #: declare it (``declare_feet``; docs/pedestrian.md#the-walk-s7-preset), read off the simulator's truth:
 #: the foot is still in stance horizontally and in rotation, and moves vertically only in the heel
-#: strike's ringing (5-6 mm/s at the first stance keyframe: 0.003 m/s RMS over the stance keyframes),
-#: which a trim of 0.05 s at both ends of each stance leaves out; it does not slide (0.0005 m/sqrt(s),
-#: a floor for a foot exactly still).  The feet's distance at mid-swing comes from the gait
-#: (:meth:`WalkS7.mid_swing_distance_m`)
-WALKER_STANCE = {"speed_sigma_mps": 0.003, "hold_m_per_sqrt_s": 0.0005, "trim_s": 0.05}
+#: strike's ringing (0.005 m/s RMS at the first keyframe of the stances SHOE finds), which a trim of
+#: 0.05 s at both ends of each stance leaves out: the true velocity at the stance keyframes is then
+#: 4e-5 m/s RMS (1.1e-4 at the first; l-corridor-x2, seed 0), declared as 1e-4 m/s; it neither slides
+#: nor turns (0.0005 m/sqrt(s) and 0.005 deg/sqrt(s), floors for a foot exactly still: the turn over a
+#: 0.4 s stance, 0.003 deg, below what the gyro's noise resolves there, 0.006 deg).  The feet's distance
+#: at mid-swing comes from the gait (:meth:`WalkS7.mid_swing_distance_m`)
+WALKER_STANCE = {"speed_sigma_mps": 1e-4, "hold_m_per_sqrt_s": 0.0005, "hold_deg_per_sqrt_s": 0.005, "trim_s": 0.05}
 
 
 @dataclass(frozen=True)
@@ -473,19 +475,33 @@ class WalkS7(Scenario):
         return write_dataset(out_dir, cfg, imu_table, truth=truth_first, extra_tables=tables,
                              readme=self._readme(seed, D))
 
-    @property
-    def mid_swing_distance_m(self) -> float:
-        """The feet's 3-D distance when the swinging foot passes the standing one [m]: at the middle of a
-        swing it is beside it (``lateral_separation_m`` across) at its full lift (``lift_m``).  On l-corridor-x2
-        (seed 0) the truth at the smoother's mid-swing keyframes has this as its median (0.224 m; 0.13-0.42 m
-        at the 1st and 99th percentile: the turns)."""
-        return float(np.hypot(self.gait.lateral_separation_m, self.gait.lift_m))
+    def mid_swing_distance_m(self) -> tuple[float, float]:
+        """The feet's 3-D distance when the swinging foot passes the standing one, mean and standard
+        deviation over the walk's swings [m], from the truth at each swing's middle: beside it
+        (``lateral_separation_m`` across) at its full lift (``lift_m``), ``hypot(0.2, 0.1) = 0.224`` m on
+        the straight, other on the turns (l-corridor-x2: 0.225 +- 0.024 m, straight-93 0.229 +- 0.044 m).
+        The mean is declared, its sigma left at the default 0.15 m: the spread is a spike at 0.224 m and the
+        turns, and with it as the sigma (0.024 m) the Huber kernel held the turns' steps in its linear
+        part, where LM's model of it is poor: 50 iterations on l-corridor-x2 instead of 9, the same
+        accuracy (horizontal RMS 0.058 m)."""
+        tr = self.foot_trajectories()
+        if len(tr) < 2:
+            return float(np.hypot(self.gait.lateral_separation_m, self.gait.lift_m)), 0.0
+        d = []
+        for a, b in (("left", "right"), ("right", "left")):
+            t = tr[a].t_sw + 0.5 * self.gait.swing_s
+            d.append(np.linalg.norm(tr[a]._enu(t)[0] - tr[b]._enu(t)[0], axis=1))
+        d = np.concatenate(d)
+        return float(d.mean()), float(d.std())
 
     def _feet_declared(self) -> dict:
         """The pedestrian section's stance model and mid-swing distance (:data:`WALKER_STANCE`), or none."""
         if not self.declare_feet:
             return {}
-        return {"stance": StanceModel(**WALKER_STANCE), "mid_swing_distance_m": self.mid_swing_distance_m}
+        out = {"stance": StanceModel(**WALKER_STANCE)}
+        if len(self.foot_names) == 2:
+            out["mid_swing_distance_m"] = self.mid_swing_distance_m()[0]
+        return out
 
     def _mag_declared(self) -> MagnetometerConfig | None:
         """The field the simulator used; declared, also the magnetometer's white noise (the simulator's
