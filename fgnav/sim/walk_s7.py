@@ -306,11 +306,12 @@ class FootTrajectory:
 #: the foot is still in stance horizontally and in rotation, and moves vertically only in the heel
 #: strike's ringing (0.005 m/s RMS at the first keyframe of the stances SHOE finds), which a trim of
 #: 0.05 s at both ends of each stance leaves out: the true velocity at the stance keyframes is then
-#: 4e-5 m/s RMS (1.1e-4 at the first; l-corridor-x2, seed 0), declared as 1e-4 m/s; it neither slides
-#: nor turns (0.0005 m/sqrt(s) and 0.005 deg/sqrt(s), floors for a foot exactly still: the turn over a
-#: 0.4 s stance, 0.003 deg, below what the gyro's noise resolves there, 0.006 deg).  The feet's distance
-#: at mid-swing comes from the gait (:meth:`WalkS7.mid_swing_distance_m`)
-WALKER_STANCE = {"speed_sigma_mps": 1e-4, "hold_m_per_sqrt_s": 0.0005, "hold_deg_per_sqrt_s": 0.005, "trim_s": 0.05}
+#: 4e-5 m/s RMS (1.1e-4 at the first; l-corridor-x2, seed 0), declared as 1e-4 m/s; it does not slide
+#: (0.0005 m/sqrt(s), a floor for a foot exactly still).  The rotation hold stays fgnav's default
+#: (0.05 deg/sqrt(s)): a floor of 0.005 made the S7 table (no magnetometer) worse on four walks of six
+#: (l-corridor-333 two feet 0.175 -> 0.321 m RMS).  The feet's distance at mid-swing comes from the gait
+#: (:meth:`WalkS7.mid_swing_distance_m`)
+WALKER_STANCE = {"speed_sigma_mps": 1e-4, "hold_m_per_sqrt_s": 0.0005, "trim_s": 0.05}
 
 
 @dataclass(frozen=True)
