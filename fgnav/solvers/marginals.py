@@ -108,8 +108,9 @@ class QrMarginals:
 
         Written for the per-clique overhead (a walk has 11 000 cliques of tens of rows): LAPACK's
         ``dpotri`` gives ``R^-1 R^-T`` in one call, ``dpotrf`` is the positive-definiteness check, the
-        variables' dimensions are looked up once per graph.  On the 630 s two-foot walk this pass took
-        0.75 s of CPU instead of 1.6 s with the same results (``tests/test_marginals.py``).
+        variables' dimensions are looked up once per graph.  On the 630 s two-foot walk (11 267 cliques)
+        this pass took 1.1-1.3 s of CPU instead of 1.6 s, the covariances within 1e-9 (relative) of the
+        previous version's; the agreement with the per-variable queries is ``tests/test_marginals.py``.
         """
         cond = clique.conditional()
         model = cond.get_model()
