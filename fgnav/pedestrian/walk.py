@@ -19,6 +19,7 @@ switch the pieces off, which is how ``tools/s7_table.py`` makes the S7 table's c
 """
 from __future__ import annotations
 
+import shutil
 import time
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -34,7 +35,7 @@ from ..sensors.imu import ImuModel
 from ..solution import Solution
 from ..solvers.marginals import QrMarginals
 from .backbone import FootBackbone, FootKeyframes, WalkOptions, foot_keyframes
-from .magnetometer import flat_floor_factors, mag_factors, read_mag, stance_means
+from .magnetometer import flat_floor_factors, inlier_factors, mag_factors, read_mag, stance_means
 
 _KEYS = ("xvb", "ywc", "zud")
 
@@ -112,13 +113,17 @@ def _bound_pairs(a: FootBackbone, b: FootBackbone) -> list[tuple[int, int]]:
 @dataclass
 class WalkGraph:
     """The walk's factors, initial values and foot backbones (what :func:`solve_walk` optimises and the
-    online walk feeds its smoother with); ``bounds`` / ``sides``: inter-foot bound and mid-swing factors."""
+    online walk feeds its smoother with); ``bounds`` / ``sides``: inter-foot bound and mid-swing factors;
+    ``core``: every factor but the magnetometer's, ``mag_gauss``: the magnetometer's without their kernel
+    (the marginals' graph, :func:`fgnav.pedestrian.magnetometer.inlier_factors`)."""
 
     graph: gtsam.NonlinearFactorGraph
     values: gtsam.Values
     feet: dict[str, FootBackbone]
     bounds: int
     sides: int
+    core: gtsam.NonlinearFactorGraph
+    mag_gauss: gtsam.NonlinearFactorGraph
 
 
 def build_walk(rec: Recording, opt: WalkOptions, settings: WalkSettings, names: list[str],
@@ -129,6 +134,7 @@ def build_walk(rec: Recording, opt: WalkOptions, settings: WalkSettings, names: 
     cfg = {f.name: f for f in ped.feet}
     model = ImuModel(rec.config.imu.noise, rec.frame)
     graph, values, feet = gtsam.NonlinearFactorGraph(), gtsam.Values(), {}
+    mag_robust, mag_gauss = gtsam.NonlinearFactorGraph(), gtsam.NonlinearFactorGraph()
     for n, name in enumerate(names):
         f = cfg[name]
         path = Path(rec.source) / f.imu_file
@@ -147,10 +153,12 @@ def build_walk(rec: Recording, opt: WalkOptions, settings: WalkSettings, names: 
             t_m, m_b = read_mag(Path(rec.source) / f.mag_file)
             means, counts = stance_means(t_m, m_b, kf.stances)
             mag = ped.magnetometer
-            fm = mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT, mag.sigma_uT,
-                             mag.robust_k)
-            graph.push_back(fm)
+            fm = mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT,
+                             mag.stance_sigma_uT(counts), mag.robust_k)
             fb.n_mag = fm.size()
+            mag_robust.push_back(fm)  # into the graph after the bounds (the marginals' graph has its own)
+            mag_gauss.push_back(mag_factors(fb.X, kf.stance, means, counts, mag.field_w_uT(), f.mag_hard_iron_uT,
+                                            mag.stance_sigma_uT(counts), None))
         feet[name] = fb
     bounds = sides = 0
     if settings.foot_bound and len(feet) == 2:
@@ -171,7 +179,10 @@ def build_walk(rec: Recording, opt: WalkOptions, settings: WalkSettings, names: 
                     graph.add(gtsam.RangeFactorPose3(x.X(i), y.X(j), d, side))
                     sides += 1
                 bounds += 1
-    return WalkGraph(graph, values, feet, bounds, sides)
+    core = gtsam.NonlinearFactorGraph()
+    core.push_back(graph)  # every factor but the magnetometer's (shared, not copied)
+    graph.push_back(mag_robust)
+    return WalkGraph(graph, values, feet, bounds, sides, core, mag_gauss)
 
 
 def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSettings | None = None,
@@ -188,6 +199,7 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
     t0 = time.perf_counter()
     wg = build_walk(rec, opt, settings, names, imus)
     graph, values, feet, bounds, sides = wg.graph, wg.values, wg.feet, wg.bounds, wg.sides
+    core, mag_gauss = wg.core, wg.mag_gauss
     t_build = time.perf_counter() - t0
     params = gtsam.LevenbergMarquardtParams()
     params.setMaxIterations(opt.max_iterations)
@@ -199,7 +211,13 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
     t_solve = time.perf_counter() - t0 - t_build
     if not np.isfinite(err1):
         raise SolveError(f"the walk's smoother diverged (graph error {err1})")
-    marg = QrMarginals(graph, result) if settings.marginals else None
+    marg = None
+    if settings.marginals:  # the magnetometer's inliers in full weight (magnetometer.inlier_factors)
+        marg_graph = graph
+        if mag_gauss.size():
+            marg_graph = core
+            marg_graph.push_back(inlier_factors(mag_gauss, result))
+        marg = QrMarginals(marg_graph, result)
     sols = {name: _solution(fb, result, marg, rec) for name, fb in feet.items()}
     t_marg = time.perf_counter() - t0 - t_build - t_solve
     zupt_scale = {name: _zupt_scale(fb, result) for name, fb in feet.items()}
@@ -253,6 +271,7 @@ def _solution(fb: FootBackbone, values: gtsam.Values, marg: QrMarginals | None, 
 def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
     """``fgnav run`` on a walk: smooth, write ``trajectory.csv`` (the first foot), ``trajectory_<foot>.csv``
     and ``stances_<foot>.csv`` per foot, ``summary.json``; returns the first foot's solution and the summary."""
+    from ..io.atomic import atomic_path
     from ..io.outputs import write_solution
     from ..summary import run_summary
 
@@ -275,7 +294,8 @@ def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
     first = names[0]
     sol = res.solutions[first]
     for name, s in res.solutions.items():
-        sol.tables[f"trajectory_{name}"] = s.navigation_table()
+        if name != first:  # the first foot's is trajectory.csv, copied below (its table formatted once)
+            sol.tables[f"trajectory_{name}"] = s.navigation_table()
         iv = np.array(res.keyframes[name].stances, float).reshape(-1, 2)
         sol.tables[f"stances_{name}"] = pd.DataFrame({"t_start_s": iv[:, 0], "t_end_s": iv[:, 1], "duration_s": iv[:, 1] - iv[:, 0]})
     processing = time.perf_counter() - t0
@@ -289,4 +309,7 @@ def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
         timings_s=timings, processing_s=processing, diagnostics=[], integrity=res.integrity)
     if out_dir is not None:
         write_solution(sol, out_dir, summary)
+        out = Path(out_dir)
+        with atomic_path(out / f"trajectory_{first}.csv") as tmp:
+            shutil.copyfile(out / "trajectory.csv", tmp)
     return sol, summary
