@@ -13,8 +13,6 @@ import json
 from pathlib import Path
 
 import numpy as np
-from evo.core.trajectory import PoseTrajectory3D
-from evo.tools import file_interface
 from scipy.spatial.transform import Rotation
 
 from ..residuals import collect_residuals
@@ -36,7 +34,13 @@ def write_json(path, data: dict) -> None:
 
 
 def write_tum(path, sol: Solution) -> None:
-    """TUM trajectory of the IMU in the working frame (ENU at the origin), via evo's writer."""
+    """TUM trajectory of the IMU in the working frame (ENU at the origin), via evo's writer.
+
+    evo is imported here, not at module top: its file_interface brings rosbags, lz4, ruamel and
+    sqlite3 (about 0.6 s of CPU) into every command that imports the pipeline."""
+    from evo.core.trajectory import PoseTrajectory3D
+    from evo.tools import file_interface
+
     q_xyzw = Rotation.from_matrix(sol.R_wb).as_quat()
     traj = PoseTrajectory3D(positions_xyz=sol.p_w, orientations_quat_wxyz=q_xyzw[:, [3, 0, 1, 2]], timestamps=sol.t_s)
     with atomic.atomic_path(path) as tmp:

@@ -45,7 +45,6 @@ from dataclasses import asdict, dataclass
 import gtsam
 import numpy as np
 from scipy import sparse
-from scipy.sparse.linalg import splu
 
 from ..registry import SENSORS
 
@@ -156,6 +155,8 @@ def redundancy_matrix(A: sparse.csr_matrix, labels: np.ndarray, names, probes: i
     ones whitened with (Helmert's equations), and ``sum_j M[j, k] = tr(P_k R) = r_k``, the redundancy.
     One LU factorisation and one solve of ``probes`` right-hand sides per group.
     """
+    from scipy.sparse.linalg import splu  # here: scipy.sparse.linalg is 11 MB that a run without VCE never needs
+
     m, n = A.shape
     col = np.sqrt(np.asarray(A.multiply(A).sum(axis=0)).ravel())
     A = A @ sparse.diags(1.0 / np.where(col > 0, col, 1.0))  # column scaling: H is unchanged

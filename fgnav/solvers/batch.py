@@ -13,7 +13,6 @@ from collections.abc import Callable, Sequence
 import gtsam
 import numpy as np
 from gtsam.symbol_shorthand import B, V, X
-from tqdm.auto import tqdm
 
 from ..alignment import alignment_diagnostics
 from ..errors import UnderconstrainedError
@@ -29,6 +28,16 @@ log = logging.getLogger("fgnav")
 #: {table name: DataFrame}``, put into ``Solution.tables``.  The caller chooses them (the calibration
 #: report, :func:`fgnav.calibration.solution_tables`, is built above the solver).
 Report = Callable[[Problem, gtsam.Values, QrMarginals | None], dict]
+
+
+def _tqdm(*args, **kwargs):
+    """tqdm's progress bar, ``tqdm.auto``'s only when it is shown: that module imports asyncio (about
+    10 MB and 0.1 s of CPU), which a run without a bar (``-q``, not a terminal) should not pay for."""
+    if kwargs.get("disable"):
+        from tqdm.std import tqdm
+    else:
+        from tqdm.auto import tqdm
+    return tqdm(*args, **kwargs)
 
 
 def diagnose_indeterminant(problem: Problem, exc: Exception) -> UnderconstrainedError:
@@ -65,7 +74,7 @@ def levenberg_marquardt(problem: Problem, graph, values, opts, desc: str | None 
     params.setAbsoluteErrorTol(1e-9)
     try:
         opt = gtsam.LevenbergMarquardtOptimizer(graph, values, params)
-        bar = tqdm(total=opts.max_iterations, desc=desc, leave=False, disable=not progress or desc is None, unit="it")
+        bar = _tqdm(total=opts.max_iterations, desc=desc, leave=False, disable=not progress or desc is None, unit="it")
         prev = opt.error()
         for _ in range(opts.max_iterations):
             opt.iterate()
@@ -155,7 +164,7 @@ def smooth(problem: Problem, progress: bool = False, reports: Sequence[Report] =
     timings = {}
     t0 = time.perf_counter()
 
-    bar = tqdm(total=problem.K, desc="initialising", unit="kf", disable=not progress, leave=False)
+    bar = _tqdm(total=problem.K, desc="initialising", unit="kf", disable=not progress, leave=False)
 
     def window_progress(n, total):
         bar.update(n - bar.n)
@@ -203,7 +212,7 @@ def extract_solution(problem: Problem, graph, values, marginals: bool = True, pr
     if marginals:
         try:
             mg = QrMarginals(graph, values)
-            it = tqdm(range(K), desc="covariances", unit="kf", disable=not progress, leave=False)
+            it = _tqdm(range(K), desc="covariances", unit="kf", disable=not progress, leave=False)
             P_pose = np.empty((K, 6, 6))
             P_vel = np.empty((K, 3, 3))
             for i in it:
