@@ -36,6 +36,7 @@ from .propagate import (
     Mechanisation,
     propagate_biases,
 )
+from .readmission import GnssReadmission
 from .state import StateLayout, reset_jacobian
 from .updates import GnssMeasurements, StationaryMeasurements, kalman_update
 
@@ -72,6 +73,7 @@ class FilterRun:
     timings_s: dict = field(default_factory=dict)
     calibration: CalibrationStates | None = None
     aiding: dict = field(default_factory=dict)
+    readmitted_t_s: list = field(default_factory=list)  #: GNSS epochs re-admitted after an outage (fgnav.kalman.readmission)
 
     def solution(self) -> Solution:
         """Filtered states and covariances at the keyframes (``method="ekf"``)."""
@@ -97,6 +99,7 @@ def filter_stats(run: FilterRun) -> dict:
     p = run.problem
     return {"keyframes": int(p.K), "states": int(run.layout.n), "gnss_epochs": len(run.gnss.gd.t_s),
             "gating": run.gating, "gated_rows": int(np.sum(run.weight < 1.0)),
+            "gnss_readmitted_t_s": list(run.readmitted_t_s),
             "history_mb": run.history.nbytes / 2**20, "timings_s": dict(run.timings_s),
             "aiding": {k: dict(v) for k, v in run.aiding.items()}}
 
@@ -156,6 +159,7 @@ class ErrorStateEkf:
         weight = np.ones((M, 6))
         bias_proc = p.bias_proc
         t_kf = p.t_kf
+        readmit = GnssReadmission(gd.t_s, self.opt.gate_nis) if self.gating == "s2" and self.opt.readmission else None
         for i in range(K):
             Phi = None
             if i > 0:
@@ -165,14 +169,18 @@ class ErrorStateEkf:
                 step = self.cal.transition(i)
                 if step is not None:  # a new odometer calibration node starts here (the graph's node process)
                     x, P, Phi = apply_node_process(step, x, P, Phi, self.cal.base)
-            hist.store_predicted(i, x, P, Phi)
             m = epoch_at_kf[i]
-            if m >= 0:
-                meas = self.meas.linearise(x, int(m))
+            meas = self.meas.linearise(x, int(m)) if m >= 0 else None
+            if meas is not None and readmit is not None:  # stored scaled: the RTS sees it as process noise
+                P = readmit.prior(int(m), meas, P)
+            hist.store_predicted(i, x, P, Phi)
+            if meas is not None:
                 dx, P, info = kalman_update(P, meas, self.gating, self.opt.gate_nis)
                 x = x.inject(dx, L)
                 G = reset_jacobian(dx[L.TH], L)
                 P = G @ P @ G.T
+                if readmit is not None:
+                    readmit.record(int(m), meas, dx, P, info.weight)
                 col = info.kind * 3 + info.comp
                 nu[m, col] = info.nu_normalised
                 weight[m, col] = info.weight
@@ -199,7 +207,8 @@ class ErrorStateEkf:
         t1 = time.perf_counter()
         return FilterRun(p, self.gnss, L, hist, nu, weight, self.gating, al.as_dict() if al else {},
                          {"alignment_s": t_init - t0, "filter_s": t1 - t_init}, self.cal,
-                         {u.name: u.stats() for u in self.aiding})
+                         {u.name: u.stats() for u in self.aiding},
+                         [float(gd.t_s[m]) for m in readmit.readmitted] if readmit is not None else [])
 
 
 def run_ekf(problem, options: KalmanOptions | None = None) -> Solution:

@@ -32,6 +32,10 @@ class KalmanOptions(BaseModel):
         in the measured relative rotation is treated as independent).  It keeps the EKF's heading
         from wandering on long stops, but makes the RTS overconfident there; off by default.  The
         zero-velocity constraint of the same block is always applied.
+    readmission : bool
+        With ``"s2"`` gating: re-admit GNSS after an outage when two returning fixes agree with each
+        other and not with the filter, by scaling the filter's covariance instead of the fixes'
+        (:mod:`fgnav.kalman.readmission`).  Off: S2's gate alone.
     initial_gyro_bias : {"alignment", "zero"}
         Initial gyro-bias estimate: the alignment's stationary guess (what the graph starts from)
         or zero.  The prior covariance is the graph's either way.
@@ -43,6 +47,7 @@ class KalmanOptions(BaseModel):
     gate_nis: float = Field(default=S2_GATE_NIS, gt=0)
     cov_step_s: float = Field(default=0.1, gt=0)
     heading_hold: bool = False
+    readmission: bool = True
     initial_gyro_bias: Literal["alignment", "zero"] = "alignment"
 
     def gating_for(self, robust: str) -> str:
