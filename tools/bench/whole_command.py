@@ -14,7 +14,8 @@ median over ``--runs``), the outage drift (``fgnav evaluate``, batch only) and t
 
 The phase table comes from one more batch run in a child process that wraps fgnav's functions with
 ``time.process_time`` (read, build with preintegration, initialisation, global solve, marginals,
-write, plot, imports; "other" is the rest: screening, integrity, summary).  ``summary.json``'s own
+write, plot, imports; "other" is the rest: screening, integrity, summary), and the process's RSS
+after each of them with the peak so far (``/proc/self/status``), which shows what grows with the recording.  ``summary.json``'s own
 ``timings_s`` are wall times (``perf_counter``) and so are not used for the table.  The plot
 phase includes importing ``fgnav.report.plots`` (matplotlib), which the command does only when it
 plots.
@@ -109,6 +110,15 @@ def run_case(name: str, ds: Path, out: Path, core: int, env: dict) -> dict:
     return r
 
 
+def _rss_mb() -> tuple[float, float]:
+    """This process's resident set now and its peak so far [MB] (Linux /proc; NaN elsewhere)."""
+    try:
+        fields = dict(line.split(":", 1) for line in Path("/proc/self/status").read_text().splitlines() if ":" in line)
+        return float(fields["VmRSS"].split()[0]) / 1024, float(fields["VmHWM"].split()[0]) / 1024
+    except (OSError, KeyError, ValueError):
+        return float("nan"), float("nan")
+
+
 def phase_child(ds: str, out: str) -> None:
     """In this process: the batch command with each phase's CPU time recorded (printed as JSON)."""
     import time
@@ -124,6 +134,7 @@ def phase_child(ds: str, out: str) -> None:
 
     acc = dict.fromkeys(PHASES, 0.0)
     acc["imports"], acc["plot"] = c1 - c0, c2 - c1
+    memory = [("imports", *_rss_mb())]  # (phase, RSS after it, peak so far) [MB], in call order
 
     def wrap(owner, attr, phase):
         f = getattr(owner, attr)
@@ -134,6 +145,7 @@ def phase_child(ds: str, out: str) -> None:
                 return f(*a, **k)
             finally:
                 acc[phase] += time.process_time() - t
+                memory.append((phase, *_rss_mb()))
         setattr(owner, attr, w)
 
     wrap(dataset, "read_dataset", "read")
@@ -158,7 +170,7 @@ def phase_child(ds: str, out: str) -> None:
     total = time.process_time() - c0
     acc["initialisation"] = smooth_cpu[0] - acc["global solve"] - acc["marginals"]
     acc["other"] = total - sum(v for k, v in acc.items() if k != "other")
-    print(json.dumps({"rc": rc, "total_cpu_s": total, "phases_cpu_s": acc}))
+    print(json.dumps({"rc": rc, "total_cpu_s": total, "phases_cpu_s": acc, "memory_mb": memory}))
 
 
 def main() -> int:
@@ -214,6 +226,8 @@ def main() -> int:
             total = ph["total_cpu_s"]
             print(f"phases of 'batch imu+gnss' (CPU s, one run, {total:.1f} s in all): " + ", ".join(
                 f"{k} {v:.2f} ({100 * v / total:.0f} %)" for k, v in ph["phases_cpu_s"].items()))
+            print("memory after each phase (RSS now / peak so far, MB): " + ", ".join(
+                f"{k} {now:.0f}/{peak:.0f}" for k, now, peak in ph["memory_mb"]))
     finally:
         if tmp:
             shutil.rmtree(tmp, ignore_errors=True)
