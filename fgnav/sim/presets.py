@@ -5,6 +5,7 @@ from __future__ import annotations
 from .auv_s5 import AuvTranspondersS5
 from .car_s1 import CarS1
 from .dual_antenna import DualAntennaS4
+from .mav_indoor import MavIndoor
 from .multilateration_s6 import MultilaterationS6
 from .scenario import Scenario
 from .static_align import StaticAlignS10
@@ -19,4 +20,5 @@ PRESETS: dict[str, Scenario] = {
     "static-align-s10": StaticAlignS10(),  # S10 static alignment on a disturbed base (docs/baseline-and-alignment.md)
     "target-s3": TargetS3(),  # S3 target tracking (docs/camera-lidar.md)
     "walk-s7": WalkS7(),  # S7 pedestrian, foot-mounted IMUs, six closed walks (docs/pedestrian.md)
+    "mav-indoor": MavIndoor(),  # indoor MAV, IMU + camera, no GNSS (docs/camera-lidar.md)
 }
