@@ -643,6 +643,9 @@ def alignment_diagnostics(al: Alignment | None, sol, options) -> list[str]:
     P = J @ sol.P_pose[0, :3, :3] @ J.T
     sig = np.degrees(np.sqrt(np.diag(P)))
     al.details["smoothed_sigma_rph_deg_t0"] = [float(x) for x in sig]
+    if al.heading_method == "gauge":  # no GNSS: heading and position held at the start (fgnav.graph.gauge)
+        return [f"gauge: position and heading ({R_nb_to_euler(R_nb0)[2]:.2f} deg) fixed at the start, as odometry "
+                f"without GNSS must; sigmas are relative to the start (evaluate with --align; docs/camera-lidar.md)"]
     if not al.heading_observable:
         prior = options.init.prior_attitude_deg
         return [f"heading unobservable until motion: no motion, no baseline, gyros blind to the Earth rate; the smoothed "

@@ -329,8 +329,8 @@ def cmd_evaluate(args) -> int:
             summary = json.loads(sp.read_text())
         outages = evaluated_outages(summary)
         try:
-            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap,
-                                 dtw=args.dtw or "pedestrian" in summary)
+            m, errors = evaluate(traj, truth, outages, max_gap_s=args.max_gap, dtw=args.dtw or "pedestrian" in summary,
+                                 align=args.align or ("start" if summary.get("alignment", {}).get("heading_method") == "gauge" else "none"))
         except ValueError as exc:
             raise DataError(args.truth, str(exc)) from None
         m["truth"] = str(args.truth)
@@ -372,7 +372,7 @@ def cmd_demo(args) -> int:
     print()
     print(f"demo: accuracy against the simulation's truth ({ds / 'truth.csv'})")
     return cmd_evaluate(argparse.Namespace(out=args.out, truth=str(ds / "truth.csv"), max_gap=1.0, no_plots=False,
-                                           dtw=False))
+                                           dtw=False, align=None))
 
 
 def cmd_compare(args) -> int:
@@ -512,6 +512,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--max-gap", type=float, default=1.0, metavar="S", help="never interpolate the reference across gaps longer than this")
     e.add_argument("--no-plots", action="store_true", help="do not write errors.png")
     e.add_argument("--dtw", action="store_true", help="the DTW distance for a run that is not a walk too")
+    e.add_argument("--align", choices=["none", "start", "se3", "4dof"], help="move the reference onto the estimate first "
+                   "(odometry without GNSS: docs/camera-lidar.md); default start for such a run, else none")
     e.set_defaults(func=cmd_evaluate)
 
     s = sub.add_parser("simulate", help="write a simulated dataset with truth")

@@ -236,20 +236,31 @@ def compared(errors: pd.DataFrame, traj: pd.DataFrame, truth: Truth) -> dict:
 
 
 def evaluate(traj: pd.DataFrame, truth: Truth, outages: list[tuple[float, float]] | None = None,
-             max_gap_s: float = 1.0, dtw: bool = False) -> tuple[dict, pd.DataFrame]:
+             max_gap_s: float = 1.0, dtw: bool = False, align: str = "none") -> tuple[dict, pd.DataFrame]:
     """Errors and metrics of a trajectory table against a reference; returns ``(metrics, errors)``.
+
+    ``align``: the reference is first moved onto the estimate (``start``, ``se3``, ``4dof``:
+    :mod:`fgnav.evaluate_align`, for odometry without GNSS); ``metrics["ate"]`` holds the ATE under every
+    alignment, ``metrics["align"]`` the one the errors, NEES and RPE are computed after.
 
     ``metrics["compared"]`` says what was compared (:func:`compared`); with ``dtw``, ``metrics["dtw"]``
     the DTW distance of the horizontal path (:func:`fgnav.evaluate_dtw.dtw_to_truth`; a walk's metric:
     its cost matrix is 8 N M bytes, 290 MB for 10 minutes), else None."""
+    from .evaluate_align import align_truth, ate_all
+
     errors = error_table(traj, truth, max_gap_s)
     if len(errors) == 0:
         raise ValueError("the trajectory and the reference do not overlap in time")
+    ate = ate_all(traj, truth, interpolate_truth, max_gap_s) if len(errors) >= 3 else {}
+    if align != "none":
+        truth = align_truth(traj, truth, align, interpolate_truth, max_gap_s)[0]
+        errors = error_table(traj, truth, max_gap_s)
     m = metrics(errors, outages)
+    m["align"], m["ate"] = align, ate
     m["within_3sigma"] = within_3sigma(errors, traj)
     from .evaluate_rpe import rpe_per_distance  # relative error per 100 m and 1 km, evo's RPE
 
-    m["rpe"] = rpe_per_distance(traj, truth, interpolate_truth, max_gap_s)
+    m["rpe"] = rpe_per_distance(traj, truth, interpolate_truth, max_gap_s, deltas_m=None)
     m["compared"] = compared(errors, traj, truth)
     from .evaluate_dtw import dtw_to_truth  # the path's shape, as walks are scored (docs/pedestrian.md#dtw-distance)
 
@@ -281,6 +292,12 @@ def format_metrics(m: dict) -> str:
     w3 = m.get("within_3sigma") or {}
     if w3:
         lines.append("within own 3-sigma: " + ", ".join(f"{k} {100 * v:.1f}%" for k, v in w3.items()))
+    if m.get("ate"):
+        from .evaluate_align import format_ate
+
+        if m.get("align", "none") != "none":
+            lines.insert(0, f"errors after {m['align']} alignment of the reference onto the estimate")
+        lines.append(format_ate(m["ate"]))
     if "rpe" in m:
         from .evaluate_rpe import format_rpe
 

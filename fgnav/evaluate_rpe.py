@@ -16,6 +16,7 @@ not change when both trajectories move together).
 """
 from __future__ import annotations
 
+import numpy as np
 import pandas as pd
 
 from .earth import LocalFrame
@@ -24,6 +25,17 @@ from .transform import euler_to_R_nb
 
 #: path lengths of the relative errors [m]
 DELTAS_M = (100.0, 1000.0)
+#: the choice for a shorter path (a room, a corridor): the two longest of these within half the path
+SHORT_DELTAS_M = (1.0, 10.0, 100.0, 1000.0)
+
+
+def deltas_for_path(length_m: float) -> tuple[float, ...]:
+    """:data:`DELTAS_M`, or for a path shorter than 2 km the two longest of :data:`SHORT_DELTAS_M` within
+    half of it (an indoor flight of 40 m: 1 m and 10 m; RPE over 100 m would have no pair)."""
+    if length_m >= 2.0 * DELTAS_M[-1]:
+        return DELTAS_M
+    fit = [d for d in SHORT_DELTAS_M if d <= 0.5 * length_m]
+    return tuple(fit[-2:]) if fit else (SHORT_DELTAS_M[0],)
 
 
 def _poses(t_s, p_w, R_wb):
@@ -73,6 +85,8 @@ def rpe_per_distance(traj: pd.DataFrame, truth: Truth, interpolate_truth, max_ga
                      deltas_m=DELTAS_M) -> dict | None:
     """RPE of a ``trajectory.csv`` table against a reference (``None`` when the reference has no attitude).
 
+    ``deltas_m`` None: :func:`deltas_for_path` of the reference's path length.
+
     ``interpolate_truth`` is :func:`fgnav.evaluate.interpolate_truth` (passed in: evaluate calls this)."""
     if truth.rph_deg is None:
         return None
@@ -87,6 +101,8 @@ def rpe_per_distance(traj: pd.DataFrame, truth: Truth, interpolate_truth, max_ga
     la, lo = tr["lat_deg"].to_numpy(float), tr["lon_deg"].to_numpy(float)
     p_est = frame.geodetic_to_w(la, lo, tr["h_m"].to_numpy(float))
     R_est = frame.R_wn(la, lo) @ euler_to_R_nb(*(tr[c].to_numpy(float) for c in ("roll_deg", "pitch_deg", "heading_deg")))
+    if deltas_m is None:
+        deltas_m = deltas_for_path(float(np.sum(np.linalg.norm(np.diff(p_ref, axis=0), axis=1))))
     return relative_errors(t[mask], p_ref, R_ref, p_est, R_est, deltas_m)
 
 
@@ -101,5 +117,6 @@ def format_rpe(rpe: dict | None) -> str:
             lines.append(f"RPE over {d} m: - (the reference path is shorter)")
         else:
             lines.append(f"RPE over {d} m: translation {r['trans_rmse_m']:.3f} m RMS, mean {r['trans_pct']:.3f} % of the "
-                         f"distance; rotation {r['rot_deg_per_100m']:.4f} deg per 100 m; {r['pairs']} pairs")
+                         f"distance; rotation {r['rot_rmse_deg']:.4f} deg RMS ({r['rot_deg_per_100m']:.4f} deg per 100 m); "
+                         f"{r['pairs']} pairs")
     return "\n".join(lines)

@@ -339,6 +339,9 @@ class CameraOptions(_Strict):
     robust_threshold: float = Field(default=2.0, gt=0)
     #: landmarks farther than this from a camera are not used [m]
     max_range_m: float = Field(default=150.0, gt=0)
+    #: the image stands still when the median track displacement over zupt.window_s is below this
+    #: many pixel sigmas (the camera's half of the standstill detector, fgnav.graph.camera_block)
+    standstill_flow_sigma: float = Field(default=4.0, gt=0)
 
 
 class LidarOptions(_Strict):

@@ -29,6 +29,9 @@ from .blocks import SensorBlock
 from .keyframes import index_of
 from .linear import robust_weight
 
+#: a frame needs this many tracks seen zupt.window_s earlier to say whether the image stands still
+MIN_FLOW_TRACKS = 10
+
 
 def triangulate(R_wc: np.ndarray, c_w: np.ndarray, xn: np.ndarray) -> tuple[np.ndarray, float]:
     """Linear least-squares point closest to the rays ``c_w + s R_wc xn`` and the largest ray angle [deg].
@@ -77,7 +80,8 @@ class CameraBlock(SensorBlock):
         self.t_frames = frames
         self.t_obs = fs.t_s[keep]
         self.track = fs.track_id[keep]
-        self.uv = cam.undistort(fs.uv_px[keep])  # ideal pinhole pixels
+        # ideal pinhole pixels (normalised input is undistorted already: fgnav.vision.features)
+        self.uv = fs.uv_px[keep] if fs.undistorted else cam.undistort(fs.uv_px[keep])
         self.camera = cam
         self.sigma_px = cam.pixel_sigma_px
         K = cam.K
@@ -99,10 +103,46 @@ class CameraBlock(SensorBlock):
         params.setLandmarkDistanceThreshold(self.opt.max_range_m)
         params.setDynamicOutlierRejectionThreshold(self.opt.outlier_sigma * self.sigma_px)
         self.params = params
+        self._flow_t, self._flow_speed = self._standstill_evidence(options.zupt.window_s)
 
     # ------------------------------------------------------------------ setup
     def required_epochs(self) -> np.ndarray:
         return self.t_frames
+
+    def speed_evidence(self) -> tuple[np.ndarray, np.ndarray]:
+        """The camera's half of the standstill detector: 0 m/s where the image stands still, +inf where it moves.
+
+        The image stands still at a frame when the median displacement of the tracks seen both there and
+        ``lag_s`` earlier (the stop detector's window, ``zupt.window_s``) is below
+        ``camera.standstill_flow_sigma`` pixel sigmas (noise alone gives a median of 1.67 sigmas: the
+        Rayleigh median of a difference of two noisy pixels); a frame with fewer than
+        ``MIN_FLOW_TRACKS`` such tracks says nothing.  The IMU must agree
+        (:class:`fgnav.motion.StationaryDetector`: a window is still only when its speed evidence is all
+        slow and its IMU means steady), so a hovering MAV in front of a blank wall is not taken for a stop.
+        The camera measures no speed in m/s, hence only the two values.
+        """
+        return self._flow_t, self._flow_speed
+
+    def _standstill_evidence(self, lag_s: float) -> tuple[np.ndarray, np.ndarray]:
+        frames = self.t_frames
+        if len(frames) < 2:
+            return np.empty(0), np.empty(0)
+        dt = float(np.median(np.diff(frames)))
+        lag = max(int(round(lag_s / dt)), 1)
+        f_idx = np.searchsorted(frames, self.t_obs)
+        key = self.track.astype(np.int64) * (len(frames) + lag + 1) + f_idx
+        order = np.argsort(key)
+        # observation of the same track lag frames earlier
+        prev = np.searchsorted(key[order], key - lag)
+        prev = np.clip(prev, 0, len(order) - 1)
+        j = order[prev]
+        ok = (key[j] == key - lag)
+        flow = np.where(ok, np.linalg.norm(self.uv - self.uv[j], axis=1), np.nan)
+        df = pd.DataFrame({"f": f_idx[ok], "flow": flow[ok]})
+        g = df.groupby("f")["flow"].agg(["median", "size"])
+        g = g[g["size"] >= MIN_FLOW_TRACKS]
+        still = g["median"].to_numpy() < self.opt.standstill_flow_sigma * self.sigma_px
+        return frames[g.index.to_numpy()], np.where(still, 0.0, np.inf)
 
     def attach(self, ctx) -> None:
         super().attach(ctx)

@@ -122,6 +122,9 @@ class WindowedInitializer(GrowingWindows):
         Also what the Kalman baselines start from, so that filter and smoother share one initialisation.
         """
         p = self.p
+        if p.gauge is not None:  # no GNSS: levelled at rest, position and heading the gauge's (fgnav.graph.gauge)
+            self.alignment = al = p.gauge.alignment()
+            return p.gauge.first_state(al)
         self.alignment = al = align(p, lambda R, bg, i: chain_attitude(p, R, bg, i))
         gd = p.gnss.gd
         lat, lon, _ = p.frame.w_to_geodetic(gd.z_w[0])
@@ -179,7 +182,8 @@ class WindowedInitializer(GrowingWindows):
             return node_bias[max(node_bias)] if node_bias else bias0
 
         i0, done = 0, 0
-        determined = False  # whether the state the next window starts from is pinned down by fixes
+        # whether the state the next window starts from is pinned down (by fixes; by the gauge without GNSS)
+        determined = p.gauge is not None
         t = p.t_kf
         # windows grow from 5 s to window_s: a large unknown gyro bias (phone IMUs: degrees per
         # second) is estimated in a short window before it can spoil a long dead-reckoned guess

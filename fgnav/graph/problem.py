@@ -35,6 +35,7 @@ from ..recording import Recording
 from ..sensors.imu import ImuModel
 from .blocks import SensorBlock, speed_evidence, value_of
 from .context import BlockContext
+from .gauge import StartGauge, needs_gauge
 from .gnss_block import GnssBlock
 from .imu_scale import ImuScaleBlock, effective_bias_key
 from .initial import WindowedInitializer
@@ -230,8 +231,10 @@ class Problem(BlockHost):
     def __init__(self, rec: Recording, options: RunOptions, blocks: list[SensorBlock] | None = None):
         self._setup(rec, options, blocks)
         imu = self.imu
-        if self.block("gnss") is None:
-            raise InitialisationError("no GNSS stream: fgnav needs GNSS positions to anchor the trajectory")
+        if self.block("gnss") is None:  # VIO / LIO without GNSS: the gauge is fixed at the start
+            if not needs_gauge(self):
+                raise InitialisationError("no GNSS stream and no camera or lidar: nothing to anchor the trajectory")
+            self.gauge = StartGauge(self)
         t0, t1 = float(imu.t_s[0]), float(imu.t_s[-1])
         required = np.unique(np.concatenate([b.required_epochs() for b in self.blocks]))
         required = required[(required >= t0) & (required <= t1)]
@@ -253,7 +256,7 @@ class Problem(BlockHost):
             b.attach(self.ctx)
 
         # IMU: gravity from a rough position guess; refreshed by the solvers as the estimate moves
-        p_kf = self.gnss.position_guess(self.t_kf)
+        p_kf = (self.gnss.position_guess if self.gauge is None else self.gauge.position_guess)(self.t_kf)
         self.g_mid = self.imu_model.gtsam_gravity(p_kf[:-1], 0.5 * (p_kf[:-1] + p_kf[1:]))
         zero = gtsam.imuBias.ConstantBias()
         self.pims, self.params = self.imu_model.preintegrate(imu, self.t_kf, self.g_mid, [zero] * (self.K - 1))
@@ -280,6 +283,8 @@ class Problem(BlockHost):
         self.bias_proc = self.imu_model.bias
         self.use_M = bool(self.bias_proc.is_gauss_markov.any())
         self.blocks = build_blocks(rec, options) if blocks is None else blocks
+        #: the start-of-trajectory gauge when nothing anchors the trajectory (fgnav.graph.gauge), else None
+        self.gauge = None
 
     @classmethod
     def window(cls, rec: Recording, options: RunOptions, t_kf: np.ndarray, node_of: np.ndarray,
@@ -401,7 +406,8 @@ class Problem(BlockHost):
         """Loose priors on the first pose and velocity, centred on the alignment (see :meth:`set_prior_means`)."""
         io = self.opt.init
         att = np.radians(io.prior_attitude_deg)
-        pose_noise = gtsam.noiseModel.Diagonal.Sigmas(np.array([att] * 3 + [io.prior_position_m] * 3))
+        sig = np.array([att] * 3 + [io.prior_position_m] * 3) if self.gauge is None else self.gauge.pose_prior_sigmas()
+        pose_noise = gtsam.noiseModel.Diagonal.Sigmas(sig)
         vel_noise = gtsam.noiseModel.Isotropic.Sigma(3, self._prior_vel_sigma)
         return [
             gtsam.PriorFactorPose3(X(0), self._prior_pose0, pose_noise),
