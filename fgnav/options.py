@@ -325,8 +325,10 @@ class AidingOptions(_Strict):
 class CameraOptions(_Strict):
     """How tracked features enter the graph (see :mod:`fgnav.graph.camera_block`)."""
 
-    #: use frames at least this far apart (a keyframe selection) [s]; 0 uses every frame
-    frame_interval_s: float = Field(default=0.0, ge=0)
+    #: use frames at least this far apart (a keyframe selection) [s]; 0 uses every frame.  0.2 s: a 20 Hz
+    #: camera's every fourth frame, real time on one core with 150 tracks at the same accuracy as every
+    #: second frame (mav-indoor: docs/camera-lidar.md#visual-inertial-odometry-without-gnss)
+    frame_interval_s: float = Field(default=0.2, ge=0)
     #: a track needs this many inlier views
     min_views: int = Field(default=3, ge=2)
     #: no triangulation below this angle between the rays of a track [deg]

@@ -104,6 +104,7 @@ class CameraBlock(SensorBlock):
         params.setDynamicOutlierRejectionThreshold(self.opt.outlier_sigma * self.sigma_px)
         self.params = params
         self._flow_t, self._flow_speed = self._standstill_evidence(options.zupt.window_s)
+        self._last_check = None  # (window, R_wc, c_w, result) of the last _check_tracks
 
     # ------------------------------------------------------------------ setup
     def required_epochs(self) -> np.ndarray:
@@ -149,31 +150,8 @@ class CameraBlock(SensorBlock):
         self.kf_obs = index_of(ctx.t_kf, self.t_obs)
 
     # ------------------------------------------------------------------ geometry at an estimate
-    def _check_tracks(self, values, in_window: np.ndarray):
-        """Inliers and status of every track at ``values``, using only observations in ``in_window``.
-
-        Vectorised over all tracks (observations sorted by track): each round triangulates every track
-        with its current inliers (linear least squares on the rays), then drops the worst observation of
-        each track whose reprojection error exceeds ``outlier_sigma``; rounds stop when none is dropped.
-
-        Returns ``(use (n_obs,) bool, status (n_tracks,) int, rms (n_tracks,) float)``; status 1 usable,
-        2 degenerate (parallax, depth, range, singular), 3 too few views, 0 no observation in the window.
-        """
-        o = self.opt
-        kf = self.kf_obs
-        full_order = self._order
-        order = full_order[in_window[full_order]]  # in-window observations, sorted by track
-        nT_all = len(self._starts)
-        out_use = np.zeros(len(self.t_obs), bool)
-        status_all = np.zeros(nT_all, int)
-        rms_all = np.full(nT_all, np.nan)
-        if len(order) == 0:
-            return out_use, status_all, rms_all
-        tr_sorted = self._track_of_sorted[in_window[full_order]]
-        starts = np.flatnonzero(np.r_[True, tr_sorted[1:] != tr_sorted[:-1]])
-        tracks_here = tr_sorted[starts]
-        track_of = np.repeat(np.arange(len(starts)), np.diff(np.append(starts, len(order))))
-        kfs = np.unique(kf[order])
+    def _camera_poses(self, values, kfs) -> tuple[np.ndarray, np.ndarray]:
+        """``R_wc`` (K, 3, 3) and ``c_w`` (K, 3) of the keyframes ``kfs`` at ``values`` (others zero)."""
         R_wc = np.zeros((self.ctx.K, 3, 3))
         c_w = np.zeros((self.ctx.K, 3))
         for i in kfs:
@@ -181,6 +159,48 @@ class CameraBlock(SensorBlock):
             R = pose.rotation().matrix()
             R_wc[i] = R @ self.camera.R_bc
             c_w[i] = pose.translation() + R @ self.camera.t_bc
+        return R_wc, c_w
+
+    def _check_tracks(self, values, in_window: np.ndarray):
+        """Inliers and status of every track at ``values``, using only observations in ``in_window``.
+
+        Vectorised over all tracks (observations sorted by track): each round triangulates the tracks
+        still being pruned with their current inliers, then drops the worst observation of each track
+        whose reprojection error exceeds ``outlier_sigma``; rounds stop when none is dropped.  Only the
+        tracks that lost an observation are triangulated again (the first round holds all of them, the
+        second about a fifth with 5 % wrong matches).  The result at the last poses and window is kept:
+        the outer loop asks for the weights and then for the factors at the same estimate.
+
+        Returns ``(use (n_obs,) bool, status (n_tracks,) int, rms (n_tracks,) float)``; status 1 usable,
+        2 degenerate (parallax, depth, range, singular), 3 too few views, 0 no observation in the window.
+        """
+        kf = self.kf_obs
+        full_order = self._order
+        order = full_order[in_window[full_order]]  # in-window observations, sorted by track
+        kfs = np.unique(kf[order])
+        R_wc, c_w = self._camera_poses(values, kfs)
+        cached = self._last_check
+        if (cached is not None and np.array_equal(cached[0], in_window) and np.array_equal(cached[1], R_wc)
+                and np.array_equal(cached[2], c_w)):
+            return cached[3]
+        out = self._check_tracks_at(R_wc, c_w, order, in_window)
+        self._last_check = (in_window.copy(), R_wc, c_w, out)
+        return out
+
+    def _check_tracks_at(self, R_wc, c_w, order, in_window):
+        o = self.opt
+        kf = self.kf_obs
+        nT_all = len(self._starts)
+        out_use = np.zeros(len(self.t_obs), bool)
+        status_all = np.zeros(nT_all, int)
+        rms_all = np.full(nT_all, np.nan)
+        if len(order) == 0:
+            return out_use, status_all, rms_all
+        tr_sorted = self._track_of_sorted[in_window[self._order]]
+        starts = np.flatnonzero(np.r_[True, tr_sorted[1:] != tr_sorted[:-1]])
+        tracks_here = tr_sorted[starts]
+        nT = len(starts)
+        track_of = np.repeat(np.arange(nT), np.diff(np.append(starts, len(order))))
         Rs, cs = R_wc[kf[order]], c_w[kf[order]]
         use = np.ones(len(order), bool)
         d = np.einsum("nij,nj->ni", Rs, self.xn[order])
@@ -189,59 +209,72 @@ class CameraBlock(SensorBlock):
         Pc = np.einsum("nij,nj->ni", P, cs)
         fx, fy, px, py = self.K.fx(), self.K.fy(), self.K.px(), self.K.py()
         uv_obs = self.uv[order]
+        ok = np.zeros(nT, bool)
+        parallax = np.zeros(nT)
+        Xw = np.zeros((nT, 3))
+        err = np.full(len(order), np.inf)
+        front = np.zeros(len(order), bool)
+        active = np.ones(nT, bool)
         for _ in range(20):
-            cnt = np.add.reduceat(use.astype(int), starts)
-            A = np.add.reduceat(np.where(use[:, None, None], P, 0.0), starts)
-            bb = np.add.reduceat(np.where(use[:, None], Pc, 0.0), starts)
-            ok = cnt >= o.min_views
-            A[~ok] = np.eye(3)
-            det = np.linalg.det(A)
-            ok &= np.abs(det) > 1e-12
+            sel = np.flatnonzero(active[track_of])  # observations of the tracks still pruned, sorted by track
+            t_sel = track_of[sel]
+            st = np.flatnonzero(np.r_[True, t_sel[1:] != t_sel[:-1]])
+            trk = t_sel[st]  # the active tracks, in order
+            loc = np.repeat(np.arange(len(st)), np.diff(np.append(st, len(sel))))
+            u_s, P_s, Pc_s, d_s, cs_s, Rs_s = use[sel], P[sel], Pc[sel], d[sel], cs[sel], Rs[sel]
+            cnt = np.add.reduceat(u_s.astype(int), st)
+            A = np.add.reduceat(np.where(u_s[:, None, None], P_s, 0.0), st)
+            bb = np.add.reduceat(np.where(u_s[:, None], Pc_s, 0.0), st)
+            ok_s = cnt >= o.min_views
+            A[~ok_s] = np.eye(3)
+            ok_s &= np.abs(np.linalg.det(A)) > 1e-12
             # parallax: twice the largest angle between a ray and the track's mean ray (about the largest
             # angle between two rays); a track below min_parallax_deg is degenerate, never pruned
-            dm = np.add.reduceat(np.where(use[:, None], d, 0.0), starts)
+            dm = np.add.reduceat(np.where(u_s[:, None], d_s, 0.0), st)
             dm /= np.maximum(np.linalg.norm(dm, axis=1, keepdims=True), 1e-300)
-            cosang = np.where(use, np.einsum("ni,ni->n", d, dm[track_of]), 1.0)
-            parallax = 2.0 * np.degrees(np.arccos(np.clip(np.minimum.reduceat(cosang, starts), -1, 1)))
-            ok &= parallax >= o.min_parallax_deg
-            A[~ok] = np.eye(3)
-            Xw = np.linalg.solve(A, bb[:, :, None])[:, :, 0]
+            cosang = np.where(u_s, np.einsum("ni,ni->n", d_s, dm[loc]), 1.0)
+            par_s = 2.0 * np.degrees(np.arccos(np.clip(np.minimum.reduceat(cosang, st), -1, 1)))
+            ok_s &= par_s >= o.min_parallax_deg
+            A[~ok_s] = np.eye(3)
+            X_s = np.linalg.solve(A, bb[:, :, None])[:, :, 0]
             # re-solve with each ray weighted by 1 / distance^2 (angular, reprojection-like errors instead
             # of metric ones, so a near camera counts as much as a far one) times a Cauchy weight on its
             # reprojection error (so one wrong match cannot drag the point before it is pruned)
             for _ in range(4):
-                Xo = Xw[track_of]
-                dist2 = np.maximum(np.sum((Xo - cs) ** 2, axis=1), 1e-6)
-                pc = np.einsum("nji,nj->ni", Rs, Xo - cs)
+                Xo = X_s[loc]
+                dist2 = np.maximum(np.sum((Xo - cs_s) ** 2, axis=1), 1e-6)
+                pc = np.einsum("nji,nj->ni", Rs_s, Xo - cs_s)
                 z = np.where(pc[:, 2] > 0.1, pc[:, 2], 1.0)
-                e_px = np.hypot(fx * pc[:, 0] / z + px - uv_obs[:, 0], fy * pc[:, 1] / z + py - uv_obs[:, 1])
+                e_px = np.hypot(fx * pc[:, 0] / z + px - uv_obs[sel, 0], fy * pc[:, 1] / z + py - uv_obs[sel, 1])
                 e_px = np.where(pc[:, 2] > 0.1, e_px, 1e6)
                 cauchy = 1.0 / (1.0 + (e_px / (o.outlier_sigma * self.sigma_px)) ** 2)
-                wr = np.where(use, cauchy / dist2, 0.0)
-                A2 = np.add.reduceat(P * wr[:, None, None], starts)
-                b2 = np.add.reduceat(Pc * wr[:, None], starts)
-                A2[~ok] = np.eye(3)
-                Xw = np.linalg.solve(A2, b2[:, :, None])[:, :, 0]
-            Xo = Xw[track_of]
-            pc = np.einsum("nji,nj->ni", Rs, Xo - cs)
-            front = pc[:, 2] > 0.1
-            z = np.where(front, pc[:, 2], 1.0)
+                wr = np.where(u_s, cauchy / dist2, 0.0)
+                A2 = np.add.reduceat(P_s * wr[:, None, None], st)
+                b2 = np.add.reduceat(Pc_s * wr[:, None], st)
+                A2[~ok_s] = np.eye(3)
+                X_s = np.linalg.solve(A2, b2[:, :, None])[:, :, 0]
+            Xo = X_s[loc]
+            pc = np.einsum("nji,nj->ni", Rs_s, Xo - cs_s)
+            fr = pc[:, 2] > 0.1
+            z = np.where(fr, pc[:, 2], 1.0)
             uv = np.column_stack([fx * pc[:, 0] / z + px, fy * pc[:, 1] / z + py])
-            err = np.where(front, np.linalg.norm(uv - uv_obs, axis=1) / self.sigma_px, np.inf)
-            e_use = np.where(use, err, -1.0)
-            worst = np.maximum.reduceat(e_use, starts)
-            drop_track = ok & (worst > o.outlier_sigma)
-            if not drop_track.any():
+            e_s = np.where(fr, np.linalg.norm(uv - uv_obs[sel], axis=1) / self.sigma_px, np.inf)
+            ok[trk], parallax[trk], Xw[trk] = ok_s, par_s, X_s
+            err[sel], front[sel] = e_s, fr
+            e_use = np.where(u_s, e_s, -1.0)
+            worst = np.maximum.reduceat(e_use, st)
+            drop = ok_s & (worst > o.outlier_sigma)
+            if not drop.any():
                 break
             # drop the worst observation of each such track
-            is_worst = use & drop_track[track_of] & (e_use == worst[track_of])
-            first = np.zeros(len(use), bool)
+            is_worst = u_s & drop[loc] & (e_use == worst[loc])
             idx = np.flatnonzero(is_worst)
-            _, keep_first = np.unique(track_of[idx], return_index=True)
-            first[idx[keep_first]] = True
-            use &= ~first
+            _, keep_first = np.unique(loc[idx], return_index=True)
+            use[sel[idx[keep_first]]] = False
+            active[:] = False
+            active[trk[drop]] = True
         cnt = np.add.reduceat(use.astype(int), starts)
-        dist = np.where(use, np.linalg.norm(Xo - cs, axis=1), 0.0)
+        dist = np.where(use, np.linalg.norm(Xw[track_of] - cs, axis=1), 0.0)
         far = np.maximum.reduceat(dist, starts) > o.max_range_m
         behind = np.add.reduceat((use & ~front).astype(int), starts) > 0
         sq = np.add.reduceat(np.where(use & front, err, 0.0) ** 2, starts)

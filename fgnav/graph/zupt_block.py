@@ -9,7 +9,7 @@ stays unobservable.  Both are GTSAM C++ factors, built once.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import gtsam
 import numpy as np
@@ -51,6 +51,11 @@ class ZuptBlock(SensorBlock):
         #: a GNSS receiver is part of the set-up even when a stretch of the stream has no fix from it
         #: (an online window inside an outage): then no speed evidence means "moving", not "IMU decides"
         self._gnss_configured = rec.config.gnss is not None and "gnss" not in options.without
+        c = rec.config
+        if c.camera is not None and c.gnss is None and c.odometer is None and c.wheels is None:
+            # the camera's cue alone (VIO: one per frame, each about the last window_s, fgnav.graph.camera_block)
+            # speaks for its own window, not for the 1.5 s around it that a 1 Hz receiver's speed needs
+            self.detector = replace(self.detector, max_gap_s=self.opt.window_s)
 
     def attach(self, ctx) -> None:
         super().attach(ctx)
