@@ -488,6 +488,13 @@ class IntegrityOptions(_Strict):
     #: longest stretch at the start in which the vehicle moves before the first GNSS fix (inertial navigation
     #: alone, backwards from that fix) above which the status is failed [s]
     max_unaided_start_s: float = Field(default=60.0, gt=0)
+    #: odometry without GNSS (the gauge at the start): a keyframe with fewer camera tracks in its factors
+    #: is poorly tracked (docs/camera-lidar.md#can-a-vio-result-be-trusted)
+    min_camera_tracks: int = Field(default=20, ge=1)
+    #: longest poorly tracked stretch above which the status is degraded (the IMU bridges it alone) [s]
+    camera_gap_degraded_s: float = Field(default=1.0, gt=0)
+    #: longest poorly tracked stretch above which the status is failed [s]
+    camera_gap_failed_s: float = Field(default=5.0, gt=0)
     #: fewest measurements of a sensor for its noise scale to be judged
     min_measurements: int = Field(default=20, ge=1)
     #: re-solve once with a sensor's sigmas scaled by its measured noise scale when it is above

@@ -316,11 +316,26 @@ class CameraBlock(SensorBlock):
         return {"camera_tracks": int(used.sum()), "camera_observations": n_obs,
                 "camera_tracks_degenerate": int((self.status == 2).sum()), "camera_outliers": int((~self.inlier).sum())}
 
+    def tracks_per_keyframe(self) -> np.ndarray:
+        """Tracks in the factors at each keyframe (K,): used tracks with an inlier view there (one view
+        per track and frame: the reader refuses a track twice in a frame)."""
+        K = self.ctx.K
+        used = np.zeros(len(self.t_obs), bool)
+        for n in np.flatnonzero(self.status == 1):
+            obs = self.tracks[n]
+            used[obs] = self.inlier[obs]
+        return np.bincount(self.kf_obs[used], minlength=K)
+
     def tables(self, values, marginals) -> dict[str, pd.DataFrame]:
-        """``camera_tracks``: per track its views, inliers, status and weight."""
+        """``camera_tracks``: per track its views, inliers, status and weight; ``camera_keyframes``: per camera
+        keyframe the tracks in its factors (what the integrity check of odometry without GNSS reads)."""
+        n_tracks = self.tracks_per_keyframe()
+        cam_kf = np.unique(self.kf_obs)
+        per_kf = pd.DataFrame({"t_s": self.ctx.t_kf[cam_kf], "tracks": n_tracks[cam_kf]})
         n_views = np.array([len(t) for t in self.tracks])
         n_in = np.array([int(self.inlier[t].sum()) for t in self.tracks])
         t_first = np.array([self.t_obs[t[0]] for t in self.tracks])
         names = np.array(["unused", "used", "degenerate", "too few views"])
         return {"camera_tracks": pd.DataFrame({"track_id": self.track_ids, "t_first_s": t_first, "views": n_views,
-                                               "inliers": n_in, "status": names[self.status], "weight": self.weight})}
+                                               "inliers": n_in, "status": names[self.status], "weight": self.weight}),
+                "camera_keyframes": per_kf}

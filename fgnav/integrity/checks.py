@@ -232,6 +232,39 @@ def unaided_start_check(rep: IntegrityReport, sol, rec, opt) -> None:
                       f"cannot be trusted (more than integrity.max_unaided_start_s = {limit:g} s)"))
 
 
+def camera_tracking_check(rep: IntegrityReport, sol, opt) -> None:
+    """Odometry without GNSS (the gauge at the start, :mod:`fgnav.graph.gauge`) rests on the camera: the
+    longest stretch of camera keyframes with fewer than ``integrity.min_camera_tracks`` tracks in the
+    factors is the IMU alone, and a MEMS IMU alone drifts metres in seconds; no stationary start leaves
+    the first velocity to the tracks (docs/camera-lidar.md#can-a-vio-result-be-trusted)."""
+    if not sol.alignment or sol.alignment.get("heading_method") != "gauge":
+        return
+    io = opt.integrity
+    if sol.alignment.get("static_until_s") is None:
+        rep.add(Check("camera.static_start", "camera", 0.0, [1.0, float("inf")], "degraded",
+                      "camera: no stationary start: the first velocity and the tilt come from the tracks and the IMU "
+                      "alone while moving; a VIO recording should start with a few seconds at rest"))
+    kf = sol.tables.get("camera_keyframes")
+    if kf is None or len(kf) == 0:
+        rep.add(Check("camera.tracks", "camera", 0.0, [float(io.min_camera_tracks), float("inf")], "failed",
+                      "camera: no camera keyframe: nothing but the IMU observes the motion"))
+        return
+    t, n = kf["t_s"].to_numpy(float), kf["tracks"].to_numpy(int)
+    poor = n < io.min_camera_tracks
+    gap, at = 0.0, float(t[0])
+    if poor.any():  # longest run of poor keyframes, from the good keyframe before it to the one after
+        edges = np.diff(np.r_[0, poor.astype(int), 0])
+        for a, b in zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True):
+            span = float(t[min(b, len(t) - 1)] - t[max(a - 1, 0)])
+            if span > gap:
+                gap, at = span, float(t[a])
+    status = _grade(gap, io.camera_gap_degraded_s, io.camera_gap_failed_s) if poor.any() else "ok"
+    rep.add(Check("camera.tracking_gap_s", "camera", gap, [0.0, io.camera_gap_degraded_s], status,
+                  f"camera: {gap:.1f} s from t = {at:.1f} s with fewer than {io.min_camera_tracks} tracks in the factors "
+                  f"(median {int(np.median(n))} per keyframe): the IMU alone carries that stretch, so position and "
+                  "heading after it cannot be trusted" if status != "ok" else "camera: tracked throughout"))
+
+
 def assess(sol, rec, opt, screening=None) -> IntegrityReport:
     """All checks of a batch solution; ``opt`` is the run's :class:`~fgnav.options.RunOptions`."""
     io = opt.integrity
@@ -243,4 +276,5 @@ def assess(sol, rec, opt, screening=None) -> IntegrityReport:
     calibration_checks(rep, sol.tables.get("calibration"), io)
     solver_checks(rep, sol.stats, opt.solver.max_iterations)
     unaided_start_check(rep, sol, rec, opt)
+    camera_tracking_check(rep, sol, opt)
     return rep
