@@ -127,7 +127,8 @@ def test_start_alignment_moves_the_truth_onto_the_first_pose(clean_flight):
 
 
 def test_too_few_tracks_fail_the_integrity_check(tmp_path):
-    MavIndoor(duration_s=8.0, tracks_per_frame=12).simulate_dataset(tmp_path / "data", seed=0)
+    # 4 s at rest (no parallax: not judged), then 8 s of flight with 12 tracks: more than camera_gap_failed_s (5 s)
+    MavIndoor(duration_s=12.0, tracks_per_frame=12).simulate_dataset(tmp_path / "data", seed=0)
     _, summary = run(tmp_path / "data", out_dir=tmp_path / "out")
     integ = summary["integrity"]
     assert integ["status"] == "failed"

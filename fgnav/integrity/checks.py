@@ -235,8 +235,9 @@ def unaided_start_check(rep: IntegrityReport, sol, rec, opt) -> None:
 def camera_tracking_check(rep: IntegrityReport, sol, opt) -> None:
     """Odometry without GNSS (the gauge at the start, :mod:`fgnav.graph.gauge`) rests on the camera: the
     longest stretch of camera keyframes with fewer than ``integrity.min_camera_tracks`` tracks in the
-    factors is the IMU alone, and a MEMS IMU alone drifts metres in seconds; no stationary start leaves
-    the first velocity to the tracks (docs/camera-lidar.md#can-a-vio-result-be-trusted)."""
+    factors (outside the stops, where no track has parallax and the zero-velocity factors hold) is the
+    IMU alone, and a MEMS IMU alone drifts metres in seconds; no stationary start leaves the first
+    velocity to the tracks (docs/camera-lidar.md#can-a-vio-result-be-trusted)."""
     if not sol.alignment or sol.alignment.get("heading_method") != "gauge":
         return
     io = opt.integrity
@@ -250,7 +251,12 @@ def camera_tracking_check(rep: IntegrityReport, sol, opt) -> None:
                       "camera: no camera keyframe: nothing but the IMU observes the motion"))
         return
     t, n = kf["t_s"].to_numpy(float), kf["tracks"].to_numpy(int)
-    poor = n < io.min_camera_tracks
+    # standing still there is no parallax and no track triangulates; the zero-velocity factors hold the pose
+    still = np.zeros(len(t), bool)
+    st = sol.tables.get("stationary")
+    for a, b in ([] if st is None else zip(st["t_start_s"], st["t_end_s"], strict=True)):
+        still |= (t >= a) & (t <= b)
+    poor = (n < io.min_camera_tracks) & ~still
     gap, at = 0.0, float(t[0])
     if poor.any():  # longest run of poor keyframes, from the good keyframe before it to the one after
         edges = np.diff(np.r_[0, poor.astype(int), 0])
