@@ -107,6 +107,9 @@ class Sensor:
         :class:`fgnav.graph.vehicle.VehicleCalibration`).
     withheld_after : bool
         Can be withheld after a time (``fgnav run --without NAME --after T``; the block drops its data).
+    relative_only : bool
+        Measures the motion against itself only (camera tracks, lidar registrations): a recording whose
+        aiding is all such has the gauge fixed at the start (:mod:`fgnav.graph.gauge`).
     noise : callable() -> fgnav.noise.sensors.SensorNoise, optional
         Its groups of factors whose noise factor the noise calibration estimates, where their stated
         sigmas live and how they are scaled (a :class:`Lazy` class of :mod:`fgnav.noise.sensors`;
@@ -123,6 +126,7 @@ class Sensor:
     vehicle: bool = False
     withheld_after: bool = False
     noise: Callable | None = None
+    relative_only: bool = False
 
 
 SENSORS: tuple[Sensor, ...] = (
@@ -139,9 +143,9 @@ SENSORS: tuple[Sensor, ...] = (
            Lazy("fgnav.graph.baseline_block:BaselineBlock"), lambda cfg: cfg.baseline, read_baseline,
            KalmanSupport(Lazy("fgnav.kalman.aiding:BaselineUpdate"), 3)),
     Sensor("camera", lambda rec: "camera" in rec.streams, Lazy("fgnav.graph.camera_block:CameraBlock"), lambda cfg: cfg.camera,
-           read_features),
+           read_features, relative_only=True),
     Sensor("lidar", lambda rec: "lidar" in rec.streams, Lazy("fgnav.graph.lidar_block:LidarBlock"), lambda cfg: cfg.lidar,
-           read_scans),
+           read_scans, relative_only=True),
     Sensor("odometer", lambda rec: rec.config.odometer is not None and "odometer" in rec.streams,
            Lazy("fgnav.graph.odometer_block:OdometerBlock"), lambda cfg: cfg.odometer, read_odometer,
            KalmanSupport(Lazy("fgnav.kalman.aiding:OdometerSpeedUpdate"), 1, _odometer_refusal),

@@ -32,14 +32,16 @@ from ..transform import euler_to_R_nb
 #: prior sigma of the first position [m] and of its heading [deg]: the gauge, not a measurement
 POSITION_SIGMA_M = 1e-3
 YAW_SIGMA_DEG = 1e-3
-#: blocks whose measurements tie the trajectory to itself only (they need a gauge without GNSS)
-RELATIVE_SENSORS = ("camera", "lidar")
 
 
 def needs_gauge(problem) -> bool:
-    """True when no block measures absolute position but one measures relative motion (VIO, LIO)."""
+    """True when the problem has no GNSS but a sensor that measures relative motion only (VIO, LIO:
+    ``relative_only`` in :data:`fgnav.registry.SENSORS`)."""
+    from .. import registry
+
+    relative = {s.name for s in registry.SENSORS if s.relative_only}
     names = {b.name for b in problem.blocks}
-    return "gnss" not in names and bool(names & set(RELATIVE_SENSORS))
+    return problem.block("gnss") is None and bool(names & relative)
 
 
 class StartGauge:
