@@ -29,6 +29,7 @@ from .recording import Truth
 from .transform import R_nb_to_euler, euler_to_R_nb
 
 ALIGNMENTS = ("none", "start", "se3", "4dof")
+ATTITUDE = ("roll_deg", "pitch_deg", "heading_deg")
 
 
 def _rz(yaw_rad: float) -> np.ndarray:
@@ -44,9 +45,12 @@ def _yaw_w(R_wb: np.ndarray) -> np.ndarray:
 def rigid_alignment(p_ref: np.ndarray, p_est: np.ndarray, mode: str, R_ref0=None, R_est0=None) -> tuple[np.ndarray, np.ndarray]:
     """``(R, t)`` with ``p_est ~ R p_ref + t`` for ``mode`` (module docstring); ``R_*0`` the first attitudes (``start``)."""
     if mode == "se3":
-        from evo.core.geometry import umeyama_alignment
+        from evo.core.geometry import GeometryException, umeyama_alignment
 
-        R, t, _ = umeyama_alignment(p_ref.T, p_est.T, with_scale=False)
+        try:
+            R, t, _ = umeyama_alignment(p_ref.T, p_est.T, with_scale=False)
+        except GeometryException as exc:  # points on a line: the rotation about it is free
+            raise ValueError(f"se3 alignment not determined: {exc}") from None
         return R, t
     if mode == "4dof":
         mr, me = p_ref.mean(axis=0), p_est.mean(axis=0)
@@ -75,11 +79,12 @@ def align_truth(traj: pd.DataFrame, truth: Truth, mode: str, interpolate_truth, 
     p_ref = frame.geodetic_to_w(lat[mask], lon[mask], h[mask])
     la, lo = tr["lat_deg"].to_numpy(float), tr["lon_deg"].to_numpy(float)
     p_est = frame.geodetic_to_w(la, lo, tr["h_m"].to_numpy(float))
-    R_est = frame.R_wn(la, lo) @ euler_to_R_nb(*(tr[c].to_numpy(float) for c in ("roll_deg", "pitch_deg", "heading_deg")))
-    R_ref = frame.R_wn(lat[mask], lon[mask]) @ R_nb[mask] if R_nb is not None else None
+    att = all(c in tr for c in ATTITUDE)  # a walk's trajectory has positions only
+    R_est = frame.R_wn(la, lo) @ euler_to_R_nb(*(tr[c].to_numpy(float) for c in ATTITUDE)) if att else None
+    R_ref = frame.R_wn(lat[mask], lon[mask]) @ R_nb[mask] if R_nb is not None and att else None
     if mode == "start" and R_ref is None:
-        raise ValueError("--align start needs the reference's attitude (roll_deg, pitch_deg, heading_deg)")
-    R, tv = rigid_alignment(p_ref, p_est, mode, None if R_ref is None else R_ref[0], R_est[0])
+        raise ValueError("--align start needs the attitude (roll_deg, pitch_deg, heading_deg) of both trajectories")
+    R, tv = rigid_alignment(p_ref, p_est, mode, None if R_ref is None else R_ref[0], None if R_est is None else R_est[0])
     # the whole reference, moved
     p_all = frame.geodetic_to_w(truth.lat_deg, truth.lon_deg, truth.h_m) @ R.T + tv
     lat2, lon2, h2 = frame.w_to_geodetic(p_all)
@@ -103,12 +108,15 @@ def align_truth(traj: pd.DataFrame, truth: Truth, mode: str, interpolate_truth, 
 
 
 def ate_all(traj: pd.DataFrame, truth: Truth, interpolate_truth, max_gap_s: float = 1.0) -> dict:
-    """ATE under every alignment (``start``, ``se3``, ``4dof``; ``start`` needs the reference's attitude)."""
+    """ATE under every alignment (``start``, ``se3``, ``4dof``; ``start`` needs the attitude of both)."""
     out = {}
     for mode in ALIGNMENTS[1:]:
-        if mode == "start" and truth.rph_deg is None:
+        if mode == "start" and (truth.rph_deg is None or not all(c in traj for c in ATTITUDE)):
             continue
-        out[mode] = align_truth(traj, truth, mode, interpolate_truth, max_gap_s)[1]
+        try:
+            out[mode] = align_truth(traj, truth, mode, interpolate_truth, max_gap_s)[1]
+        except ValueError:  # a straight path leaves the SE(3) alignment undetermined: no figure for it
+            continue
     return out
 
 
