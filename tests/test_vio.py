@@ -73,7 +73,7 @@ def test_imu_alone_without_gnss_is_still_refused(tmp_path):
 
 def test_normalised_coordinates_give_the_pixels_solution_on_a_wide_angle_lens(tmp_path):
     """The same flight written as distorted pixels and as undistorted normalised coordinates (an equidistant
-    lens of 120 deg: corners of the undistorted image fall outside the pixel grid) gives the same solution."""
+    lens of 144 deg across: 37 % of the undistorted points fall outside the pixel grid) gives the same solution."""
     wide = dict(duration_s=9.0, lens="equidistant", distortion=(0.0, 0.0, 0.0, 0.0), fx_px=300.0)
     out = {}
     for coords in ("pixels", "normalised"):
@@ -82,7 +82,7 @@ def test_normalised_coordinates_give_the_pixels_solution_on_a_wide_angle_lens(tm
     f = pd.read_csv(tmp_path / "normalised" / "features.csv")
     cam = CameraModel.from_config(MavIndoor(**wide).camera_config())
     uv = f[["x_norm", "y_norm"]].to_numpy() * cam.K[0, 0] + cam.K[:2, 2]
-    assert (~cam.in_image(uv)).mean() > 0.01  # the case the reader used to refuse
+    assert (~cam.in_image(uv)).mean() > 0.2  # the case the reader used to refuse
     dp = np.abs(out["pixels"].p_w - out["normalised"].p_w).max()
     assert dp < 1e-4, dp
 
