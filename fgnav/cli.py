@@ -256,10 +256,12 @@ def _run_online(args, rec, opt, stage: Path) -> dict:
     import pandas as pd
 
     from .errors import InitialisationError
+    from .graph.gauge import refuse_online
     from .integrity.batch import check_conventions
     from .online import run_online, table_view
 
     check_conventions(rec, opt)  # a slip of the whole file stops the replay before it starts (docs/integrity.md)
+    refuse_online(rec, opt)  # VIO without GNSS: offline only (fgnav/graph/gauge.py)
     _, summary = run_online(rec, stage, opt, keep_solution=False)
     out = Path(args.out)
     if not (stage / "trajectory.csv").is_file():  # the stream ended before the smoother could start

@@ -5,6 +5,7 @@ import logging
 import time
 
 from .calibration import solution_tables as calibration_tables
+from .graph.gauge import refuse_online
 from .graph.kinematic import KinematicProblem
 from .graph.problem import Problem
 from .integrity.batch import screen_recording, screening_summary, solve_checked
@@ -31,6 +32,7 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         from .online import run_online
         rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)
         check_conventions(rec, options)
+        refuse_online(rec, options)  # VIO without GNSS: offline only (fgnav/graph/gauge.py)
         return run_online(rec, out_dir, options, progress)
     t_start = time.perf_counter()
     rec = dataset if isinstance(dataset, Recording) else read_dataset(dataset, with_truth=False)

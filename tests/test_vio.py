@@ -71,6 +71,13 @@ def test_imu_alone_without_gnss_is_still_refused(tmp_path):
         run(rec, options=o)
 
 
+def test_online_mode_refuses_odometry_without_gnss_plainly(tmp_path):
+    from fgnav.cli import main
+
+    MavIndoor(duration_s=6.0).simulate_dataset(tmp_path / "data", seed=0)
+    assert main(["run", str(tmp_path / "data"), "--out", str(tmp_path / "out"), "--mode", "online", "-q"]) == 2
+
+
 def test_normalised_coordinates_give_the_pixels_solution_on_a_wide_angle_lens(tmp_path):
     """The same flight written as distorted pixels and as undistorted normalised coordinates (an equidistant
     lens of 144 deg across: 37 % of the undistorted points fall outside the pixel grid) gives the same solution."""

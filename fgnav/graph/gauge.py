@@ -27,6 +27,7 @@ import gtsam
 import numpy as np
 
 from ..alignment import Alignment, level, static_start
+from ..errors import ConfigError
 from ..transform import euler_to_R_nb
 
 #: prior sigma of the first position [m] and of its heading [deg]: the gauge, not a measurement
@@ -42,6 +43,17 @@ def needs_gauge(problem) -> bool:
     relative = {s.name for s in registry.SENSORS if s.relative_only}
     names = {b.name for b in problem.blocks}
     return problem.block("gnss") is None and bool(names & relative)
+
+
+def refuse_online(rec, options) -> None:
+    """The online mode's start-up aligns on GNSS: odometry without it is offline only (a ConfigError, exit 2,
+    instead of a failure deep in the start-up)."""
+    from .. import registry
+
+    relative = [s.name for s in registry.SENSORS if s.relative_only and s.name in rec.streams and s.name not in options.without]
+    if relative and (rec.gnss is None or "gnss" in options.without):
+        raise ConfigError(f"--mode online: {' and '.join(relative)} with the IMU and no GNSS (odometry with the gauge at "
+                          "the start) runs offline only; leave out --mode online (docs/camera-lidar.md#limits-of-vio-without-gnss)")
 
 
 class StartGauge:
