@@ -140,3 +140,33 @@ def test_too_few_tracks_fail_the_integrity_check(tmp_path):
     integ = summary["integrity"]
     assert integ["status"] == "failed"
     assert any("fewer than 20 tracks" in r for r in integ["reasons"])
+
+
+def test_se3_ate_is_evos_ape_after_its_own_alignment(clean_flight):
+    """An independent computation: evo's APE (translation, RMSE) after evo's own SE(3) Umeyama alignment."""
+    from evo.core import metrics
+    from evo.core.trajectory import PoseTrajectory3D
+    from scipy.spatial.transform import Rotation
+
+    from fgnav.earth import LocalFrame
+    from fgnav.transform import euler_to_R_nb
+
+    d, _, _ = clean_flight
+    traj = pd.read_csv(d / "out" / "trajectory.csv")
+    truth = read_truth(d / "data" / "truth.csv")
+    m, _ = evaluate(traj, truth)
+    t = traj["t_s"].to_numpy()
+    _, lat, lon, h, _, R_nb = interpolate_truth(truth, t)
+    fr = LocalFrame(float(truth.lat_deg[0]), float(truth.lon_deg[0]), float(truth.h_m[0]))
+
+    def poses(la, lo, hh, R):
+        q = Rotation.from_matrix(fr.R_wn(la, lo) @ R).as_quat()[:, [3, 0, 1, 2]]
+        return PoseTrajectory3D(positions_xyz=fr.geodetic_to_w(la, lo, hh), orientations_quat_wxyz=q, timestamps=t)
+
+    ref = poses(lat, lon, h, R_nb)
+    est = poses(traj["lat_deg"].to_numpy(), traj["lon_deg"].to_numpy(), traj["h_m"].to_numpy(),
+                euler_to_R_nb(*(traj[c].to_numpy() for c in ("roll_deg", "pitch_deg", "heading_deg"))))
+    est.align(ref, correct_scale=False)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    assert m["ate"]["se3"]["trans_rmse_m"] == pytest.approx(ape.get_statistic(metrics.StatisticsType.rmse), rel=1e-6)
