@@ -2,8 +2,9 @@
 
 An IMU and a camera observe motion *relative* to the start: position and the heading about gravity
 are unobservable (four directions of the gauge); roll and pitch come from gravity, the scale from the
-accelerometers.  As the VIO literature does (Forster et al. 2017, section VII; Qin et al. 2018,
-VINS-Mono), the gauge is fixed at the start:
+accelerometers.  As the VIO literature does (Zhang, Gallego, Rebecq and Scaramuzza 2018, "On the
+comparison of gauge freedom handling in optimization-based visual-inertial state estimation": a prior on
+the first pose's position and yaw; VINS-Mono fixes the same four), the gauge is fixed at the start:
 
 - the first body position is the working frame's origin and its heading is ``heading_deg`` (0 unless the
   user knows better), both held by a tight prior on ``X(0)`` (``POSITION_SIGMA_M``, ``YAW_SIGMA_DEG``);
