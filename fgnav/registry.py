@@ -108,8 +108,9 @@ class Sensor:
     withheld_after : bool
         Can be withheld after a time (``fgnav run --without NAME --after T``; the block drops its data).
     relative_only : bool
-        Measures the motion against itself only (camera tracks, lidar registrations): a recording whose
-        aiding is all such has the gauge fixed at the start (:mod:`fgnav.graph.gauge`).
+        Measures the motion against itself only (camera tracks): a recording without GNSS that has it runs
+        with the gauge fixed at the start (:mod:`fgnav.graph.gauge`).  Not the lidar: lidar-inertial
+        odometry from the gauge diverged on the synthetic street (160 m in 120 s), so it stays refused.
     noise : callable() -> fgnav.noise.sensors.SensorNoise, optional
         Its groups of factors whose noise factor the noise calibration estimates, where their stated
         sigmas live and how they are scaled (a :class:`Lazy` class of :mod:`fgnav.noise.sensors`;
@@ -145,7 +146,7 @@ SENSORS: tuple[Sensor, ...] = (
     Sensor("camera", lambda rec: "camera" in rec.streams, Lazy("fgnav.graph.camera_block:CameraBlock"), lambda cfg: cfg.camera,
            read_features, relative_only=True),
     Sensor("lidar", lambda rec: "lidar" in rec.streams, Lazy("fgnav.graph.lidar_block:LidarBlock"), lambda cfg: cfg.lidar,
-           read_scans, relative_only=True),
+           read_scans),
     Sensor("odometer", lambda rec: rec.config.odometer is not None and "odometer" in rec.streams,
            Lazy("fgnav.graph.odometer_block:OdometerBlock"), lambda cfg: cfg.odometer, read_odometer,
            KalmanSupport(Lazy("fgnav.kalman.aiding:OdometerSpeedUpdate"), 1, _odometer_refusal),

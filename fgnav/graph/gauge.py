@@ -37,8 +37,8 @@ YAW_SIGMA_DEG = 1e-3
 
 
 def needs_gauge(problem) -> bool:
-    """True when the problem has no GNSS but a sensor that measures relative motion only (VIO, LIO:
-    ``relative_only`` in :data:`fgnav.registry.SENSORS`)."""
+    """True when the problem has no GNSS but a sensor that measures relative motion only (VIO: ``relative_only``
+    in :data:`fgnav.registry.SENSORS`)."""
     from .. import registry
 
     relative = {s.name for s in registry.SENSORS if s.relative_only}

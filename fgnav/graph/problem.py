@@ -231,9 +231,10 @@ class Problem(BlockHost):
     def __init__(self, rec: Recording, options: RunOptions, blocks: list[SensorBlock] | None = None):
         self._setup(rec, options, blocks)
         imu = self.imu
-        if self.block("gnss") is None:  # VIO / LIO without GNSS: the gauge is fixed at the start
+        if self.block("gnss") is None:  # VIO without GNSS: the gauge is fixed at the start
             if not needs_gauge(self):
-                raise InitialisationError("no GNSS stream and no camera or lidar: nothing to anchor the trajectory")
+                raise InitialisationError("no GNSS stream and no camera: nothing to anchor the trajectory (odometry "
+                                          "without GNSS needs a camera: docs/camera-lidar.md#visual-inertial-odometry-without-gnss)")
             self.gauge = StartGauge(self)
         t0, t1 = float(imu.t_s[0]), float(imu.t_s[-1])
         required = np.unique(np.concatenate([b.required_epochs() for b in self.blocks]))

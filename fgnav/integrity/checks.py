@@ -238,15 +238,15 @@ def camera_tracking_check(rep: IntegrityReport, sol, opt) -> None:
     factors (outside the stops, where no track has parallax and the zero-velocity factors hold) is the
     IMU alone, and a MEMS IMU alone drifts metres in seconds; no stationary start leaves the first
     velocity to the tracks (docs/camera-lidar.md#can-a-vio-result-be-trusted)."""
-    if not sol.alignment or sol.alignment.get("heading_method") != "gauge":
+    kf = sol.tables.get("camera_keyframes")
+    if not sol.alignment or sol.alignment.get("heading_method") != "gauge" or kf is None:  # no camera: lidar odometry
         return
     io = opt.integrity
     if sol.alignment.get("static_until_s") is None:
         rep.add(Check("camera.static_start", "camera", 0.0, [1.0, float("inf")], "degraded",
                       "camera: no stationary start: the first velocity and the tilt come from the tracks and the IMU "
                       "alone while moving; a VIO recording should start with a few seconds at rest"))
-    kf = sol.tables.get("camera_keyframes")
-    if kf is None or len(kf) == 0:
+    if len(kf) == 0:
         rep.add(Check("camera.tracks", "camera", 0.0, [float(io.min_camera_tracks), float("inf")], "failed",
                       "camera: no camera keyframe: nothing but the IMU observes the motion"))
         return
