@@ -325,8 +325,10 @@ class AidingOptions(_Strict):
 class CameraOptions(_Strict):
     """How tracked features enter the graph (see :mod:`fgnav.graph.camera_block`)."""
 
-    #: use frames at least this far apart (a keyframe selection) [s]; 0 uses every frame
-    frame_interval_s: float = Field(default=0.0, ge=0)
+    #: use frames at least this far apart (a keyframe selection) [s]; 0 uses every frame.  0.2 s: a 20 Hz
+    #: camera's every fourth frame, real time on one core with 150 tracks at the same accuracy as every
+    #: second frame (mav-indoor: docs/camera-lidar.md#visual-inertial-odometry-without-gnss)
+    frame_interval_s: float = Field(default=0.2, ge=0)
     #: a track needs this many inlier views
     min_views: int = Field(default=3, ge=2)
     #: no triangulation below this angle between the rays of a track [deg]
@@ -339,6 +341,9 @@ class CameraOptions(_Strict):
     robust_threshold: float = Field(default=2.0, gt=0)
     #: landmarks farther than this from a camera are not used [m]
     max_range_m: float = Field(default=150.0, gt=0)
+    #: the image stands still when the median track displacement over zupt.window_s is below this
+    #: many pixel sigmas (the camera's half of the standstill detector, fgnav.graph.camera_block)
+    standstill_flow_sigma: float = Field(default=4.0, gt=0)
 
 
 class LidarOptions(_Strict):
@@ -483,6 +488,13 @@ class IntegrityOptions(_Strict):
     #: longest stretch at the start in which the vehicle moves before the first GNSS fix (inertial navigation
     #: alone, backwards from that fix) above which the status is failed [s]
     max_unaided_start_s: float = Field(default=60.0, gt=0)
+    #: odometry without GNSS (the gauge at the start): a keyframe with fewer camera tracks in its factors
+    #: is poorly tracked (docs/camera-lidar.md#can-a-vio-result-be-trusted)
+    min_camera_tracks: int = Field(default=20, ge=1)
+    #: longest poorly tracked stretch above which the status is degraded (the IMU bridges it alone) [s]
+    camera_gap_degraded_s: float = Field(default=1.0, gt=0)
+    #: longest poorly tracked stretch above which the status is failed [s]
+    camera_gap_failed_s: float = Field(default=5.0, gt=0)
     #: fewest measurements of a sensor for its noise scale to be judged
     min_measurements: int = Field(default=20, ge=1)
     #: re-solve once with a sensor's sigmas scaled by its measured noise scale when it is above

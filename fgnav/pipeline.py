@@ -5,6 +5,7 @@ import logging
 import time
 
 from .calibration import solution_tables as calibration_tables
+from .graph.gauge import refuse_online
 from .graph.kinematic import KinematicProblem
 from .graph.problem import Problem
 from .integrity.batch import screen_recording, screening_summary, solve_checked
@@ -35,6 +36,7 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
         from .integrity.batch import check_conventions
         from .online import run_online
         check_conventions(rec, options)
+        refuse_online(rec, options)  # VIO without GNSS: offline only (fgnav/graph/gauge.py)
         return run_online(rec, out_dir, options, progress)
     t_read = time.perf_counter()
     rec_used, screening = screen_recording(rec, options)  # GNSS slips and gross errors, before the solve
