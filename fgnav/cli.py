@@ -97,7 +97,7 @@ def _set(section, key: str, value, flag: str) -> None:
 #: they have when not given (their parsers set these defaults, so :func:`_options_from_args` reads
 #: every flag as ``args.x`` for the three commands)
 _RUN_ONLY_DEFAULTS = {
-    "baseline": None, "heading": None, "fail_on": None, "no_sigma_inflation": False, "noise_calibration": False,  # attitude, integrity
+    "baseline": None, "heading": None, "fail_on": None, "no_sigma_inflation": False, "noise_calibration": None,  # attitude, integrity
     "range_robust": None, "range_threshold": None, "beacons": None, "gnc": False,  # ranging (docs/ranges.md)
     "mode": None, "lag": None, "max_delay": None, "replay_latency": None, "engine": None,  # online (docs/online.md)
     "propagated_every": None, "realtime": False,
@@ -133,8 +133,8 @@ def _options_from_args(args):
         opt.integrity.fail_on = args.fail_on
     if args.no_sigma_inflation:
         opt.integrity.inflate_sigmas = False
-    if args.noise_calibration:
-        opt.integrity.noise_calibration = True
+    if args.noise_calibration is not None:
+        opt.integrity.noise_calibration = {"auto": "auto", "on": True, "off": False}[args.noise_calibration]
     opt.progress = not args.quiet and sys.stderr.isatty()  # no progress bars drawn into log files
     try:  # the whole model once more: validators that look at several fields at once
         return RunOptions.model_validate(opt.model_dump())
@@ -488,9 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "docs/integrity.md, docs/exit-codes.md)")
     r.add_argument("--no-sigma-inflation", action="store_true",
                    help="report the sigmas as computed from the stated noise, even when the residuals say it is too small")
-    r.add_argument("--noise-calibration", action="store_true",
-                   help="calibrate every sensor group's noise from the residuals and solve with it, instead of the stated "
-                        "noise (2-8 solves; docs/integrity.md#noise-calibration)")
+    r.add_argument("--noise-calibration", nargs="?", const="on", choices=["auto", "on", "off"],
+                   help="calibrate every sensor group's noise from the residuals and solve with it: auto (default) only "
+                        "when the residuals reject the stated noise, on always, off never (docs/integrity.md#noise-calibration)")
     o = r.add_argument_group("online mode (docs/online.md)")
     o.add_argument("--mode", choices=["offline", "online"], help="offline: whole recording (default); online: replay "
                    "as a stream through the fixed-lag smoother, writing the estimates available at the time")

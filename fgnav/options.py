@@ -490,8 +490,11 @@ class IntegrityOptions(_Strict):
     rescale_noise: bool = True
     #: multiply the reported sigmas by the a-posteriori noise factor when it is above 1
     inflate_sigmas: bool = True
-    #: estimate every sensor group's noise factor from the residuals (variance components, docs/integrity.md#noise-calibration) and solve with it; off: the stated noise and the one-shot GNSS rescale
-    noise_calibration: bool = False
+    #: estimate every sensor group's noise factor from the residuals (variance components) and solve with it:
+    #: ``auto`` solves once with the stated noise and calibrates only when the residuals reject it; ``true``
+    #: always calibrates (from the Allan start); ``false``: the stated noise and the one-shot GNSS rescale
+    #: (docs/integrity.md#noise-calibration)
+    noise_calibration: Literal["auto"] | bool = "auto"
     #: bounds of a noise factor (calibrated sigma over stated sigma)
     noise_factor_min: float = Field(default=0.05, gt=0, lt=1)
     #: upper bound of a noise factor (calibrated sigma over stated sigma)
@@ -500,7 +503,8 @@ class IntegrityOptions(_Strict):
     noise_calibration_tol: float = Field(default=0.05, gt=0)
     #: most solves of the noise calibration
     noise_calibration_max_solves: int = Field(default=8, ge=2)
-    #: a group's factor is estimated only when its redundancy (residual degrees of freedom) is at least this
+    #: a group's factor is estimated only when its effective redundancy (residual degrees of freedom, fewer when
+    #: its residuals are correlated in time) is at least this
     noise_min_redundancy: float = Field(default=10.0, gt=0)
     #: a noise factor outside [1/x, x] makes the status degraded (the stated noise was that far off)
     noise_factor_degraded: float = Field(default=3.0, gt=1)

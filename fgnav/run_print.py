@@ -15,6 +15,14 @@ def print_integrity(summary: dict) -> None:
     print(f"  integrity: {integ['status'].upper()}{extra}")
     for r in integ["reasons"]:
         print(f"    - {r}")
+    nc = integ.get("noise_calibration")
+    if nc:
+        moved = [f"{g} x{c['factor']:.3g} ({c['calibrated']:.4g} {c['unit']})" for g, c in nc["groups"].items()
+                 if c["factor"] != 1.0]
+        n = nc["solves"]
+        print(f"  noise calibration: {n} solve{'s' if n != 1 else ''}; "
+              + (", ".join(moved) if moved else "the stated noise is consistent with the residuals")
+              + " (calibration.yaml; docs/integrity.md#noise-calibration)")
 
 
 def print_calibration(sol) -> None:

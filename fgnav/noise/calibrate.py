@@ -28,7 +28,7 @@ from ..graph.blocks import speed_evidence
 from ..graph.problem import Problem, build_blocks
 from .allan import allan_start
 from .groups import scaled, stated
-from .vce import estimate
+from .vce import IMU_GROUPS, estimate, family_z
 
 log = logging.getLogger("fgnav")
 
@@ -67,7 +67,11 @@ class NoiseCalibration:
             out[g] = {"unit": s["unit"], "stated": _r(s["value"]), "start_factor": _r(self.start.get(g, 1.0)),
                       "start_source": self.start_source.get(g, "stated"), "factor": _r(f),
                       "calibrated": _r(s["value"] * f), "estimated": bool(np.isfinite(e.get("variance_factor", np.nan))),
-                      "redundancy": _r(e.get("redundancy", np.nan)), "rows": e.get("rows", 0), "field": s["field"]}
+                      "redundancy": _r(e.get("redundancy", np.nan)),
+                      "effective_redundancy": _r(e.get("effective_redundancy", np.nan)),
+                      "residual_correlation": _r(e.get("correlation", np.nan)),
+                      "white_correlation": _r(e.get("correlation_white", np.nan)), "white": e.get("white", True),
+                      "rows": e.get("rows", 0), "field": s["field"]}
         return out
 
     def as_dict(self) -> dict:
@@ -82,39 +86,65 @@ def _r(x) -> float | None:
 
 
 def _se(e) -> float:
-    """Standard error of a sigma factor estimated with redundancy ``r``: ``1 / sqrt(2 r)``."""
-    return 0.0 if e is None or not e.redundancy > 0 else float(1.0 / np.sqrt(2.0 * e.redundancy))
+    """Standard error of a sigma factor estimated with (effective) redundancy ``r``: ``1 / sqrt(2 r)``."""
+    return 0.0 if e is None or not e.effective_redundancy > 0 else float(1.0 / np.sqrt(2.0 * e.effective_redundancy))
 
 
 def _updated(F: dict, F_prev: dict, est: dict, lo: float, hi: float) -> dict:
-    """The next factors: ``F sqrt(theta)`` for the free groups, bounded; a factor whose step reverses
-    the previous one moves half-way (in the logarithm) -- the low-redundancy IMU groups otherwise swing
-    around their fixed point (4.0, 4.7, 4.2, 4.6, 4.3 for a true 5, measured on car-s1)."""
+    """The next factors: ``F sqrt(theta)`` for the free groups whose variance factor the data reject as
+    1 (outside the chi-square interval of its effective redundancy,
+    :meth:`fgnav.noise.vce.GroupEstimate.consistent`), bounded; the others keep theirs.  A factor whose
+    step reverses the previous one moves half-way (in the logarithm) -- the low-redundancy IMU groups
+    otherwise swing around their fixed point (4.0, 4.7, 4.2, 4.6, 4.3 for a true 5, measured on car-s1).
+
+    Only rejected noise moves: a factor moved on a variance factor the chi-square spread explains would
+    follow the noise of the estimate (on car-s1 at the true noise the IMU groups went to 0.79-0.86), and
+    a sigma shrunk on weak evidence makes the answer over-confident where a stated one was right.  The
+    interval holds the family-wise level over the estimated groups (:func:`fgnav.noise.vce.family_z`)."""
     new = dict(F)
+    z = family_z(sum(1 for e in est.values() if np.isfinite(e.variance_factor)))
+    absorbed = [g for g, e in est.items() if g not in FLOOR_ONE and g not in IMU_GROUPS and not e.white]
     for g, e in est.items():
-        if g in F and np.isfinite(e.variance_factor) and e.variance_factor > 0:
-            f = float(np.clip(F[g] * np.sqrt(e.variance_factor), 1.0 if g in FLOOR_ONE else lo, hi))
-            if (f - F[g]) * (F[g] - F_prev[g]) < 0:
-                f = float(np.sqrt(f * F[g]))
-            new[g] = f
+        if not (g in F and np.isfinite(e.variance_factor) and e.variance_factor > 0) or e.consistent(z):
+            continue
+        # correlated residuals read low: their group's sigma is never shrunk below the stated one, nor is
+        # any group's while an aiding sensor's errors are followed by the states (see the module's notes)
+        floor = 1.0 if g in FLOOR_ONE else lo if e.white and not absorbed else min(1.0, F[g])
+        f = float(np.clip(F[g] * np.sqrt(e.variance_factor), floor, hi))
+        if (f - F[g]) * (F[g] - F_prev[g]) < 0:
+            f = float(np.sqrt(f * F[g]))
+        new[g] = f
     return new
+
+
+def _allan_factors(rec, opt, cal: NoiseCalibration, lo: float, hi: float) -> dict[str, float]:
+    """The IMU white-noise groups' starting factors from the Allan deviation (empty when there are no
+    stationary stretches long enough); sets ``cal.allan``."""
+    if rec.imu is None:
+        return {}
+    evidence = speed_evidence(build_blocks(rec, opt, with_imu=False))
+    cal.allan = allan_start(rec, opt.integrity.allan_min_duration_s, evidence)
+    if cal.allan is None:
+        return {}
+    return {g: float(np.clip(cal.allan[g] / cal.stated[g]["value"], lo, hi)) for g in ("imu_gyro", "imu_accel")}
 
 
 def calibrate(rec, opt, solve):
     """``solve(rec, opt) -> (solution, problem)`` iterated with calibrated noise; returns
-    ``(solution, problem, NoiseCalibration)`` of the last solve."""
+    ``(solution, problem, NoiseCalibration)`` of the last solve.
+
+    ``integrity.noise_calibration: auto`` (the default) first solves with the stated noise and stops
+    there when no group's variance factor rejects it (one solve, as with the calibration off, plus one
+    estimate); otherwise it goes on as ``true`` does, the IMU from its Allan start when there is one.
+    ``true`` starts from the Allan start at once."""
     io = opt.integrity
     cal = NoiseCalibration(stated=stated(rec, opt))
     lo, hi = io.noise_factor_min, io.noise_factor_max
     F = {g: 1.0 for g in cal.stated}
     src = {g: "stated" for g in cal.stated}
-    if rec.imu is not None:
-        evidence = speed_evidence(build_blocks(rec, opt, with_imu=False))
-        cal.allan = allan_start(rec, io.allan_min_duration_s, evidence)
-    if cal.allan is not None:
-        for g in ("imu_gyro", "imu_accel"):
-            F[g] = float(np.clip(cal.allan[g] / cal.stated[g]["value"], lo, hi))
-            src[g] = "allan"
+    allan = {} if io.noise_calibration == "auto" else _allan_factors(rec, opt, cal, lo, hi)
+    for g, f in allan.items():
+        F[g], src[g] = f, "allan"
     cal.start, cal.start_source = dict(F), src
     sol = problem = None
     vce_s = 0.0
@@ -125,13 +155,23 @@ def calibrate(rec, opt, solve):
         if not isinstance(problem, Problem):  # no IMU backbone (docs/ranges.md): not calibrated
             break
         t_e = time.perf_counter()
-        est, cal.trace_check = estimate(problem, problem.solved_values, io.noise_min_redundancy)
+        test_only = k == 0 and io.noise_calibration == "auto"  # the stated noise tested: one probe solve
+        est, cal.trace_check = estimate(problem, problem.solved_values, io.noise_min_redundancy, helmert=not test_only)
+        new = _updated(F, F_prev, est, lo, hi)
+        if test_only and new != F:  # the stated noise rejected: Helmert's estimate; an IMU group too
+            # tight to be estimated (too few residual degrees of freedom) from its Allan deviation
+            est, cal.trace_check = estimate(problem, problem.solved_values, io.noise_min_redundancy)
+            new = _updated(F, F_prev, est, lo, hi)
+            for g, f in _allan_factors(rec, opt, cal, lo, hi).items():
+                if not np.isfinite(est[g].variance_factor) if g in est else True:
+                    new[g] = f
+                    cal.start_source[g] = "allan (after the first solve)"
         vce_s += time.perf_counter() - t_e
         cal.estimates = {g: e.as_dict() for g, e in est.items()}
         cal.history.append({"solve": k + 1, "factors": {g: _r(v) for g, v in F.items()},
-                            "variance_factors": {g: _r(e.variance_factor) for g, e in est.items()}})
+                            "variance_factors": {g: _r(e.variance_factor) for g, e in est.items()},
+                            "effective_redundancy": {g: _r(e.effective_redundancy) for g, e in est.items()}})
         cal.factors, cal.solves = dict(F), k + 1
-        new = _updated(F, F_prev, est, lo, hi)
         change = max((abs(new[g] / F[g] - 1.0) for g in F), default=0.0)
         # settled when no factor moves by more than the tolerance or its own standard error, 1/sqrt(2 r_k)
         # (the spread of a chi-square variance factor): further steps are indistinguishable from noise

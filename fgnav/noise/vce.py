@@ -59,6 +59,38 @@ GROUPS = tuple(g for n in _SENSOR_NOISE.values() for g in n.groups) + IMU_GROUPS
 PROBES = 48
 
 
+#: family-wise level of the test that the stated noise is consistent with the residuals (all groups together)
+LEVEL = 0.05
+
+
+def family_z(groups: int, level: float = LEVEL) -> float:
+    """The two-sided normal quantile that holds the family-wise level over ``groups`` tests (Bonferroni):
+    with a 95 % interval per group, a recording whose stated noise is right would be re-solved in a
+    quarter of the runs (6 groups)."""
+    from statistics import NormalDist
+
+    return float(NormalDist().inv_cdf(1.0 - level / (2.0 * max(groups, 1))))
+
+
+def chi2_ratio_interval(dof: float, z: float = 1.959964) -> tuple[float, float]:
+    """``(lo, hi)``: the central interval of ``chi2_dof / dof`` (Wilson-Hilferty's cube-root normal
+    approximation, within 1 % of the exact quantiles from 5 degrees of freedom; exact would need
+    scipy.stats, which ``fgnav run`` does not import: tests/test_install.py)."""
+    if not dof > 0:
+        return 0.0, float("inf")
+    c = 2.0 / (9.0 * dof)
+    return max(1.0 - c - z * np.sqrt(c), 0.0) ** 3, (1.0 - c + z * np.sqrt(c)) ** 3
+
+
+def effective_fraction(rho_excess: float) -> float:
+    """Share of the residual degrees of freedom left when the residuals are an AR(1) process of lag-one
+    correlation ``rho_excess``: the variance of a sample variance grows by ``(1 + rho^2) / (1 - rho^2)``
+    (Bartlett), so a variance factor from ``r`` correlated residuals is as good as one from
+    ``r (1 - rho^2) / (1 + rho^2)`` white ones."""
+    r2 = float(rho_excess) ** 2
+    return (1.0 - r2) / (1.0 + r2)
+
+
 @dataclass
 class GroupEstimate:
     """One group's variance-component estimate from one solve."""
@@ -69,9 +101,27 @@ class GroupEstimate:
     redundancy: float  #: r_k = n_k - tr(H_kk)
     redundancy_se: float  #: standard error of r_k (Hutchinson)
     variance_factor: float  #: b_k' b_k / r_k (nan when r_k is too small to say)
+    #: lag-one correlation of the residuals (a row against the same row of the group's next factor)
+    correlation: float = float("nan")
+    #: the same for the residuals the white-noise model predicts (the probes' ``R z``), and its spread
+    correlation_white: float = float("nan")
+    correlation_white_sd: float = float("nan")
+    #: r_k times :func:`effective_fraction` of the correlation beyond the white model's, when that is
+    #: significant (outside 2 of its spreads); r_k otherwise
+    effective_redundancy: float = float("nan")
+    #: no correlation beyond the white model's (within 2 of its spreads)
+    white: bool = True
 
     def as_dict(self) -> dict:
         return {k: (float(f"{v:.6g}") if isinstance(v, float) else v) for k, v in asdict(self).items()}
+
+    def consistent(self, z: float = 1.959964) -> bool:
+        """The variance factor inside the chi-square interval (normal quantile ``z``) of its effective
+        redundancy around 1 (the noise it was whitened with is not rejected); True when not estimated."""
+        if not np.isfinite(self.variance_factor):
+            return True
+        lo, hi = chi2_ratio_interval(self.effective_redundancy, z)
+        return lo <= self.variance_factor <= hi
 
 
 def _group_of(source: str, factor) -> str | None:
@@ -100,9 +150,10 @@ def _imu_rewhitening(R: np.ndarray) -> np.ndarray:
     return L @ np.linalg.inv(R)
 
 
-def whitened_system(problem, values) -> tuple[sparse.csr_matrix, np.ndarray, np.ndarray]:
-    """``(A, b, group)``: the whitened Jacobian and residual of the solved graph, and each row's group
-    name ("" for rows in none: priors, the GNSS receiver-bias process, the calibration processes)."""
+def whitened_system(problem, values) -> tuple[sparse.csr_matrix, np.ndarray, np.ndarray, dict[str, int]]:
+    """``(A, b, group, lag)``: the whitened Jacobian and residual of the solved graph, each row's group
+    name ("" for rows in none: priors, the GNSS receiver-bias process, the calibration processes), and
+    per group its rows per factor (a row and the same row of the group's next factor are that far apart)."""
     labelled = list(problem.labelled_factors(values))
     g = gtsam.NonlinearFactorGraph()
     for _, f in labelled:
@@ -121,6 +172,7 @@ def whitened_system(problem, values) -> tuple[sparse.csr_matrix, np.ndarray, np.
     t_rows, t_cols, t_vals = [], [], []
     row = 0
     covered = np.zeros(m, bool)
+    lag: dict[str, int] = {}
     for source, f in labelled:
         d = int(f.dim())
         name = _group_of(source, f)
@@ -133,11 +185,14 @@ def whitened_system(problem, values) -> tuple[sparse.csr_matrix, np.ndarray, np.
             covered[row:row + 9] = True
             group[row:row + 3] = "imu_gyro"
             group[row + 3:row + 9] = "imu_accel"
+            lag.update(imu_gyro=3, imu_accel=6)
         elif name == "imu_bias":
             group[row:row + 3] = "imu_accel_bias"  # ConstantBias vector: accelerometer, then gyro
             group[row + 3:row + 6] = "imu_gyro_bias"
+            lag.update(imu_accel_bias=3, imu_gyro_bias=3)
         elif name is not None:
             group[row:row + d] = name
+            lag.setdefault(name, d)
         row += d
     if t_rows:
         ident = np.flatnonzero(~covered)
@@ -145,16 +200,19 @@ def whitened_system(problem, values) -> tuple[sparse.csr_matrix, np.ndarray, np.
                                (np.concatenate(t_rows + [ident]), np.concatenate(t_cols + [ident]))), shape=(m, m))
         A = (T @ A).tocsr()
         b = T @ b
-    return A, b, group
+    return A, b, group, lag
 
 
-def redundancy_matrix(A: sparse.csr_matrix, labels: np.ndarray, names, probes: int = PROBES, seed: int = 0) -> np.ndarray:
+def redundancy_matrix(A: sparse.csr_matrix, labels: np.ndarray, names, probes: int = PROBES, seed: int = 0,
+                      with_residuals: bool = False):
     """``M[j, k] = ||P_j R P_k||_F^2`` for the row groups ``names`` plus a last one of every other row
     (``R = I - H``; ``P_k`` selects group ``k``'s rows), by Hutchinson's estimator ``E ||P_j R P_k z||^2``.
 
     ``E[b' P_j b] = sum_k theta_k M[j, k]`` when group ``k``'s true variances are ``theta_k`` times the
     ones whitened with (Helmert's equations), and ``sum_j M[j, k] = tr(P_k R) = r_k``, the redundancy.
-    One LU factorisation and one solve of ``probes`` right-hand sides per group.
+    One LU factorisation and one solve of ``probes`` right-hand sides per group.  ``with_residuals``:
+    also ``R z`` (m x probes), the residuals the white-noise model predicts for the probes (the sum of
+    the groups' ``R P_k z``, free), returned as ``(M, R z)``.
     """
     m, n = A.shape
     col = np.sqrt(np.asarray(A.multiply(A).sum(axis=0)).ravel())
@@ -166,33 +224,90 @@ def redundancy_matrix(A: sparse.csr_matrix, labels: np.ndarray, names, probes: i
     masks.append(~np.any(masks, axis=0) if masks else np.ones(m, bool))
     G = len(masks)
     M = np.zeros((G, G))
+    Rz = np.zeros((m, probes))
     for k, mk in enumerate(masks):
         Zk = np.where(mk[:, None], Z, 0.0)
         W = Zk - A @ lu.solve(np.asarray(A.T @ Zk))  # R P_k z
+        Rz += W
         for j, mj in enumerate(masks):
             M[j, k] = float(np.mean(np.sum(W[mj] ** 2, axis=0)))
-    return 0.5 * (M + M.T)
+    M = 0.5 * (M + M.T)
+    return (M, Rz) if with_residuals else M
 
 
-def estimate(problem, values, min_redundancy: float = 10.0, probes: int = PROBES) -> tuple[dict[str, GroupEstimate], float]:
+def redundancies(A: sparse.csr_matrix, labels: np.ndarray, names, probes: int = PROBES, seed: int = 0):
+    """``(r, R z)``: the redundancies ``r_k = tr(P_k R)`` of the groups ``names`` plus a last one of every
+    other row (Hutchinson: ``E[z' P_k R z]``), and the white-noise residuals ``R z`` of the probes.
+
+    One solve of ``probes`` right-hand sides instead of one per group (:func:`redundancy_matrix`): enough
+    to test the stated noise, since with every group's variance factor 1 Helmert's equations give
+    ``E[q_k] = sum_j M[k, j] = r_k`` -- the cross terms only matter away from that.
+    """
+    m, n = A.shape
+    col = np.sqrt(np.asarray(A.multiply(A).sum(axis=0)).ravel())
+    A = A @ sparse.diags(1.0 / np.where(col > 0, col, 1.0))
+    lu = splu((A.T @ A).tocsc(), permc_spec="MMD_AT_PLUS_A")
+    Z = np.random.default_rng(seed).choice(np.array([-1.0, 1.0]), size=(m, probes))
+    Rz = Z - A @ lu.solve(np.asarray(A.T @ Z))
+    masks = [labels == g for g in names]
+    masks.append(~np.any(masks, axis=0) if masks else np.ones(m, bool))
+    r = np.array([float(np.mean(np.sum(Z[mk] * Rz[mk], axis=0))) for mk in masks])
+    return r, Rz
+
+
+def _lag_correlation(x: np.ndarray, lag: int) -> np.ndarray:
+    """Lag-``lag`` correlation of the columns of ``x`` (rows in time order), about zero."""
+    x = x.reshape(len(x), -1)
+    if len(x) <= lag:
+        return np.full(x.shape[1], np.nan)
+    den = np.sum(x * x, axis=0)
+    return np.sum(x[:-lag] * x[lag:], axis=0) / np.where(den > 0, den, np.nan)
+
+
+def estimate(problem, values, min_redundancy: float = 10.0, probes: int = PROBES,
+             helmert: bool = True) -> tuple[dict[str, GroupEstimate], float]:
     """Every group's :class:`GroupEstimate` at the solution ``values`` of ``problem`` (groups with no rows
     are left out), and the trace check ``tr(H) / number of variables`` (1 expected).
 
-    The variance factors solve Helmert's equations ``M theta = q`` over the groups whose redundancy is at
-    least ``min_redundancy`` (the others, and the rows in no group, held at 1): unlike the per-group
-    ratio ``q_k / r_k`` they account for groups that compete for the same states (the IMU and the
-    odometer both tie the velocity: on car-s1 with GNSS 5x understated the ratio form took 9 solves and
-    left the odometer at 3.2x its true noise).  Should a factor come out non-positive (a redundancy of a
-    few rows), the ratio form is used for all.
+    The variance factors solve Helmert's equations ``M theta = q`` over the groups whose effective
+    redundancy is at least ``min_redundancy`` (the others, and the rows in no group, held at 1): unlike
+    the per-group ratio ``q_k / r_k`` they account for groups that compete for the same states (the IMU
+    and the odometer both tie the velocity: on car-s1 with GNSS 5x understated the ratio form took 9
+    solves and left the odometer at 3.2x its true noise).  Should a factor come out non-positive (a
+    redundancy of a few rows), the ratio form is used for all.
+
+    Effective redundancy: the equations assume white errors.  Errors correlated in time are partly
+    followed by the states, so they leave residuals far smaller than the errors and a variance factor
+    that reads low with a redundancy that looks ample.  Each group's residuals are tested against the
+    white model's own prediction (the lag-one correlation of ``R z`` over the probes: a least-squares
+    residual is correlated even when the errors are not); a correlation beyond it by more than
+    :func:`family_z` of its spreads (the white-noise test at the family-wise level) marks the group not
+    white and shrinks its redundancy by :func:`effective_fraction`.  Measured on the comma2k19 segment
+    (fixes 1 s apart, docs/integrity.md#noise-calibration): GNSS positions +0.73 against the white
+    model's -0.15 +- 0.08 (the receiver's position error wanders; the converter finds a 0.15 s position
+    latency), effective redundancy 17 -> 4, held at its stated noise instead of shrunk to the 0.05
+    bound; GNSS velocities -0.07 against -0.02 +- 0.08 (white).
     """
-    A, b, group = whitened_system(problem, values)
+    A, b, group, lag = whitened_system(problem, values)
     names = [g for g in GROUPS if (group == g).any()]
-    M = redundancy_matrix(A, group, names, probes)
-    r = M.sum(axis=0)
+    if helmert:
+        M, Rz = redundancy_matrix(A, group, names, probes, with_residuals=True)
+        r = M.sum(axis=0)
+    else:
+        r, Rz = redundancies(A, group, names, probes)
     q = np.array([float(b[group == g] @ b[group == g]) for g in names])
-    est_ok = np.array([r[k] >= min_redundancy for k in range(len(names))], bool)
+    rho = np.array([float(_lag_correlation(b[group == g], lag[g])[0]) for g in names])
+    rho_w = np.array([_lag_correlation(Rz[group == g], lag[g]) for g in names])
+    rho_w_mean, rho_w_sd = np.nanmean(rho_w, axis=1), np.nanstd(rho_w, axis=1)
+    white = ~(rho - rho_w_mean > family_z(len(names)) * rho_w_sd)
+    excess = np.where(white, 0.0, (rho - rho_w_mean) / (1.0 - rho_w_mean))
+    excess = np.nan_to_num(np.clip(excess, 0.0, 0.99))
+    r_eff = r[:len(names)] * np.array([effective_fraction(x) for x in excess])
+    est_ok = r_eff >= min_redundancy
     theta = np.full(len(names), np.nan)
-    if est_ok.any():
+    if est_ok.any() and not helmert:
+        theta[est_ok] = q[est_ok] / r[:len(names)][est_ok]
+    elif est_ok.any():
         fixed = np.concatenate([~est_ok, [True]])
         idx = np.flatnonzero(est_ok)
         rhs = q[idx] - M[np.ix_(idx, np.flatnonzero(fixed))].sum(axis=1)
@@ -202,5 +317,6 @@ def estimate(problem, values, min_redundancy: float = 10.0, probes: int = PROBES
     for k, name in enumerate(names):
         n_k = int((group == name).sum())
         se = float(np.sqrt(2.0 * max(n_k - r[k], 0.0) / probes))  # Hutchinson bound for tr(P_k H)
-        out[name] = GroupEstimate(name, n_k, float(q[k]), float(r[k]), se, float(theta[k]))
+        out[name] = GroupEstimate(name, n_k, float(q[k]), float(r[k]), se, float(theta[k]), float(rho[k]),
+                                  float(rho_w_mean[k]), float(rho_w_sd[k]), float(r_eff[k]), bool(white[k]))
     return out, float((A.shape[0] - r.sum()) / A.shape[1])

@@ -59,9 +59,13 @@ def withheld_error(sol, lever_b, p_fix_w, t_fix):
     return float(np.sqrt(np.mean(d[:, 0] ** 2 + d[:, 1] ** 2)))
 
 
-def one_run(rec, p_fix, t_fix, mult: float, calibrate: bool):
+#: ``--modes`` -> ``integrity.noise_calibration``
+MODES = {"auto": "auto", "on": True, "off": False}
+
+
+def one_run(rec, p_fix, t_fix, mult: float, calibrate: str):
     opt = RunOptions()
-    opt.integrity.noise_calibration = calibrate
+    opt.integrity.noise_calibration = MODES[calibrate]
     # the GNSS screening rejects every fix of a track thinned to one in 10 s (100 % "disagree with their
     # neighbours", at the true noise too): a limit of the screening with sparse fixes, not under test here
     opt.integrity.screen_gnss = False
@@ -90,6 +94,7 @@ def main(argv=None) -> int:
     ap.add_argument("--duration", type=float, default=900.0, help="simulated duration [s]")
     ap.add_argument("--multipliers", default="0.1,0.3,1,3,10")
     ap.add_argument("--every", type=int, default=10, help="use every N-th GNSS fix, withhold the others")
+    ap.add_argument("--modes", default="auto,off", help="noise calibration modes to run: auto (the default), on, off")
     ap.add_argument("--dataset", help="a dataset folder instead of simulations (a converted real recording)")
     ap.add_argument("--out", required=True, help="scratch folder (simulations, results.json)")
     args = ap.parse_args(argv)
@@ -97,6 +102,7 @@ def main(argv=None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     mults = [float(m) for m in args.multipliers.split(",")]
+    modes = args.modes.split(",")
     if args.dataset:
         sets = {Path(args.dataset).name: read_dataset(args.dataset, with_truth=False)}
     else:
@@ -113,26 +119,26 @@ def main(argv=None) -> int:
     for name, rec in sets.items():
         rec_used, p_fix, t_fix = thinned(rec, args.every)
         for m in mults:
-            for cal in (True, False):
+            for cal in modes:
                 r = one_run(rec_used, p_fix, t_fix, m, cal)
                 r["set"] = name
                 rows.append(r)
-                print(f"{name:14s} x{m:<5g} calibration {'on ' if cal else 'off'}: withheld {r['withheld_h_rms_m']:.3f} m, "
+                print(f"{name:14s} x{m:<5g} calibration {cal:4s}: withheld {r['withheld_h_rms_m']:.3f} m, "
                       f"{r['status']}, {r.get('solves', 1)} solves, {r['cpu_s']:.1f} s CPU", flush=True)
     print()
     print(f"{len(sets)} set(s), every {args.every}th GNSS fix used; withheld-fix horizontal RMS [m], ratio to the 1x run "
           "without calibration (the true noise); ANEES per dof (95 % bounds over the sets)")
     head = f"{'noise x':>8s} {'cal':>4s} {'withheld m':>10s} {'ratio':>6s} {'ANEES pos':>10s} {'vel':>6s} {'att':>6s} {'bounds':>12s}  factor x multiplier (1 = truth)"
     print(head)
-    ref = {r["set"]: r["withheld_h_rms_m"] for r in rows if r["mult"] == 1.0 and not r["calibration"]}
+    ref = {r["set"]: r["withheld_h_rms_m"] for r in rows if r["mult"] == 1.0 and r["calibration"] == "off"}
     table = []
     for m in mults:
-        for cal in (True, False):
+        for cal in modes:
             sel = [r for r in rows if r["mult"] == m and r["calibration"] == cal]
             w = float(np.sqrt(np.mean([r["withheld_h_rms_m"] ** 2 for r in sel])))
             ratio = float(np.mean([r["withheld_h_rms_m"] / ref[r["set"]] for r in sel])) if ref else float("nan")
             line = {"mult": m, "calibration": cal, "withheld_h_rms_m": w, "ratio": ratio,
-                    "solves": [r.get("solves", 1) for r in sel], "status": [r["status"] for r in sel]}
+                    "solves": [r.get("solves", 1) for r in sel], "cpu_s": float(np.sum([r["cpu_s"] for r in sel])), "status": [r["status"] for r in sel]}
             an = {}
             if all("nees" in r for r in sel):
                 for g in ("position", "velocity", "attitude"):
@@ -149,7 +155,7 @@ def main(argv=None) -> int:
             txt = (f"{a['position']['anees']:10.2f} {a['velocity']['anees']:6.2f} {a['attitude']['anees']:6.2f} "
                    f"[{a['position']['bounds'][0]:.2f}, {a['position']['bounds'][1]:.2f}]") if a else f"{'-':>10s} {'-':>6s} {'-':>6s} {'-':>12s}"
             ftxt = " ".join(f"{g.replace('imu_', '')} {v:.2f}" for g, v in line["to_truth"].items())
-            print(f"{m:8g} {'on' if cal else 'off':>4s} {w:10.3f} {ratio:6.2f} {txt}  {ftxt}")
+            print(f"{m:8g} {cal:>4s} {w:10.3f} {ratio:6.2f} {txt}  {ftxt}")
     (out / "results.json").write_text(json.dumps({"rows": table, "args": vars(args)}, indent=1, default=float))
     print(f"\npeak memory {resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024:.0f} MB; CPU "
           f"{sum(r['cpu_s'] for r in rows):.0f} s in the runs; results in {out / 'results.json'}")
