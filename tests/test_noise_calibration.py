@@ -11,9 +11,11 @@ import pytest
 import yaml
 from scipy import sparse
 
+from helpers import COMMA_DIR, needs_comma
+
 from fgnav.noise.allan import overlapping_adev, white_density
 from fgnav.noise.groups import scaled
-from fgnav.noise.vce import _imu_rewhitening, redundancy_matrix
+from fgnav.noise.vce import _imu_rewhitening, chi2_ratio_interval, effective_fraction, redundancies, redundancy_matrix
 
 DURATION_S = 600.0  # shorter drives run the route's manoeuvres faster than a car (the simulator warns)
 
@@ -36,6 +38,47 @@ def test_redundancy_matrix_matches_the_dense_projector():
     # column sums are the redundancies tr(P_k R); all of them the residual degrees of freedom m - n
     assert np.allclose(exact.sum(axis=0), [np.trace(R[np.ix_(mk, mk)]) for mk in masks])
     assert M.sum() == pytest.approx(m - n, rel=0.05)
+
+
+def test_cheap_redundancies_are_the_matrix_column_sums():
+    rng = np.random.default_rng(8)
+    m, n = 300, 40
+    A = sparse.csr_matrix(rng.normal(size=(m, n)) * (rng.random((m, n)) < 0.2) + np.vstack([np.eye(n), np.zeros((m - n, n))]))
+    labels = np.where(np.arange(m) < 120, "a", np.where(np.arange(m) < 250, "b", "")).astype(object)
+    Ad = A.toarray()
+    R = np.eye(m) - Ad @ np.linalg.solve(Ad.T @ Ad, Ad.T)
+    exact = [np.trace(R[np.ix_(mk, mk)]) for mk in (labels == "a", labels == "b", labels == "")]
+    P = 400
+    r, Rz = redundancies(A, labels, ["a", "b"], probes=P)
+    # Hutchinson's trace estimate with Rademacher probes: variance 2 (||B||_F^2 - sum B_ii^2) / P <= 2 n_k / P
+    for k, mk in enumerate((labels == "a", labels == "b", labels == "")):
+        assert abs(r[k] - exact[k]) < 4 * np.sqrt(2.0 * mk.sum() / P), (k, r[k], exact[k])
+    assert np.allclose(Rz, R @ (Rz + Ad @ np.linalg.lstsq(Ad, Rz, rcond=None)[0]), atol=1e-8)  # R z is in range(R)
+
+
+def test_chi2_interval_matches_scipy():
+    from scipy.stats import chi2
+
+    for dof in (5.0, 12.0, 60.0, 500.0):
+        for z, p in ((1.959964, 0.025), (2.734, 0.0031287)):
+            lo, hi = chi2_ratio_interval(dof, z)
+            assert lo == pytest.approx(chi2.ppf(p, dof) / dof, rel=1e-3)
+            assert hi == pytest.approx(chi2.ppf(1 - p, dof) / dof, rel=1e-3)
+
+
+def test_effective_fraction_is_the_variance_of_an_ar1_sample_variance():
+    rng = np.random.default_rng(9)
+    n, reps = 800, 1500
+    for rho in (0.0, 0.5, 0.8):
+        e = rng.normal(size=(reps, n))
+        x = np.empty_like(e)
+        x[:, 0] = e[:, 0]
+        for i in range(1, n):
+            x[:, i] = rho * x[:, i - 1] + np.sqrt(1 - rho**2) * e[:, i]  # unit variance AR(1)
+        v = np.mean(x**2, axis=1)
+        # var(v) = 2 / n_eff; its sampling spread over reps is about sqrt(2 / reps) relative
+        n_eff = 2.0 / np.var(v)
+        assert n_eff / n == pytest.approx(effective_fraction(rho), rel=4 * np.sqrt(2.0 / reps) + 2.0 / n)
 
 
 def test_imu_rewhitening_whitens_the_rotation_error_by_its_own_covariance():
@@ -111,9 +154,9 @@ def test_understated_gnss_and_imu_noise_is_recovered_and_the_covariance_consiste
     for g, s in wrong.items():
         c = nc["groups"][g]
         assert c["estimated"]
-        # the variance factor q/r of a group with redundancy r spreads like chi2_r / r: sigma factor sd
-        # 1/sqrt(2 r); 4 of those, and the 5 % convergence tolerance
-        bound = 4.0 / np.sqrt(2.0 * c["redundancy"]) + opt.integrity.noise_calibration_tol
+        # the variance factor q/r of a group with (effective) redundancy r spreads like chi2_r / r: sigma
+        # factor sd 1/sqrt(2 r); 4 of those, and the 5 % convergence tolerance
+        bound = 4.0 / np.sqrt(2.0 * c["effective_redundancy"]) + opt.integrity.noise_calibration_tol
         assert abs(c["factor"] * s - 1.0) < bound, (g, c["factor"] * s, bound)
     checks = {c["name"]: c for c in summary["integrity"]["checks"]}
     assert checks["gnss_pos.noise_factor"]["status"] == "degraded"  # 5x off: far from 1, said so
@@ -153,3 +196,83 @@ def test_switched_off_the_stated_noise_is_used_as_before(drive):
     _, summary = run(rec, options=opt, progress=False)
     names = [c["name"] for c in summary["integrity"]["checks"]]
     assert "gnss.noise_rescaled" in names and "gnss_pos.noise_factor" not in names
+
+
+@pytest.mark.slow
+def test_auto_recovers_noise_stated_ten_times_too_small(drive):
+    """The default (auto): the first solve's test rejects the stated noise and the calibration recovers
+    the truth within the spread its effective redundancy allows.  The odometer is left out: the
+    simulator's wheel slips are not in its stated sigma, so it has no single true factor."""
+    from fgnav.options import RunOptions
+    from fgnav.pipeline import run
+
+    opt = RunOptions()
+    assert opt.integrity.noise_calibration == "auto"
+    opt.without = ["odometer"]
+    wrong = {"gnss_pos": 0.1, "gnss_vel": 0.1, "imu_gyro": 0.1, "imu_accel": 0.1}
+    rec, _ = scaled(drive, opt, wrong)
+    sol, summary = run(rec, options=opt, progress=False)
+    nc = summary["integrity"]["noise_calibration"]
+    assert nc["converged"] and nc["solves"] >= 2
+    for g, s in wrong.items():
+        c = nc["groups"][g]
+        assert c["estimated"]
+        bound = 4.0 / np.sqrt(2.0 * c["effective_redundancy"]) + opt.integrity.noise_calibration_tol
+        assert abs(c["factor"] * s - 1.0) < bound, (g, c["factor"] * s, bound)
+    an = _anees(sol, drive.truth)
+    assert all(a["inside"] for a in an.values()), an
+
+
+@pytest.mark.slow
+def test_auto_solves_once_when_the_stated_noise_is_right(drive):
+    from fgnav.graph.problem import Problem
+    from fgnav.options import RunOptions
+    from fgnav.pipeline import run
+    from fgnav.solvers.batch import smooth
+
+    opt = RunOptions()
+    opt.without = ["odometer"]  # its stated sigma leaves out the simulated wheel slips
+    opt.integrity.screen_gnss = False
+    sol, summary = run(drive, options=opt, progress=False)
+    nc = summary["integrity"]["noise_calibration"]
+    assert nc["solves"] == 1 and nc["converged"] and len(nc["history"]) == 1
+    assert all(c["factor"] == 1.0 for c in nc["groups"].values())
+    plain = smooth(Problem(drive, opt))  # one solve with the stated noise: the same answer
+    assert np.array_equal(sol.p_w, plain.p_w)
+    checks = {c["name"]: c for c in summary["integrity"]["checks"]}
+    assert checks["gnss_pos.noise_factor"]["status"] == "ok"
+
+
+@needs_comma
+@pytest.mark.slow
+def test_time_correlated_gnss_errors_are_not_read_as_small_noise(tmp_path):
+    """comma2k19, every 10th fix used (1 s apart): the receiver's position errors wander, so the states
+    follow them and the white-noise variance factors read 0.02-0.2; shrunk on that, the answer at the
+    withheld fixes was worse (0.698 m against 0.411 m).  The residuals' correlation beyond the white
+    model's marks the GNSS positions, and no sigma is shrunk below the stated one: the same answer as
+    with the calibration off."""
+    import sys
+    from pathlib import Path
+
+    from fgnav.io.converters import convert_comma2k19
+    from fgnav.io.dataset import read_dataset
+    from fgnav.options import RunOptions
+    from fgnav.pipeline import run
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tools" / "bench"))
+    from noise_calibration import thinned
+
+    ds = tmp_path / "ds"
+    convert_comma2k19(COMMA_DIR, ds)
+    rec, _, _ = thinned(read_dataset(ds, with_truth=False), 10)
+    out = {}
+    for mode in ("auto", False):
+        opt = RunOptions()
+        opt.integrity.noise_calibration = mode
+        opt.integrity.screen_gnss = False  # it rejects fixes thinned to 1 s apart (docs/integrity.md)
+        out[mode] = run(rec, options=opt, progress=False)
+    nc = out["auto"][1]["integrity"]["noise_calibration"]
+    assert not nc["groups"]["gnss_pos"]["white"]
+    assert all(c["factor"] >= 1.0 for c in nc["groups"].values())
+    assert nc["solves"] == 1
+    assert np.array_equal(out["auto"][0].p_w, out[False][0].p_w)

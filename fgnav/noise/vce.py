@@ -73,13 +73,17 @@ def family_z(groups: int, level: float = LEVEL) -> float:
 
 
 def chi2_ratio_interval(dof: float, z: float = 1.959964) -> tuple[float, float]:
-    """``(lo, hi)``: the central interval of ``chi2_dof / dof`` (Wilson-Hilferty's cube-root normal
-    approximation, within 1 % of the exact quantiles from 5 degrees of freedom; exact would need
-    scipy.stats, which ``fgnav run`` does not import: tests/test_install.py)."""
+    """``(lo, hi)``: the central interval of ``chi2_dof / dof`` holding the normal ``z``'s two-sided
+    probability (the chi-square quantile ``2 P^-1(dof / 2, p)``, scipy.special's inverse regularised
+    gamma function; ``fgnav run`` does not import scipy.stats: tests/test_install.py)."""
+    from statistics import NormalDist
+
+    from scipy.special import gammaincinv
+
     if not dof > 0:
         return 0.0, float("inf")
-    c = 2.0 / (9.0 * dof)
-    return max(1.0 - c - z * np.sqrt(c), 0.0) ** 3, (1.0 - c + z * np.sqrt(c)) ** 3
+    p = NormalDist().cdf(-z)
+    return float(2.0 * gammaincinv(dof / 2.0, p) / dof), float(2.0 * gammaincinv(dof / 2.0, 1.0 - p) / dof)
 
 
 def effective_fraction(rho_excess: float) -> float:

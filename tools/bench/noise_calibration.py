@@ -96,13 +96,23 @@ def main(argv=None) -> int:
     ap.add_argument("--every", type=int, default=10, help="use every N-th GNSS fix, withhold the others")
     ap.add_argument("--modes", default="auto,off", help="noise calibration modes to run: auto (the default), on, off")
     ap.add_argument("--dataset", help="a dataset folder instead of simulations (a converted real recording)")
-    ap.add_argument("--out", required=True, help="scratch folder (simulations, results.json)")
+    ap.add_argument("--out", required=True, help="scratch folder (simulations, runs.json, results.json)")
+    ap.add_argument("--from-runs", help="comma-separated runs.json files of earlier calls: the table over all of them, no runs")
     args = ap.parse_args(argv)
     logging.getLogger("fgnav").setLevel(logging.ERROR)
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     mults = [float(m) for m in args.multipliers.split(",")]
     modes = args.modes.split(",")
+    if args.from_runs:
+        sets, rows = None, []
+        for f in args.from_runs.split(","):
+            for r in json.loads(Path(f).read_text()):
+                r["nees"] = {g: np.asarray(v, float) for g, v in r.get("nees", {}).items()} or None
+                if r["nees"] is None:
+                    del r["nees"]
+                rows.append(r)
+        return _table(rows, mults, modes, args, out, len({r["set"] for r in rows}))
     if args.dataset:
         sets = {Path(args.dataset).name: read_dataset(args.dataset, with_truth=False)}
     else:
@@ -125,8 +135,14 @@ def main(argv=None) -> int:
                 rows.append(r)
                 print(f"{name:14s} x{m:<5g} calibration {cal:4s}: withheld {r['withheld_h_rms_m']:.3f} m, "
                       f"{r['status']}, {r.get('solves', 1)} solves, {r['cpu_s']:.1f} s CPU", flush=True)
+    (out / "runs.json").write_text(json.dumps(
+        [{**r, "nees": {g: v.tolist() for g, v in r.get("nees", {}).items()}} for r in rows], default=float))
+    return _table(rows, mults, modes, args, out, len(sets))
+
+
+def _table(rows, mults, modes, args, out: Path, n_sets: int) -> int:
     print()
-    print(f"{len(sets)} set(s), every {args.every}th GNSS fix used; withheld-fix horizontal RMS [m], ratio to the 1x run "
+    print(f"{n_sets} set(s), every {args.every}th GNSS fix used; withheld-fix horizontal RMS [m], ratio to the 1x run "
           "without calibration (the true noise); ANEES per dof (95 % bounds over the sets)")
     head = f"{'noise x':>8s} {'cal':>4s} {'withheld m':>10s} {'ratio':>6s} {'ANEES pos':>10s} {'vel':>6s} {'att':>6s} {'bounds':>12s}  factor x multiplier (1 = truth)"
     print(head)
