@@ -207,6 +207,13 @@ def whitened_system(problem, values) -> tuple[sparse.csr_matrix, np.ndarray, np.
     return A, b, group, lag
 
 
+def _indicator(masks) -> sparse.csr_matrix:
+    """``(groups x rows)`` 0/1 matrix of the row masks: ``ind @ X`` sums each group's rows of ``X``."""
+    rows = np.concatenate([np.full(int(mk.sum()), k) for k, mk in enumerate(masks)])
+    cols = np.concatenate([np.flatnonzero(mk) for mk in masks])
+    return sparse.csr_matrix((np.ones(len(rows)), (rows, cols)), shape=(len(masks), len(masks[0])))
+
+
 def redundancy_matrix(A: sparse.csr_matrix, labels: np.ndarray, names, probes: int = PROBES, seed: int = 0,
                       with_residuals: bool = False):
     """``M[j, k] = ||P_j R P_k||_F^2`` for the row groups ``names`` plus a last one of every other row
@@ -229,12 +236,12 @@ def redundancy_matrix(A: sparse.csr_matrix, labels: np.ndarray, names, probes: i
     G = len(masks)
     M = np.zeros((G, G))
     Rz = np.zeros((m, probes))
+    ind = _indicator(masks)
     for k, mk in enumerate(masks):
         Zk = np.where(mk[:, None], Z, 0.0)
         W = Zk - A @ lu.solve(np.asarray(A.T @ Zk))  # R P_k z
         Rz += W
-        for j, mj in enumerate(masks):
-            M[j, k] = float(np.mean(np.sum(W[mj] ** 2, axis=0)))
+        M[:, k] = np.mean(ind @ (W * W), axis=1)  # every group's ||P_j R P_k z||^2 at once
     M = 0.5 * (M + M.T)
     return (M, Rz) if with_residuals else M
 
@@ -255,7 +262,7 @@ def redundancies(A: sparse.csr_matrix, labels: np.ndarray, names, probes: int = 
     Rz = Z - A @ lu.solve(np.asarray(A.T @ Z))
     masks = [labels == g for g in names]
     masks.append(~np.any(masks, axis=0) if masks else np.ones(m, bool))
-    r = np.array([float(np.mean(np.sum(Z[mk] * Rz[mk], axis=0))) for mk in masks])
+    r = np.mean(_indicator(masks) @ (Z * Rz), axis=1)
     return r, Rz
 
 

@@ -97,7 +97,7 @@ def main(argv=None) -> int:
     ap.add_argument("--modes", default="auto,off", help="noise calibration modes to run: auto (the default), on, off")
     ap.add_argument("--dataset", help="a dataset folder instead of simulations (a converted real recording)")
     ap.add_argument("--out", required=True, help="scratch folder (simulations, runs.json, results.json)")
-    ap.add_argument("--from-runs", help="comma-separated runs.json files of earlier calls: the table over all of them, no runs")
+    ap.add_argument("--from-runs", help="runs.json files of earlier calls, separated by \":\": the table over all of them, no runs")
     args = ap.parse_args(argv)
     logging.getLogger("fgnav").setLevel(logging.ERROR)
     out = Path(args.out)
@@ -106,13 +106,18 @@ def main(argv=None) -> int:
     modes = args.modes.split(",")
     if args.from_runs:
         sets, rows = None, []
-        for f in args.from_runs.split(","):
+        for f in args.from_runs.split(":"):
             for r in json.loads(Path(f).read_text()):
                 r["nees"] = {g: np.asarray(v, float) for g, v in r.get("nees", {}).items()} or None
                 if r["nees"] is None:
                     del r["nees"]
                 rows.append(r)
-        return _table(rows, mults, modes, args, out, len({r["set"] for r in rows}))
+        # only the sets with every multiplier and mode (an interrupted call leaves some incomplete)
+        need = {(m, c) for m in mults for c in modes}
+        done = {n for n in {r["set"] for r in rows} if need <= {(r["mult"], r["calibration"]) for r in rows if r["set"] == n}}
+        rows = [r for r in rows if r["set"] in done]
+        print(f"complete sets: {', '.join(sorted(done))}")
+        return _table(rows, mults, modes, args, out, len(done))
     if args.dataset:
         sets = {Path(args.dataset).name: read_dataset(args.dataset, with_truth=False)}
     else:
@@ -135,8 +140,8 @@ def main(argv=None) -> int:
                 rows.append(r)
                 print(f"{name:14s} x{m:<5g} calibration {cal:4s}: withheld {r['withheld_h_rms_m']:.3f} m, "
                       f"{r['status']}, {r.get('solves', 1)} solves, {r['cpu_s']:.1f} s CPU", flush=True)
-    (out / "runs.json").write_text(json.dumps(
-        [{**r, "nees": {g: v.tolist() for g, v in r.get("nees", {}).items()}} for r in rows], default=float))
+                (out / "runs.json").write_text(json.dumps(  # after every run: an interrupted call keeps its runs
+                    [{**r, "nees": {g: v.tolist() for g, v in r.get("nees", {}).items()}} for r in rows], default=float))
     return _table(rows, mults, modes, args, out, len(sets))
 
 
