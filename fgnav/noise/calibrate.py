@@ -26,6 +26,7 @@ import numpy as np
 
 from ..graph.blocks import speed_evidence
 from ..graph.problem import Problem, build_blocks
+from ..integrity.inflate import DEAD_BAND
 from .allan import allan_start
 from .groups import scaled, stated
 from .vce import IMU_GROUPS, estimate, family_z
@@ -100,12 +101,17 @@ def _updated(F: dict, F_prev: dict, est: dict, lo: float, hi: float) -> dict:
     Only rejected noise moves: a factor moved on a variance factor the chi-square spread explains would
     follow the noise of the estimate (on car-s1 at the true noise the IMU groups went to 0.79-0.86), and
     a sigma shrunk on weak evidence makes the answer over-confident where a stated one was right.  The
-    interval holds the family-wise level over the estimated groups (:func:`fgnav.noise.vce.family_z`)."""
+    interval holds the family-wise level over the estimated groups (:func:`fgnav.noise.vce.family_z`).
+    Nor does a sigma factor within the sigma inflation's dead band (1/1.1-1.1,
+    :data:`fgnav.integrity.inflate.DEAD_BAND`): with 1 650 residual degrees of freedom a 7.5 % GNSS factor
+    is significant (car-s1, seed 21, 600 s) but changes no answer, and cost a second solve."""
     new = dict(F)
     z = family_z(sum(1 for e in est.values() if np.isfinite(e.variance_factor)))
     absorbed = [g for g, e in est.items() if g not in FLOOR_ONE and g not in IMU_GROUPS and not e.white]
     for g, e in est.items():
         if not (g in F and np.isfinite(e.variance_factor) and e.variance_factor > 0) or e.consistent(z):
+            continue
+        if 1.0 / DEAD_BAND <= np.sqrt(e.variance_factor) <= DEAD_BAND:  # significant but immaterial
             continue
         # correlated residuals read low: their group's sigma is never shrunk below the stated one, nor is
         # any group's while an aiding sensor's errors are followed by the states (see the module's notes)
