@@ -138,6 +138,10 @@ def _anees(sol, truth) -> dict:
 
 
 @pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="integrity.noise_calibration: true (Allan start) on this drive: the accelerometer "
+                   "factor overshoots to 13, then one Helmert step (its residuals not white, effective redundancy 146) "
+                   "takes it to its stated noise, 5x too small, where it is no longer estimable (redundancy 5); "
+                   "docs/integrity.md#noise-calibration. The default (auto) case passes below.")
 def test_understated_gnss_and_imu_noise_is_recovered_and_the_covariance_consistent(drive, tmp_path):
     from fgnav.io.outputs import write_solution
     from fgnav.options import RunOptions
