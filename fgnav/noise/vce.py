@@ -296,8 +296,9 @@ def estimate(problem, values, min_redundancy: float = 10.0, probes: int = PROBES
     white and shrinks its redundancy by :func:`effective_fraction`.  Measured on the comma2k19 segment
     (fixes 1 s apart, docs/integrity.md#noise-calibration): GNSS positions +0.73 against the white
     model's -0.15 +- 0.08 (the receiver's position error wanders; the converter finds a 0.15 s position
-    latency), effective redundancy 17 -> 4, held at its stated noise instead of shrunk to the 0.05
-    bound; GNSS velocities -0.07 against -0.02 +- 0.08 (white).
+    latency), redundancy 145 -> effective 40 with a variance factor of 0.019: the calibration
+    (:func:`fgnav.noise.calibrate._updated`) then shrinks no sigma below its stated value, where it had
+    shrunk this one into the 0.05 bound; GNSS velocities -0.07 against -0.02 +- 0.08 (white).
     """
     A, b, group, lag = whitened_system(problem, values)
     names = [g for g in GROUPS if (group == g).any()]
