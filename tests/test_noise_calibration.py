@@ -9,9 +9,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import yaml
-from scipy import sparse
-
 from helpers import COMMA_DIR, needs_comma
+from scipy import sparse
 
 from fgnav.noise.allan import overlapping_adev, white_density
 from fgnav.noise.groups import scaled

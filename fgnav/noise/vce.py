@@ -255,6 +255,8 @@ def redundancies(A: sparse.csr_matrix, labels: np.ndarray, names, probes: int = 
     to test the stated noise, since with every group's variance factor 1 Helmert's equations give
     ``E[q_k] = sum_j M[k, j] = r_k`` -- the cross terms only matter away from that.
     """
+    from scipy.sparse.linalg import splu  # here, as in redundancy_matrix
+
     m, n = A.shape
     col = np.sqrt(np.asarray(A.multiply(A).sum(axis=0)).ravel())
     A = A @ sparse.diags(1.0 / np.where(col > 0, col, 1.0))

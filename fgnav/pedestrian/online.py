@@ -33,7 +33,7 @@ from ..recording import Recording
 from ..solution import Solution
 from ..solvers.fixed_lag import FixedLagSmoother, isam2_params
 from .backbone import FootBackbone, WalkOptions
-from .walk import WalkGraph, WalkResult, WalkSettings, build_walk, foot_imus
+from .build import WalkGraph, WalkResult, WalkSettings, build_walk, foot_imus
 
 
 def _key_times(feet: dict[str, FootBackbone]) -> dict[int, float]:
