@@ -13,6 +13,7 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 
 from .errors import ConfigError
 from .pedestrian.config import PedestrianConfig
+from .second_imu import SecondImuConfig
 from .transform import axes_to_R_bs
 
 DEG = np.pi / 180.0
@@ -225,6 +226,7 @@ class DatasetConfig(_Strict):
     target_tracking: TargetTrackingConfig | None = None  # S3 target tracking (docs/camera-lidar.md)
     odometer: OdometerConfig | None = None  # odometer: speed, distance, pulses, wheel speeds (docs/odometer.md)
     pedestrian: PedestrianConfig | None = None  # foot-mounted IMUs, closure (docs/pedestrian.md)
+    second_imu: SecondImuConfig | None = None  # a second IMU on the same vehicle (docs/multi-imu.md)
 
 
 def _format_validation_error(path: Path, err: ValidationError) -> str:

@@ -12,6 +12,7 @@ from .io.dataset import read_dataset
 from .io.outputs import write_solution
 from .options import RunOptions
 from .recording import Recording
+from .second_imu import bodies_summary
 from .solution import Solution
 from .solvers.batch import smooth
 from .summary import run_summary
@@ -59,6 +60,8 @@ def run(dataset, out_dir=None, options: RunOptions | None = None, progress: bool
                   "factors": sol.stats["factors"]},
         timings_s=sol.stats["timings_s"], processing_s=processing, diagnostics=sol.diagnostics,
         integrity=integrity.as_dict(), screening=screening_summary(screening))
+    if rec.config.second_imu is not None:  # both IMU bodies and their output files (docs/multi-imu.md)
+        summary["bodies"] = bodies_summary(rec.config)
     if out_dir is not None:
         write_solution(sol, out_dir, summary)
     return sol, summary

@@ -149,6 +149,8 @@ SENSORS: tuple[Sensor, ...] = (
     Sensor("nhc", lambda rec: rec.config.odometer is not None, Lazy("fgnav.graph.nhc_block:NhcBlock"),
            kalman=KalmanSupport(Lazy("fgnav.kalman.aiding:NhcUpdate"), 2), vehicle=True, withheld_after=True,
            noise=Lazy("fgnav.noise.sensors:NhcNoise")),
+    Sensor("second_imu", lambda rec: "second_imu" in rec.streams, Lazy("fgnav.graph.second_imu_block:SecondImuBlock"),
+           needs_imu=True),  # a second IMU on the vehicle, offline only (docs/multi-imu.md)
 )
 
 #: sensor name -> entry

@@ -36,16 +36,13 @@ from ..sensors.imu import ImuModel
 from .blocks import SensorBlock, speed_evidence, value_of
 from .context import BlockContext
 from .gnss_block import GnssBlock
+from .imu_backbone import MAX_IMU_GAP_S, bias_prior_factors, bias_process_factor  # re-exported (fgnav.online)
 from .imu_scale import ImuScaleBlock, effective_bias_key
 from .initial import WindowedInitializer
 from .keyframes import choose_keyframes
-from .linear import linear_container
 from .vehicle import VehicleCalibration
 
 log = logging.getLogger("fgnav")
-
-#: longest IMU gap the preintegration bridges by holding the next sample [s]
-MAX_IMU_GAP_S = 1.0
 
 _BACKBONE_KINDS = {"x": "pose", "v": "velocity", "b": "IMU bias", "m": "IMU turn-on bias"}
 _BACKBONE_GETTERS = {"x": "atPose3", "v": "atVector", "b": "atConstantBias", "m": "atConstantBias"}
@@ -90,46 +87,6 @@ def build_blocks(rec: Recording, options: RunOptions, with_imu: bool = True, ski
                                      delay_s=odo.online_delay_s() if odo is not None else 0.0)
         blocks.insert(users[0], vehicle)
     return blocks
-
-
-def _zero_bias_values(keys) -> gtsam.Values:
-    lin = gtsam.Values()
-    for k in keys:
-        lin.insert(k, gtsam.imuBias.ConstantBias())
-    return lin
-
-
-def bias_prior_factors(bias_proc, use_M: bool, key_first: int) -> list:
-    """Priors of the IMU bias at its first node (and of the turn-on part ``M(0)`` when Gauss-Markov).
-
-    The first node's deviation from the turn-on mean (Gauss-Markov) or the bias itself (random walk)
-    has the process sigma; ``M(0)`` has the turn-on sigma.  Exactly linear factors.
-    """
-    bp = bias_proc
-    gm = bp.is_gauss_markov.astype(float)
-    s_first = np.where(bp.is_gauss_markov, bp.sigma, bp.sigma0)
-    if use_M:
-        lin = _zero_bias_values([key_first, M(0)])
-        return [linear_container([key_first, M(0)], [np.diag(1 / s_first), np.diag(-gm / s_first)], np.zeros(6), lin),
-                linear_container([M(0)], [np.diag(1 / bp.sigma0)], np.zeros(6), lin)]
-    return [linear_container([key_first], [np.diag(1 / s_first)], np.zeros(6), _zero_bias_values([key_first]))]
-
-
-def bias_process_factor(bias_proc, use_M: bool, dt_s: float, key_prev: int, key_next: int):
-    """The bias process between two nodes ``dt_s`` apart: ``B_next - phi B_prev - (1 - phi) M = w``.
-
-    Exactly linear (a ``JacobianFactor`` in a ``LinearContainerFactor``); ``M(0)`` enters for the
-    Gauss-Markov components only.
-    """
-    bp = bias_proc
-    gm = bp.is_gauss_markov.astype(float)
-    phi, sw = bp.transition(float(dt_s))
-    keys = [key_next, key_prev]
-    blocks = [np.diag(1 / sw), np.diag(-phi / sw)]
-    if use_M:
-        keys.append(M(0))
-        blocks.append(np.diag(-(1 - phi) * gm / sw))
-    return linear_container(keys, blocks, np.zeros(6), _zero_bias_values(keys))
 
 
 class BlockHost:

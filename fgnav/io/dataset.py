@@ -263,9 +263,26 @@ def read_dataset(folder, with_truth: bool = True) -> Recording:
     if imu is not None:
         notes += check_imu(folder / cfg.imu.file, imu, cfg.imu, frame.lat0_deg, frame.h0_m,
                            motion_evidence(frame, gnss, streams))
+    if cfg.second_imu is not None:  # a second IMU on the same vehicle (docs/multi-imu.md)
+        streams["second_imu"], n4 = read_second_imu(folder, cfg, frame, motion_evidence(frame, gnss, streams))
+        notes += n4
     report = tuple(r for n in notes if isinstance(n, DroppedRows) for r in n.records)
     return Recording(cfg, frame, imu, gnss, truth, streams=streams, source=str(folder),
                      notes=tuple(str(n) for n in notes), input_report=report)
+
+
+def read_second_imu(folder: Path, cfg: DatasetConfig, frame: LocalFrame, evidence: Evidence) -> tuple[ImuStream, list]:
+    """The ``second_imu`` section's table (its own body axes), read and checked as ``imu.csv`` is: the
+    same reader with the section's file, rate and axes; the physics checks (units, axes against gravity
+    and the GNSS course) on its samples turned into the primary's axes by the declared mounting."""
+    if cfg.imu is None:
+        raise ConfigError(f"{folder / 'dataset.yaml'}: field 'second_imu': needs the imu section (the primary IMU)")
+    sec = cfg.second_imu.imu_section(cfg.imu)
+    second, notes = read_imu(folder / sec.file, sec)
+    R_ab = cfg.second_imu.R_ab
+    in_a = ImuStream(second.t_s, second.dt_s, second.gyro_radps @ R_ab.T, second.accel_mps2 @ R_ab.T)
+    notes += check_imu(folder / sec.file, in_a, sec, frame.lat0_deg, frame.h0_m, evidence)
+    return second, notes
 
 
 def motion_evidence(frame: LocalFrame, gnss: GnssStream | None, streams: dict) -> Evidence:

@@ -14,6 +14,7 @@ from ..io.dataset import read_dataset
 from ..io.stream_outputs import FolderSink, MemorySink
 from ..options import RunOptions
 from ..recording import Recording
+from ..second_imu import online_recording
 from ..summary import run_summary
 from .navigator import OnlineNavigator
 
@@ -148,6 +149,7 @@ def run_online(dataset, out_dir=None, options: RunOptions | None = None, progres
     if rec.config.pedestrian is not None:
         raise ConfigError("--mode online: a walk (a pedestrian section in dataset.yaml) is smoothed offline only "
                           "(docs/pedestrian.md)")
+    rec = online_recording(rec, options)  # a second IMU: refused, or dropped with --without second_imu
     t_read = time.perf_counter()
     mem = MemorySink(rec.frame) if (keep_solution or out_dir is None) else None
     folder = FolderSink(out_dir, rec.frame, propagated=options.online.propagated_every > 0) if out_dir is not None else None

@@ -2,6 +2,7 @@
 a MEMS IMU, GNSS and a pulse odometer."""
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -12,6 +13,7 @@ from .imu_errors import ImuSpec
 from .motion import InitialMotion, MotionProfile, Segment
 from .odometer import OdometerSim
 from .scenario import Route, Scenario
+from .second_imu import SecondImuSim
 from .trajectory import VehicleModel
 
 # --- car-s1 ------------------------------------------------------------------------------------------
@@ -179,6 +181,11 @@ class CarS1(Scenario):
         Heading of the car during the first stop and the first straight.
     min_duration_s : float
         Shortest run accepted.
+    second_imu : str
+        A second IMU of the same grade on the car, named so (``--set second_imu=rear``; "" none):
+        ``imu_<name>.csv`` and its truth, the ``second_imu`` section (docs/multi-imu.md).
+    second_imu_lever_arm_b_m, second_imu_rotation_b_deg : 3 floats
+        Its mounting: origin in the primary body frame [m], (roll, pitch, yaw) [deg].
     """
 
     name: str = "car-s1"
@@ -197,6 +204,25 @@ class CarS1(Scenario):
     gnss_events: tuple | None = None
     initial_heading_deg: float = 20.0
     min_duration_s: float = 120.0
+    second_imu: str = ""
+    second_imu_lever_arm_b_m: tuple = (-1.2, 0.4, 0.3)
+    second_imu_rotation_b_deg: tuple = (0.0, 0.0, 90.0)
+
+    def __post_init__(self):
+        others = tuple(s for s in self.sensors if not isinstance(s, SecondImuSim))
+        if not self.second_imu:
+            object.__setattr__(self, "sensors", others)
+            return
+        if not re.fullmatch(r"[a-z][a-z0-9_]*", str(self.second_imu)):
+            raise ConfigError(f"car-s1: second_imu names the second IMU's body (lower case letters, digits, _), "
+                              f"got {self.second_imu!r}")
+        mount = {"lever_arm_b_m": self.second_imu_lever_arm_b_m, "rotation_b_deg": self.second_imu_rotation_b_deg}
+        for key, v in mount.items():
+            mount[key] = tuple(float(x) for x in v)
+            if len(mount[key]) != 3:
+                raise ConfigError(f"car-s1: second_imu_{key} needs 3 numbers, got {list(v)}")
+            object.__setattr__(self, f"second_imu_{key}", mount[key])
+        object.__setattr__(self, "sensors", others + (SecondImuSim(name=str(self.second_imu), **mount),))
 
     def assumptions(self) -> list[str]:
         i, g, v = self.imu, self.gnss, self.vehicle

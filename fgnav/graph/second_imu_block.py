@@ -1,0 +1,208 @@
+"""A second IMU rigidly mounted on the vehicle: its own inertial backbone on the primary's keyframes,
+tied to the primary's by the rigid-body constraint (docs/multi-imu.md).
+
+Variables (GTSAM symbols; the primary's are ``X, V, B, M``, :mod:`fgnav.graph.problem`)
+--------------------------------------------------------------------------------------
+``Y(i)``  pose ``(R_wb, p_w)`` of the second body at the primary's keyframe ``i`` (Pose3)
+``U(i)``  its velocity ``v_w`` [m/s]
+``Z(j)``  its IMU bias node ``j`` ([accel m/s^2, gyro rad/s], its body axes), the primary's node spans
+``H(0)``  its turn-on bias, when a bias component is Gauss-Markov
+
+Factors
+-------
+- ``gtsam.ImuFactor`` between consecutive keyframes from its own samples
+  (:meth:`fgnav.sensors.imu.ImuModel.preintegrate`, the primary's noise model and mechanisation);
+- its bias process and turn-on priors, exactly linear (the primary's functions on its own keys), with
+  its own errors: nothing is shared with the primary's bias;
+- the rigid body at every keyframe: ``BetweenFactorPose3(X(i), Y(i), T_ab)``, sigma the declared
+  ``mounting_sigma_deg`` / ``mounting_sigma_m``.
+
+Why the velocities are not tied as well (``v_b = v_a + R_wa (omega_a x lever)``, which GTSAM has no
+C++ factor for): the poses tied at every keyframe tie them through each body's preintegrated
+velocity and position increments; on car-s1 the second body's velocity agrees with the primary's
+carried through the lever arm within its sigma at 10 Hz and 1 Hz keyframes (docs/multi-imu.md,
+measured there).  GNSS, odometer and the non-holonomic constraint stay on the primary body.
+"""
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+from gtsam.symbol_shorthand import V, X
+
+from ..errors import ConfigError, DataError
+from ..second_imu import OFFLINE_ONLY
+from ..sensors.imu import ImuModel
+from ..solution import Solution
+from .blocks import SensorBlock
+from .imu_backbone import MAX_IMU_GAP_S, bias_prior_factors, bias_process_factor
+
+CHR_POSE, CHR_VEL, CHR_BIAS, CHR_TURN_ON = "y", "u", "z", "h"
+
+
+def Y(i: int) -> int:
+    return gtsam.symbol(CHR_POSE, int(i))
+
+
+def U(i: int) -> int:
+    return gtsam.symbol(CHR_VEL, int(i))
+
+
+def Z(j: int) -> int:
+    return gtsam.symbol(CHR_BIAS, int(j))
+
+
+H0 = gtsam.symbol(CHR_TURN_ON, 0)
+
+
+class SecondImuBlock(SensorBlock):
+    """The second IMU's backbone and the rigid-body factors (module docstring).
+
+    Parameters
+    ----------
+    rec : Recording
+        With ``config.second_imu`` and its samples in ``streams["second_imu"]`` (its own body axes).
+    options : RunOptions
+    """
+
+    name = "second_imu"
+
+    def __init__(self, rec, options):
+        if options.mode != "offline":
+            raise ConfigError(f"--mode {options.mode}: {OFFLINE_ONLY}")
+        self.cfg = rec.config.second_imu
+        self.path = f"{rec.source}/{self.cfg.file}"
+        self.imu = rec.streams["second_imu"]
+        self.model = ImuModel(rec.config.imu.noise, rec.frame)
+        self.bias_proc = self.model.bias
+        self.use_M = bool(self.bias_proc.is_gauss_markov.any())
+        self.T_ab = gtsam.Pose3(gtsam.Rot3(self.cfg.R_ab), self.cfg.lever_a_m)
+        sig = np.array([np.radians(self.cfg.mounting_sigma_deg)] * 3 + [self.cfg.mounting_sigma_m] * 3)
+        self.rigid_noise = gtsam.noiseModel.Diagonal.Sigmas(sig)
+
+    # ------------------------------------------------------------------ attach
+    def attach(self, ctx) -> None:
+        super().attach(ctx)
+        t = ctx.t_kf
+        self.K = len(t)
+        self._check_coverage(t)
+        self.node_of = np.asarray(ctx.node_of, int)
+        self.J = int(self.node_of.max()) + 1
+        self.node_kf = np.array([int(np.flatnonzero(self.node_of == j)[0]) for j in range(self.J)])
+        self.t_node = t[self.node_kf]
+        p = ctx.position_guess(t)
+        g = self.model.gtsam_gravity(p[:-1], 0.5 * (p[:-1] + p[1:]))
+        zero = gtsam.imuBias.ConstantBias()
+        self.pims, self.params = self.model.preintegrate(self.imu, t, g, [zero] * (self.K - 1))
+        self._imu_factors = [gtsam.ImuFactor(Y(i), U(i), Y(i + 1), U(i + 1), Z(int(self.node_of[i])), self.pims[i])
+                             for i in range(self.K - 1)]
+        self._bias_factors = [(0, f) for f in bias_prior_factors(self.bias_proc, self.use_M, Z(0), H0)]
+        for j in range(self.J - 1):
+            dt = float(self.t_node[j + 1] - self.t_node[j])
+            f = bias_process_factor(self.bias_proc, self.use_M, dt, Z(j), Z(j + 1), H0)
+            self._bias_factors.append((int(self.node_kf[j + 1]), f))
+
+    def _check_coverage(self, t_kf: np.ndarray) -> None:
+        """The second IMU's samples cover every keyframe interval of the primary, without long gaps."""
+        imu = self.imu
+        if imu.t_s[0] - imu.dt_s[0] > t_kf[0] + 1e-9 or imu.t_s[-1] < t_kf[-1] - 1e-9:
+            raise DataError(self.path, f"the second IMU's samples span [{imu.t_s[0]:.3f}, {imu.t_s[-1]:.3f}] s, which "
+                                       f"does not cover the primary IMU's [{t_kf[0]:.3f}, {t_kf[-1]:.3f}] s: the two "
+                                       "IMUs must share a time base and a span", field="t_s")
+        gap = np.flatnonzero(imu.dt_s[1:] > MAX_IMU_GAP_S) + 1
+        if len(gap):
+            k = int(gap[0])
+            raise DataError(self.path, f"IMU data missing for {imu.dt_s[k]:.3f} s before t = {imu.t_s[k]:.3f} s",
+                            line=k + 2, field="t_s")
+        bad = np.flatnonzero(self.model.samples_per_interval(imu, t_kf) <= 0)
+        if len(bad):
+            i = int(bad[0])
+            raise DataError(self.path, f"no sample between keyframes at t = {t_kf[i]:.3f} s and {t_kf[i + 1]:.3f} s",
+                            field="t_s")
+
+    # ------------------------------------------------------------------ values and factors
+    def insert_initial(self, values, i0: int, i1: int) -> None:
+        """``Y(i) = X(i) T_ab``, ``U(i) = V(i) + R_wa (omega_a x lever)`` (the primary's raw gyro), zero biases."""
+        imu_a = self.ctx.imu
+        lever = self.cfg.lever_a_m
+        k = np.clip(np.searchsorted(imu_a.t_s, self.ctx.t_kf, side="left"), 0, len(imu_a.t_s) - 1)
+        for i in range(i0, i1 + 1):
+            if values.exists(Y(i)):
+                continue
+            pose = values.atPose3(X(i))
+            R_wa = pose.rotation().matrix()
+            values.insert(Y(i), pose.compose(self.T_ab))
+            values.insert(U(i), values.atVector(V(i)) + R_wa @ np.cross(imu_a.gyro_radps[k[i]], lever))
+        zero = gtsam.imuBias.ConstantBias()
+        for j in range(self.J):
+            if self.node_kf[j] <= i1 and not values.exists(Z(j)):
+                values.insert(Z(j), zero)
+        if self.use_M and not values.exists(H0):
+            values.insert(H0, zero)
+
+    def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
+        out = list(self._imu_factors[i0:i1])
+        out += [f for kf, f in self._bias_factors if (first_window and kf == 0) or (i0 < kf <= i1)]
+        out += [gtsam.BetweenFactorPose3(X(i), Y(i), self.T_ab, self.rigid_noise) for i in range(i0, i1 + 1)]
+        return out
+
+    def linearized_factors(self, values, i0: int, i1: int) -> list:
+        """None to relinearise; the gravity of the intervals refreshed at the second body's positions (as
+        the primary's are by :meth:`Problem.refresh_gravity <fgnav.graph.problem.Problem.refresh_gravity>`)."""
+        idx = [i for i in range(i0, i1) if values.exists(Y(i)) and values.exists(Y(i + 1))]
+        if idx:
+            p0 = np.array([values.atPose3(Y(i)).translation() for i in idx])
+            p1 = np.array([values.atPose3(Y(i + 1)).translation() for i in idx])
+            g = self.model.gtsam_gravity(p0, 0.5 * (p0 + p1))
+            for n, i in enumerate(idx):
+                self.params[i].n_gravity = g[n]
+        return []
+
+    def window_priors(self, values, i0: int, i1: int) -> list:
+        """A later initialisation window: its first velocity and bias near the estimate so far (the pose is
+        held by the rigid factor to the primary's, which has its own)."""
+        j = int(self.node_of[min(i0, self.K - 2)])
+        out = [gtsam.PriorFactorVector(U(i0), values.atVector(U(i0)), gtsam.noiseModel.Isotropic.Sigma(3, 0.1)),
+               gtsam.PriorFactorConstantBias(Z(j), values.atConstantBias(Z(j)),
+                                             gtsam.noiseModel.Diagonal.Sigmas(self.bias_proc.initial_sigma()))]
+        if self.use_M:
+            out.append(gtsam.PriorFactorConstantBias(H0, values.atConstantBias(H0),
+                                                     gtsam.noiseModel.Diagonal.Sigmas(self.bias_proc.sigma0)))
+        return out
+
+    # ------------------------------------------------------------------ outputs and bookkeeping
+    def solution(self, values, marginals) -> Solution:
+        """The second body's trajectory and bias nodes (with marginal covariances when ``marginals``)."""
+        poses = [values.atPose3(Y(i)) for i in range(self.K)]
+        R = np.array([p.rotation().matrix() for p in poses])
+        p = np.array([p.translation() for p in poses])
+        v = np.array([values.atVector(U(i)) for i in range(self.K)])
+        bias = np.array([values.atConstantBias(Z(j)).vector() for j in range(self.J)]).reshape(self.J, 6)
+        P_pose = P_vel = P_bias = None
+        if marginals is not None:
+            P_pose = np.array([marginals.covariance(Y(i)) for i in range(self.K)])
+            P_vel = np.array([marginals.covariance(U(i)) for i in range(self.K)])
+            P_bias = np.array([marginals.covariance(Z(j)) for j in range(self.J)])
+        return Solution(self.ctx.frame, self.ctx.t_kf.copy(), R, p, v, P_pose, P_vel, self.t_node.copy(), bias, P_bias)
+
+    def tables(self, values, marginals) -> dict:
+        sol = self.solution(values, marginals)
+        return {f"trajectory_{self.cfg.name}": sol.navigation_table(), f"imu_bias_{self.cfg.name}": sol.bias_table()}
+
+    def factor_counts(self) -> dict[str, int]:
+        return {"second_imu_preintegrated": self.K - 1, "second_imu_bias_process": len(self._bias_factors),
+                "rigid_body": self.K}
+
+    def key_kinds(self) -> dict[str, str]:
+        n = self.cfg.name
+        return {CHR_POSE: f"pose of IMU {n}", CHR_VEL: f"velocity of IMU {n}", CHR_BIAS: f"IMU bias of {n}",
+                CHR_TURN_ON: f"IMU turn-on bias of {n}"}
+
+    def key_getters(self) -> dict[str, str]:
+        return {CHR_POSE: "atPose3", CHR_VEL: "atVector", CHR_BIAS: "atConstantBias", CHR_TURN_ON: "atConstantBias"}
+
+    def key_time(self, char: str, index: int) -> float | None:
+        if char in (CHR_POSE, CHR_VEL):
+            return float(self.ctx.t_kf[index])
+        if char == CHR_BIAS:
+            return float(self.t_node[index])
+        return None
