@@ -17,6 +17,9 @@ Factors
 - the rigid body at every keyframe: ``BetweenFactorPose3(X(i), Y(i), T_ab)``, sigma the declared
   ``mounting_sigma_deg`` / ``mounting_sigma_m``.
 
+All of them enter the whole problem only: the initialisation solves the primary alone, as with one
+IMU, and the second body starts from it (:meth:`SecondImuBlock._whole`, :meth:`SecondImuBlock.insert_initial`).
+
 Why the velocities are not tied as well (``v_b = v_a + R_wa (omega_a x lever)``, which GTSAM has no
 C++ factor for): the poses tied at every keyframe tie them through each body's preintegrated
 velocity and position increments; on car-s1 the second body's velocity agrees with the primary's
@@ -27,7 +30,7 @@ from __future__ import annotations
 
 import gtsam
 import numpy as np
-from gtsam.symbol_shorthand import V, X
+from gtsam.symbol_shorthand import B, V, X
 
 from ..errors import ConfigError, DataError
 from ..second_imu import OFFLINE_ONLY
@@ -54,6 +57,21 @@ def Z(j: int) -> int:
 H0 = gtsam.symbol(CHR_TURN_ON, 0)
 
 
+def _put(values, key: int, value) -> None:
+    if values.exists(key):
+        values.update(key, value)
+    else:
+        values.insert(key, value)
+
+
+def _span_means(imu, t_edges: np.ndarray) -> np.ndarray:
+    """Mean gyro rate [rad/s] of the samples ending in each span ``[t_edges[j], t_edges[j+1])``, ``(J, 3)``."""
+    k = np.searchsorted(imu.t_s, t_edges, side="left")
+    c = np.vstack([np.zeros((1, 3)), np.cumsum(imu.gyro_radps, axis=0)])
+    n = np.maximum(np.diff(k), 1)[:, None]
+    return (c[k[1:]] - c[k[:-1]]) / n
+
+
 class SecondImuBlock(SensorBlock):
     """The second IMU's backbone and the rigid-body factors (module docstring).
 
@@ -78,6 +96,7 @@ class SecondImuBlock(SensorBlock):
         self.T_ab = gtsam.Pose3(gtsam.Rot3(self.cfg.R_ab), self.cfg.lever_a_m)
         sig = np.array([np.radians(self.cfg.mounting_sigma_deg)] * 3 + [self.cfg.mounting_sigma_m] * 3)
         self.rigid_noise = gtsam.noiseModel.Diagonal.Sigmas(sig)
+        self._gyro_means = None
 
     # ------------------------------------------------------------------ attach
     def attach(self, ctx) -> None:
@@ -120,54 +139,63 @@ class SecondImuBlock(SensorBlock):
                             field="t_s")
 
     # ------------------------------------------------------------------ values and factors
+    def _whole(self, i0: int, i1: int) -> bool:
+        """Whether keyframes ``i0..i1`` are the whole problem: the second IMU enters only then.
+
+        The initialisation (its growing windows, the dead-reckoning pass's bias re-estimations) solves the
+        primary alone, exactly as with one IMU: on car-s1 seed 3 (600 s, 60 s outages every 180 s) the
+        windows with the second IMU in them, its later bias nodes started at zero, re-estimated the
+        primary's biases three times where one IMU needed one, fell back to the growing windows and
+        diverged (integrity failed); the global solve then starts from the primary's initial guess.
+        """
+        return i0 == 0 and i1 == self.K - 1
+
     def insert_initial(self, values, i0: int, i1: int) -> None:
-        """``Y(i) = X(i) T_ab``, ``U(i) = V(i) + R_wa (omega_a x lever)`` (the primary's raw gyro), zero biases."""
+        """From the primary's values (set again at every call: the initialisation's windows move them and do
+        not solve these): ``Y(i) = X(i) T_ab``, ``U(i) = V(i) + R_wa (omega_a x lever)`` (the primary's
+        raw gyro), and each bias node's gyro part from the rigid body's one angular rate,
+        ``b_b = mean(w_b) - R_ab^T (mean(w_a) - b_a)`` over the node's span (:meth:`_gyro_bias_guess`)."""
         imu_a = self.ctx.imu
         lever = self.cfg.lever_a_m
         k = np.clip(np.searchsorted(imu_a.t_s, self.ctx.t_kf, side="left"), 0, len(imu_a.t_s) - 1)
         for i in range(i0, i1 + 1):
-            if values.exists(Y(i)):
-                continue
             pose = values.atPose3(X(i))
             R_wa = pose.rotation().matrix()
-            values.insert(Y(i), pose.compose(self.T_ab))
-            values.insert(U(i), values.atVector(V(i)) + R_wa @ np.cross(imu_a.gyro_radps[k[i]], lever))
-        zero = gtsam.imuBias.ConstantBias()
+            _put(values, Y(i), pose.compose(self.T_ab))
+            _put(values, U(i), values.atVector(V(i)) + R_wa @ np.cross(imu_a.gyro_radps[k[i]], lever))
         for j in range(self.J):
-            if self.node_kf[j] <= i1 and not values.exists(Z(j)):
-                values.insert(Z(j), zero)
+            if self.node_kf[j] <= i1:
+                b_a = values.atConstantBias(B(j)).gyroscope() if values.exists(B(j)) else np.zeros(3)
+                _put(values, Z(j), gtsam.imuBias.ConstantBias(np.zeros(3), self._gyro_bias_guess(j, b_a)))
         if self.use_M and not values.exists(H0):
-            values.insert(H0, zero)
+            values.insert(H0, gtsam.imuBias.ConstantBias())
+
+    def _gyro_bias_guess(self, j: int, b_a: np.ndarray) -> np.ndarray:
+        """The second gyro's bias over node ``j`` given the primary's ``b_a``: both see one angular rate."""
+        if self._gyro_means is None:
+            t = np.append(self.t_node, self.ctx.t_kf[-1])
+            self._gyro_means = (_span_means(self.ctx.imu, t), _span_means(self.imu, t))
+        w_a, w_b = self._gyro_means
+        return w_b[j] - self.cfg.R_ab.T @ (w_a[j] - b_a)
 
     def static_factors(self, i0: int, i1: int, first_window: bool) -> list:
-        out = list(self._imu_factors[i0:i1])
-        out += [f for kf, f in self._bias_factors if (first_window and kf == 0) or (i0 < kf <= i1)]
-        out += [gtsam.BetweenFactorPose3(X(i), Y(i), self.T_ab, self.rigid_noise) for i in range(i0, i1 + 1)]
+        if not self._whole(i0, i1):
+            return []
+        out = list(self._imu_factors)
+        out += [f for _, f in self._bias_factors]
+        out += [gtsam.BetweenFactorPose3(X(i), Y(i), self.T_ab, self.rigid_noise) for i in range(self.K)]
         return out
 
     def linearized_factors(self, values, i0: int, i1: int) -> list:
         """None to relinearise; the gravity of the intervals refreshed at the second body's positions (as
         the primary's are by :meth:`Problem.refresh_gravity <fgnav.graph.problem.Problem.refresh_gravity>`)."""
-        idx = [i for i in range(i0, i1) if values.exists(Y(i)) and values.exists(Y(i + 1))]
-        if idx:
-            p0 = np.array([values.atPose3(Y(i)).translation() for i in idx])
-            p1 = np.array([values.atPose3(Y(i + 1)).translation() for i in idx])
-            g = self.model.gtsam_gravity(p0, 0.5 * (p0 + p1))
-            for n, i in enumerate(idx):
-                self.params[i].n_gravity = g[n]
+        if not self._whole(i0, i1):
+            return []
+        p = np.array([values.atPose3(Y(i)).translation() for i in range(self.K)])
+        g = self.model.gtsam_gravity(p[:-1], 0.5 * (p[:-1] + p[1:]))
+        for i in range(self.K - 1):
+            self.params[i].n_gravity = g[i]
         return []
-
-    def window_priors(self, values, i0: int, i1: int) -> list:
-        """A later initialisation window: its first velocity and bias near the estimate so far (the pose is
-        held by the rigid factor to the primary's, which has its own)."""
-        j = int(self.node_of[min(i0, self.K - 2)])
-        out = [gtsam.PriorFactorVector(U(i0), values.atVector(U(i0)), gtsam.noiseModel.Isotropic.Sigma(3, 0.1)),
-               gtsam.PriorFactorConstantBias(Z(j), values.atConstantBias(Z(j)),
-                                             gtsam.noiseModel.Diagonal.Sigmas(self.bias_proc.initial_sigma()))]
-        if self.use_M:
-            out.append(gtsam.PriorFactorConstantBias(H0, values.atConstantBias(H0),
-                                                     gtsam.noiseModel.Diagonal.Sigmas(self.bias_proc.sigma0)))
-        return out
 
     # ------------------------------------------------------------------ outputs and bookkeeping
     def solution(self, values, marginals) -> Solution:
