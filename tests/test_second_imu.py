@@ -273,3 +273,25 @@ def test_outputs_name_both_bodies(two_imu_set, tmp_path):
     bias = pd.read_csv(tmp_path / "out" / "imu_bias_rear.csv")
     assert list(bias.columns) == list(pd.read_csv(tmp_path / "out" / "imu_bias.csv").columns)
     assert summary["factors"]["rigid_body"] == len(a)
+
+
+def test_initialisation_is_the_primary_alone(two_imu_set):
+    """The initial guess of the primary's states is the one-IMU one, to the last bit: the second IMU enters
+    the whole problem only (docs/multi-imu.md, Initialisation)."""
+    from gtsam.symbol_shorthand import B, V, X
+
+    from fgnav.graph.problem import Problem
+    from fgnav.solvers.batch import levenberg_marquardt
+
+    rec = read_dataset(two_imu_set)
+    out = []
+    for without in (["second_imu"], []):
+        p = Problem(rec, RunOptions(without=without))
+        v = p.initializer().run(lambda g, vals, p=p: levenberg_marquardt(p, g, vals, p.opt.solver)[0])
+        out.append((p, v))
+    (p1, v1), (p2, v2) = out
+    assert p1.K == p2.K and p2.block("second_imu") is not None
+    for i in range(p1.K):
+        assert v1.atPose3(X(i)).equals(v2.atPose3(X(i)), 0.0) and np.array_equal(v1.atVector(V(i)), v2.atVector(V(i)))
+    for j in range(p1.J):
+        assert np.array_equal(v1.atConstantBias(B(j)).vector(), v2.atConstantBias(B(j)).vector())
