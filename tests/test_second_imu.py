@@ -30,7 +30,8 @@ def _R_ab(rot_deg=ROT):
 
 # --- the simulated second IMU -----------------------------------------------------------------------------
 
-def _truth_state(frame, truth: pd.DataFrame | object, k):
+def _truth_state(frame, truth, k):
+    """``(R_wb, p_w, v_w)`` of a :class:`fgnav.recording.Truth` at row ``k``."""
     R_wn = frame.R_wn(truth.lat_deg[k], truth.lon_deg[k])
     R_wb = R_wn @ euler_to_R_nb(truth.rph_deg[k, 0], truth.rph_deg[k, 1], truth.rph_deg[k, 2])
     return R_wb, frame.geodetic_to_w(truth.lat_deg[k], truth.lon_deg[k], truth.h_m[k]), R_wn @ truth.vel_enu_mps[k]
@@ -172,7 +173,6 @@ def test_second_imu_shorter_than_the_primary_is_refused(two_imu_set, tmp_path):
 
 def test_second_imu_refused_online_and_by_the_kalman_baselines(two_imu_set):
     from fgnav.kalman.problem_view import unsupported_sensors
-
     from fgnav.second_imu import online_recording
 
     rec = read_dataset(two_imu_set)
