@@ -187,7 +187,7 @@ class SecondImuBlock(SensorBlock):
         return out
 
     def linearized_factors(self, values, i0: int, i1: int) -> list:
-        """None to relinearise; the gravity of the intervals refreshed at the second body's positions (as
+        """No factors to relinearise; the gravity of the intervals is refreshed at the second body's positions (as
         the primary's are by :meth:`Problem.refresh_gravity <fgnav.graph.problem.Problem.refresh_gravity>`)."""
         if not self._whole(i0, i1):
             return []
