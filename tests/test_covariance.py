@@ -272,7 +272,9 @@ def test_predict_consistent_with_the_smoother_own_sigma(short_drive):
 
     rec = read_dataset(short_drive)
     nav, _, _ = predict(rec, RunOptions(progress=False))
-    sol, _ = run(rec, options=RunOptions(progress=False))
+    opt = RunOptions(progress=False)
+    opt.integrity.noise_calibration = False  # the prediction is of the stated noise: the smoother with it too
+    sol, _ = run(rec, options=opt)
     pred = group_rms(nav)
     own = group_rms(sol.navigation_table())
     for g in ("horizontal_m", "vertical_m", "velocity_mps", "roll_deg", "pitch_deg", "heading_deg"):

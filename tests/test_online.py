@@ -377,7 +377,9 @@ def test_car_with_odometer_runs_online_without_recoveries(tmp_path):
     # positions within their own 3 sigma (velocity and attitude are not checked: on this short drive
     # the batch smoother with the odometer is itself overconfident in pitch and velocity)
     assert min(m["within_3sigma"][k] for k in ("e", "n", "u")) >= 0.97
-    batch, _ = run(rec, None, RunOptions(progress=False))
+    bo = RunOptions(progress=False)
+    bo.integrity.noise_calibration = False  # the online mode solves with the stated noise: like with like
+    batch, _ = run(rec, None, bo)
     mb, _ = errors(batch, rec.truth)
     # causal (10 s lag) within a factor of two of the smoother that sees everything, on the same data
     assert m["horiz_rms_m"] < 2.0 * mb["horiz_rms_m"] + 0.1

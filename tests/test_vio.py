@@ -33,7 +33,11 @@ def clean_flight(tmp_path_factory):
     d = tmp_path_factory.mktemp("mav")
     sc = MavIndoor(duration_s=12.0, pixel_sigma_px=FINE_PX, p_outlier=0.0).with_overrides(imu_errors=False)
     sc.simulate_dataset(d / "data", seed=1)
-    sol, summary = run(d / "data", out_dir=d / "out")
+    # the stated IMU noise is the MEMS unit's while the samples are error-free: the noise calibration
+    # rightly finds it 11-18x too large and degrades the status; here the stated noise is the point
+    opt = RunOptions()
+    opt.integrity.noise_calibration = False
+    sol, summary = run(d / "data", out_dir=d / "out", options=opt)
     return d, sol, summary
 
 

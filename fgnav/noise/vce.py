@@ -40,6 +40,7 @@ Groups (rows of the whitened graph, :meth:`fgnav.graph.problem.Problem.labelled_
 """
 from __future__ import annotations
 
+import warnings
 from dataclasses import asdict, dataclass
 
 import gtsam
@@ -313,7 +314,9 @@ def estimate(problem, values, min_redundancy: float = 10.0, probes: int = PROBES
     q = np.array([float(b[group == g] @ b[group == g]) for g in names])
     rho = np.array([float(_lag_correlation(b[group == g], lag[g])[0]) for g in names])
     rho_w = np.array([_lag_correlation(Rz[group == g], lag[g]) for g in names])
-    rho_w_mean, rho_w_sd = np.nanmean(rho_w, axis=1), np.nanstd(rho_w, axis=1)
+    with warnings.catch_warnings():  # a group too small for a lag correlation: NaN, taken as white below
+        warnings.simplefilter("ignore", RuntimeWarning)
+        rho_w_mean, rho_w_sd = np.nanmean(rho_w, axis=1), np.nanstd(rho_w, axis=1)
     white = ~(rho - rho_w_mean > family_z(len(names)) * rho_w_sd)
     excess = np.where(white, 0.0, (rho - rho_w_mean) / (1.0 - rho_w_mean))
     excess = np.nan_to_num(np.clip(excess, 0.0, 0.99))
