@@ -201,8 +201,10 @@ def test_walk_dataset_reads_and_its_imu_noise_is_the_mpu9250s(tmp_path):
 
 from dataclasses import replace  # noqa: E402
 
+from walk_helpers import declared_truly, truth_at  # noqa: E402
+
 from fgnav.errors import ConfigError, DataError  # noqa: E402
-from fgnav.io.dataset import read_dataset, read_truth  # noqa: E402
+from fgnav.io.dataset import read_dataset  # noqa: E402
 from fgnav.pedestrian.backbone import level_attitude  # noqa: E402
 from fgnav.pedestrian.walk import WalkSettings, solve_walk  # noqa: E402
 
@@ -225,31 +227,14 @@ def walk40(tmp_path_factory):
     return read_dataset(noisy), read_dataset(ideal)
 
 
-def _truth_at(rec, name, t_s):
-    tr = read_truth(Path(rec.source) / f"truth_{name}.csv")
-    p = rec.frame.geodetic_to_w(tr.lat_deg, tr.lon_deg, tr.h_m)
-    return np.stack([np.interp(t_s, tr.t_s, p[:, i]) for i in range(3)], axis=1)
-
-
-def _declared_truly(rec):
-    """The recording with every foot's declared start (drawn within its sigmas by the simulator) the true one."""
-    ped = rec.config.pedestrian
-    feet = []
-    for f in ped.feet:
-        tr = read_truth(Path(rec.source) / f.truth_file)
-        p0 = rec.frame.geodetic_to_w(tr.lat_deg[0], tr.lon_deg[0], tr.h_m[0])
-        feet.append(f.model_copy(update={"start_enu_m": tuple(p0), "start_heading_deg": float(tr.rph_deg[0, 2])}))
-    return replace(rec, config=rec.config.model_copy(update={"pedestrian": ped.model_copy(update={"feet": feet})}))
-
-
 def test_error_free_imu_gives_the_truth(walk40):
     """With an ideal IMU the smoother's only errors are the preintegration's (millimetres, see
     ``WalkOptions.max_swing_interval_s``); a wrong factor (sign, frame, key) would show as metres."""
     _, rec = walk40
-    rec = _declared_truly(rec)
+    rec = declared_truly(rec)
     res = solve_walk(rec, settings=WalkSettings(feet=("left",), closure=False))
     sol = res.solutions["left"]
-    err = np.linalg.norm(sol.p_w - _truth_at(rec, "left", sol.t_s), axis=1)
+    err = np.linalg.norm(sol.p_w - truth_at(rec, "left", sol.t_s), axis=1)
     assert err.max() < 0.02
     assert res.integrity["status"] == "ok"
 
@@ -260,7 +245,7 @@ def test_one_foot_errors_within_their_sigmas_and_the_gauge_held(walk40):
     res = solve_walk(rec, settings=WalkSettings(feet=("left",), closure=False))
     sol = res.solutions["left"]
     tab = sol.navigation_table()
-    e = sol.p_w - _truth_at(rec, "left", sol.t_s)
+    e = sol.p_w - truth_at(rec, "left", sol.t_s)
     s = tab[["sigma_e_m", "sigma_n_m", "sigma_u_m"]].to_numpy()
     assert np.mean(np.abs(e) < 3 * s) > 0.97  # 3 sigma holds 99.7 % of a Gaussian error
     foot = ped.feet[0]

@@ -2,13 +2,11 @@
 in time order to the fixed-lag smoother; what is written is causal."""
 from __future__ import annotations
 
-from dataclasses import replace
-from pathlib import Path
-
 import numpy as np
 import pytest
+from walk_helpers import declared_truly, truth_at
 
-from fgnav.io.dataset import read_dataset, read_truth
+from fgnav.io.dataset import read_dataset
 from fgnav.options import RunOptions
 from fgnav.pedestrian.online import run_walk_online
 from fgnav.pedestrian.walk import WalkSettings, foot_imus, walk_options
@@ -26,23 +24,6 @@ def walk30(tmp_path_factory):
     return read_dataset(noisy), read_dataset(ideal)
 
 
-def _truth_at(rec, name, t_s):
-    tr = read_truth(Path(rec.source) / f"truth_{name}.csv")
-    p = rec.frame.geodetic_to_w(tr.lat_deg, tr.lon_deg, tr.h_m)
-    return np.stack([np.interp(t_s, tr.t_s, p[:, i]) for i in range(3)], axis=1)
-
-
-def _truly_declared(rec):
-    """Every foot's declared start (drawn within its sigmas by the simulator) set to the true one."""
-    ped = rec.config.pedestrian
-    feet = []
-    for f in ped.feet:
-        tr = read_truth(Path(rec.source) / f.truth_file)
-        p0 = rec.frame.geodetic_to_w(tr.lat_deg[0], tr.lon_deg[0], tr.h_m[0])
-        feet.append(f.model_copy(update={"start_enu_m": tuple(p0), "start_heading_deg": float(tr.rph_deg[0, 2])}))
-    return replace(rec, config=rec.config.model_copy(update={"pedestrian": ped.model_copy(update={"feet": feet})}))
-
-
 def _online(rec, lag_s):
     oo = RunOptions(mode="online").online.model_copy(update={"lag_s": lag_s})
     names = [f.name for f in rec.config.pedestrian.feet]
@@ -53,10 +34,10 @@ def _online(rec, lag_s):
 def test_error_free_imu_online_gives_the_truth(walk30, lag_s):
     """An ideal IMU: the causal estimate's only errors are the preintegration's (millimetres); a factor
     entering with the wrong keyframe, or a prediction from the wrong state, would show as decimetres."""
-    rec = _truly_declared(walk30[1])
+    rec = declared_truly(walk30[1])
     res = _online(rec, lag_s)
     for name, sol in res.solutions.items():
-        err = np.linalg.norm(sol.p_w - _truth_at(rec, name, sol.t_s), axis=1)
+        err = np.linalg.norm(sol.p_w - truth_at(rec, name, sol.t_s), axis=1)
         assert err.max() < 0.02, name
         assert np.all(np.isfinite(sol.P_pose)) and np.all(np.linalg.eigvalsh(sol.P_pose[:, 3:, 3:]) > 0)
 
