@@ -113,10 +113,7 @@ class MavFlight:
         return Kinematics(t, lat, lon, h, v_n, dv_n, rph, drph)
 
     def truth(self, t) -> Truth:
-        k = self.kinematics(t)
-        rph = np.degrees(k.rph_rad)
-        rph[:, 2] = np.mod(rph[:, 2], 360.0)
-        return Truth(k.t_s, k.lat_deg, k.lon_deg, k.h_m, k.v_n, rph)
+        return self.kinematics(t).truth()
 
     def distance_m(self, t0: float, t1: float, step_s: float = 0.01) -> float:
         t = np.arange(t0, t1 + 1e-9, step_s)

@@ -97,6 +97,12 @@ class Kinematics:
     rph_rad: np.ndarray
     drph_radps: np.ndarray
 
+    def truth(self) -> Truth:
+        """The reference trajectory table (fgnav :class:`~fgnav.recording.Truth`; heading wrapped to [0, 360))."""
+        rph = np.degrees(self.rph_rad)
+        rph[:, 2] = np.mod(rph[:, 2], 360.0)
+        return Truth(self.t_s, self.lat_deg, self.lon_deg, self.h_m, self.v_n, rph)
+
     @property
     def lat_deg(self) -> np.ndarray:
         return np.degrees(self.lat_rad)
@@ -278,10 +284,7 @@ class Trajectory:
 
     def truth(self, t) -> Truth:
         """Reference trajectory table (fgnav :class:`~fgnav.recording.Truth`) at times ``t``."""
-        k = self.kinematics(t)
-        rph = np.degrees(k.rph_rad)
-        rph[:, 2] = np.mod(rph[:, 2], 360.0)
-        return Truth(k.t_s, k.lat_deg, k.lon_deg, k.h_m, k.v_n, rph)
+        return self.kinematics(t).truth()
 
     def distance_m(self, t0: float, t1: float, step_s: float = 0.05) -> float:
         """Distance travelled between ``t0`` and ``t1`` (integral of the speed) [m]."""
