@@ -77,3 +77,29 @@ def test_online_walk_from_the_command_line(walk30, tmp_path):
     for f in rec.config.pedestrian.feet:
         tab = pd.read_csv(out / f"trajectory_{f.name}.csv")
         assert np.isfinite(tab.sigma_e_m).all() and len(tab) > 50
+
+
+def test_stance_speed_check_is_the_same_offline_and_online():
+    """One check serves both: the RMS stance velocity of the written estimates over the stated sigma,
+    a reason when it is above 3 (here 4 sigma on one foot, 1 sigma on the other)."""
+    from types import SimpleNamespace
+
+    from fgnav.pedestrian.build import stance_speed_check
+
+    stance = np.array([0, 0, -1, -1, 1, 1])
+    opt = SimpleNamespace(sigma_zupt_mps=0.01)
+    feet = {n: SimpleNamespace(kf=SimpleNamespace(stance=stance), opt=opt) for n in ("left", "right")}
+    v = np.zeros((6, 3))
+    v[stance < 0] = 5.0  # swing: not judged
+    fast, slow = v.copy(), v.copy()
+    fast[stance >= 0] = 0.04  # every component: the RMS is over all of them
+    slow[stance >= 0] = 0.01
+    scale, reasons = stance_speed_check(feet, {"left": SimpleNamespace(v_w=fast), "right": SimpleNamespace(v_w=slow)})
+    assert scale == pytest.approx({"left": 4.0, "right": 1.0})
+    assert len(reasons) == 1 and reasons[0].startswith("foot left:")
+
+
+def test_online_walk_judges_its_own_estimates(walk30):
+    res = _online(walk30[0], 0.0)
+    assert set(res.integrity["zupt_noise_scale"]) == {f.name for f in walk30[0].config.pedestrian.feet}
+    assert res.stats["factors"]["closure"] == 0 and res.stats["factors"]["imu"] > 0

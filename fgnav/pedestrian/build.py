@@ -164,3 +164,23 @@ def build_walk(rec: Recording, opt: WalkOptions, settings: WalkSettings, names: 
     return WalkGraph(graph, values, feet, bounds, sides, core, mag_gauss)
 
 
+
+
+def factor_counts(wg: WalkGraph) -> dict[str, int]:
+    """The walk's factors by kind (``summary.json`` ``factors``), offline and online alike."""
+    feet = wg.feet.values()
+    return {"imu": sum(len(fb.pims) for fb in feet), "zero_velocity": sum(fb.n_zupt for fb in feet),
+            "stance_hold": sum(fb.n_hold for fb in feet), "closure": sum(fb.closed for fb in feet),
+            "foot_bound": wg.bounds, "mid_swing_distance": wg.sides, "magnetometer": sum(fb.n_mag for fb in feet),
+            "flat_floor": sum(fb.n_floor for fb in feet)}
+
+
+def stance_speed_check(feet: dict[str, FootBackbone], solutions: dict[str, Solution]) -> tuple[dict[str, float], list[str]]:
+    """Per foot, the RMS velocity of its stance keyframes over the stated zero-velocity sigma, and the
+    integrity reasons of the feet where it exceeds 3 (the stance model does not hold)."""
+    scale = {}
+    for name, fb in feet.items():
+        v = solutions[name].v_w[fb.kf.stance >= 0]
+        scale[name] = float(np.sqrt(np.mean(v ** 2)) / fb.opt.sigma_zupt_mps)
+    reasons = [f"foot {n}: velocity in stance {z:.1f} times its stated sigma (RMS)" for n, z in scale.items() if z > 3.0]
+    return scale, reasons

@@ -33,7 +33,7 @@ from ..recording import Recording
 from ..solution import Solution
 from ..solvers.fixed_lag import FixedLagSmoother, isam2_params
 from .backbone import FootBackbone, WalkOptions
-from .build import WalkGraph, WalkResult, WalkSettings, build_walk, foot_imus
+from .build import WalkGraph, WalkResult, WalkSettings, build_walk, factor_counts, foot_imus, stance_speed_check
 
 
 def _key_times(feet: dict[str, FootBackbone]) -> dict[int, float]:
@@ -209,9 +209,8 @@ def run_walk_online(rec: Recording, opt: WalkOptions, settings: WalkSettings, na
              "work_ms": {"p50": float(np.percentile(work, 50)), "p99": float(np.percentile(work, 99)),
                          "max": float(work.max())} if len(work) else {},
              "timings_s": {"build_s": t_build, "solve_s": time.perf_counter() - t0 - t_build},
-             "stances": {n: len(fb.kf.stances) for n, fb in wg.feet.items()},
-             "factors": {"foot_bound": wg.bounds, "mid_swing_distance": wg.sides,
-                         "magnetometer": sum(fb.n_mag for fb in wg.feet.values()),
-                         "flat_floor": sum(fb.n_floor for fb in wg.feet.values())}}
-    integrity = {"status": "ok", "reasons": [], "checks": []}
+             "stances": {n: len(fb.kf.stances) for n, fb in wg.feet.items()}, "factors": factor_counts(wg)}
+    zupt_scale, reasons = stance_speed_check(wg.feet, sols)  # on the written (causal) estimates
+    integrity = {"status": "degraded" if reasons else "ok", "reasons": reasons, "checks": [],
+                 "zupt_noise_scale": zupt_scale}
     return WalkResult(sols, {n: fb.kf for n, fb in wg.feet.items()}, stats, integrity)

@@ -32,7 +32,7 @@ from ..recording import ImuStream, Recording
 from ..solution import Solution
 from ..solvers.marginals import QrMarginals
 from .backbone import FootBackbone, WalkOptions
-from .build import WalkResult, WalkSettings, build_walk, foot_imus, walk_options
+from .build import WalkResult, WalkSettings, build_walk, factor_counts, foot_imus, stance_speed_check, walk_options
 from .magnetometer import inlier_factors
 
 
@@ -49,7 +49,7 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
         raise ConfigError(f"feet {unknown or names} not in the dataset's pedestrian.feet {[f.name for f in ped.feet]}")
     t0 = time.perf_counter()
     wg = build_walk(rec, opt, settings, names, imus)
-    graph, values, feet, bounds, sides = wg.graph, wg.values, wg.feet, wg.bounds, wg.sides
+    graph, values, feet = wg.graph, wg.values, wg.feet
     core, mag_gauss = wg.core, wg.mag_gauss
     t_build = time.perf_counter() - t0
     params = gtsam.LevenbergMarquardtParams()
@@ -71,8 +71,7 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
         marg = QrMarginals(marg_graph, result)
     sols = {name: _solution(fb, result, marg, rec) for name, fb in feet.items()}
     t_marg = time.perf_counter() - t0 - t_build - t_solve
-    zupt_scale = {name: _zupt_scale(fb, result) for name, fb in feet.items()}
-    reasons = [f"foot {n}: velocity in stance {z:.1f} times its stated sigma (RMS)" for n, z in zupt_scale.items() if z > 3.0]
+    zupt_scale, reasons = stance_speed_check(feet, sols)
     for n, fb in feet.items():  # a closure the smoother could not meet: the model and the walk disagree
         if fb.closed:
             gap = float(np.linalg.norm(result.atPose3(fb.X(len(fb.kf.t_s) - 1)).translation() - result.atPose3(fb.X(0)).translation()))
@@ -84,23 +83,13 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
         reasons.append(f"the smoother stopped at its iteration limit ({opt.max_iterations}) before converging")
     integrity = {"status": "degraded" if reasons else "ok", "reasons": reasons, "checks": [],
                  "zupt_noise_scale": zupt_scale}
-    factors = {"imu": sum(len(fb.pims) for fb in feet.values()), "zero_velocity": sum(fb.n_zupt for fb in feet.values()),
-               "stance_hold": sum(fb.n_hold for fb in feet.values()), "closure": sum(fb.closed for fb in feet.values()),
-               "foot_bound": bounds, "mid_swing_distance": sides, "magnetometer": sum(fb.n_mag for fb in feet.values()),
-               "flat_floor": sum(fb.n_floor for fb in feet.values())}
     stats = {"keyframes": int(sum(len(fb.kf.t_s) for fb in feet.values())),
              "bias_nodes": int(sum(fb.n_bias for fb in feet.values())), "variables": int(result.size()),
              "lm_iterations": int(lm.iterations()), "outer_iterations": 1, "initial_error": float(err0),
-             "final_error": float(err1), "factors": factors,
+             "final_error": float(err1), "factors": factor_counts(wg),
              "timings_s": {"build_s": t_build, "solve_s": t_solve, "marginals_s": t_marg},
              "stances": {n: len(fb.kf.stances) for n, fb in feet.items()}}
     return WalkResult(sols, {n: fb.kf for n, fb in feet.items()}, stats, integrity)
-
-
-def _zupt_scale(fb: FootBackbone, values: gtsam.Values) -> float:
-    still = np.flatnonzero(fb.kf.stance >= 0)
-    v = np.array([values.atVector(fb.V(i)) for i in still])
-    return float(np.sqrt(np.mean(v ** 2)) / fb.opt.sigma_zupt_mps)
 
 
 def _solution(fb: FootBackbone, values: gtsam.Values, marg: QrMarginals | None, rec: Recording) -> Solution:
