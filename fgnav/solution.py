@@ -178,3 +178,22 @@ class Solution:
         for i, ax in enumerate("xyz"):
             data[f"sigma_bg{ax}_deg_per_h"] = sig[:, 3 + i] * deg_h
         return pd.DataFrame(data)
+
+
+def solution_from_values(frame: LocalFrame, t_s: np.ndarray, values, X, V, B, n_bias: int, t_bias: np.ndarray,
+                         marginals=None, method: str = "batch") -> Solution:
+    """A backbone's estimates read out of GTSAM ``values``: ``X(i)`` poses and ``V(i)`` velocities at the
+    keyframes ``t_s``, ``B(j)`` the ``n_bias`` bias nodes at ``t_bias`` (``X``, ``V``, ``B``: key
+    functions), with their marginal covariances when ``marginals`` (anything with ``covariance(key)``)."""
+    K = len(t_s)
+    poses = [values.atPose3(X(i)) for i in range(K)]
+    R = np.array([q.rotation().matrix() for q in poses])
+    p = np.array([q.translation() for q in poses])
+    v = np.array([values.atVector(V(i)) for i in range(K)])
+    bias = np.array([values.atConstantBias(B(j)).vector() for j in range(n_bias)]).reshape(n_bias, 6)
+    P_pose = P_vel = P_bias = None
+    if marginals is not None:
+        P_pose = np.array([marginals.covariance(X(i)) for i in range(K)])
+        P_vel = np.array([marginals.covariance(V(i)) for i in range(K)])
+        P_bias = np.array([marginals.covariance(B(j)) for j in range(n_bias)])
+    return Solution(frame, t_s, R, p, v, P_pose, P_vel, t_bias, bias, P_bias, method=method)

@@ -35,7 +35,7 @@ from gtsam.symbol_shorthand import B, V, X
 from ..errors import ConfigError, DataError
 from ..second_imu import OFFLINE_ONLY
 from ..sensors.imu import ImuModel
-from ..solution import Solution
+from ..solution import Solution, solution_from_values
 from .blocks import SensorBlock
 from .imu_backbone import MAX_IMU_GAP_S, bias_prior_factors, bias_process_factor
 
@@ -200,17 +200,8 @@ class SecondImuBlock(SensorBlock):
     # ------------------------------------------------------------------ outputs and bookkeeping
     def solution(self, values, marginals) -> Solution:
         """The second body's trajectory and bias nodes (with marginal covariances when ``marginals``)."""
-        poses = [values.atPose3(Y(i)) for i in range(self.K)]
-        R = np.array([p.rotation().matrix() for p in poses])
-        p = np.array([p.translation() for p in poses])
-        v = np.array([values.atVector(U(i)) for i in range(self.K)])
-        bias = np.array([values.atConstantBias(Z(j)).vector() for j in range(self.J)]).reshape(self.J, 6)
-        P_pose = P_vel = P_bias = None
-        if marginals is not None:
-            P_pose = np.array([marginals.covariance(Y(i)) for i in range(self.K)])
-            P_vel = np.array([marginals.covariance(U(i)) for i in range(self.K)])
-            P_bias = np.array([marginals.covariance(Z(j)) for j in range(self.J)])
-        return Solution(self.ctx.frame, self.ctx.t_kf.copy(), R, p, v, P_pose, P_vel, self.t_node.copy(), bias, P_bias)
+        return solution_from_values(self.ctx.frame, self.ctx.t_kf.copy(), values, Y, U, Z, self.J, self.t_node.copy(),
+                                    marginals)
 
     def tables(self, values, marginals) -> dict:
         sol = self.solution(values, marginals)

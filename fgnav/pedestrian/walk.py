@@ -29,7 +29,7 @@ import pandas as pd
 
 from ..errors import ConfigError, SolveError
 from ..recording import ImuStream, Recording
-from ..solution import Solution
+from ..solution import Solution, solution_from_values
 from ..solvers.marginals import QrMarginals
 from .backbone import FootBackbone, WalkOptions
 from .build import WalkResult, WalkSettings, build_walk, factor_counts, foot_imus, stance_speed_check, walk_options
@@ -93,19 +93,9 @@ def solve_walk(rec: Recording, opt: WalkOptions | None = None, settings: WalkSet
 
 
 def _solution(fb: FootBackbone, values: gtsam.Values, marg: QrMarginals | None, rec: Recording) -> Solution:
-    K = len(fb.kf.t_s)
-    poses = [values.atPose3(fb.X(i)) for i in range(K)]
-    R = np.array([p.rotation().matrix() for p in poses])
-    p = np.array([p.translation() for p in poses])
-    v = np.array([values.atVector(fb.V(i)) for i in range(K)])
-    bias = np.array([values.atConstantBias(fb.B(j)).vector() for j in range(fb.n_bias)])
-    P_pose = P_vel = P_bias = None
-    if marg is not None:
-        P_pose = np.array([marg.covariance(fb.X(i)) for i in range(K)])
-        P_vel = np.array([marg.covariance(fb.V(i)) for i in range(K)])
-        P_bias = np.array([marg.covariance(fb.B(j)) for j in range(fb.n_bias)])
     t_bias = fb.kf.t_s[0] + np.arange(fb.n_bias) * fb.opt.bias_interval_s
-    return Solution(rec.frame, fb.kf.t_s.copy(), R, p, v, P_pose, P_vel, t_bias, bias, P_bias, method="walk")
+    return solution_from_values(rec.frame, fb.kf.t_s.copy(), values, fb.X, fb.V, fb.B, fb.n_bias, t_bias, marg,
+                                method="walk")
 
 
 def run_walk(rec: Recording, out_dir, options) -> tuple[Solution, dict]:
