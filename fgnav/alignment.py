@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 import gtsam
 import numpy as np
 
-from .earth import OMEGA_IE_RADPS
+from .earth import OMEGA_IE_RADPS, earth_rate_n
 from .errors import InitialisationError
 from .transform import R_nb_to_euler, euler_to_R_nb, wrap_deg
 
@@ -379,9 +379,7 @@ class _Aligner:
     def gyro_bias_guess(self, R_nb):
         if self.t_static is None or self.gyrocompass_grade:
             return np.zeros(3)
-        lat = np.radians(self.lat0)
-        w_ie_n = np.array([0.0, OMEGA_IE_RADPS * np.cos(lat), OMEGA_IE_RADPS * np.sin(lat)])
-        return self.gyro_mean - R_nb.T @ w_ie_n
+        return self.gyro_mean - R_nb.T @ earth_rate_n(self.lat0)
 
     def heading_from_course(self, R_nb_level):
         if self.gd.vel_n is None:  # positions only: the chords between fixes, at any spacing

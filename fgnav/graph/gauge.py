@@ -28,6 +28,7 @@ import gtsam
 import numpy as np
 
 from ..alignment import Alignment, level, static_start
+from ..earth import earth_rate_n
 from ..errors import ConfigError
 from ..transform import euler_to_R_nb
 
@@ -94,9 +95,8 @@ class StartGauge:
         roll, pitch = level(f_b)
         R_nb = euler_to_R_nb(roll, pitch, self.heading_deg)
         # mean gyro at rest minus the Earth rate along the assumed north (see the module docstring)
-        lat = np.radians(p.rec.config.origin.lat_deg) if p.rec.config.origin is not None else 0.0
-        w_ie_n = 7.292115e-5 * np.array([0.0, np.cos(lat), np.sin(lat)])
-        bg = w_b - R_nb.T @ w_ie_n if t_static is not None else np.zeros(3)
+        lat_deg = p.rec.config.origin.lat_deg if p.rec.config.origin is not None else 0.0
+        bg = w_b - R_nb.T @ earth_rate_n(lat_deg) if t_static is not None else np.zeros(3)
         tilt_sig = p.opt.init.prior_attitude_deg
         return Alignment(t0, R_nb, np.array([roll, pitch, self.heading_deg]),
                          np.array([tilt_sig, tilt_sig, YAW_SIGMA_DEG]), t_static, bg,
